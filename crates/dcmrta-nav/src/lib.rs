@@ -1,0 +1,51 @@
+//! Navigation metrics: how far a robot travels between two cells.
+//!
+//! [`DistanceOracle`] is what allocation policies and the simulator ask. Two implementations:
+//! [`Direct`] (Euclidean distance between cell centres, a straight line, obstacles ignored) and
+//! `GridNav` (shortest paths on the layout's grid, 4-connected or 8-connected without corner
+//! cutting, answered from per-target distance fields kept in a bounded cache).
+//!
+//! Distances are in cells; at the simulator's speed of one cell per second they are also seconds.
+#![warn(missing_docs)]
+
+use dcmrta_layout::Cell;
+
+/// Answers travel-distance and path queries between cells.
+///
+/// Implementations are shared between threads (the service answers many requests with one
+/// oracle), so methods take `&self`; caches use interior mutability.
+pub trait DistanceOracle: Send + Sync {
+    /// Travel distance from `from` to `to` in cells, or `None` if `to` cannot be reached.
+    fn distance(&self, from: Cell, to: Cell) -> Option<f64>;
+
+    /// Distances from each cell of `froms` to the single target `to`, written to `out`
+    /// (cleared first) in the same order. Grid oracles answer this from one distance field.
+    fn distances_to(&self, to: Cell, froms: &[Cell], out: &mut Vec<Option<f64>>) {
+        out.clear();
+        out.extend(froms.iter().map(|&f| self.distance(f, to)));
+    }
+
+    /// A shortest path from `from` to `to`, both ends included, or `None` if unreachable.
+    fn path(&self, from: Cell, to: Cell) -> Option<Vec<Cell>>;
+
+    /// Short name of the metric (`direct`, `astar`, `astar8`).
+    fn metric_name(&self) -> &'static str;
+}
+
+/// Euclidean distance between cell centres; the path is the straight segment between them.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Direct;
+
+impl DistanceOracle for Direct {
+    fn distance(&self, from: Cell, to: Cell) -> Option<f64> {
+        Some(from.euclidean(to))
+    }
+
+    fn path(&self, from: Cell, to: Cell) -> Option<Vec<Cell>> {
+        Some(if from == to { vec![from] } else { vec![from, to] })
+    }
+
+    fn metric_name(&self) -> &'static str {
+        "direct"
+    }
+}

@@ -1,0 +1,1 @@
+//! CLI integration tests (filled in with the CLI).
