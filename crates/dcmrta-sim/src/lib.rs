@@ -1,1 +1,22 @@
-//! placeholder
+//! Lifelong pickup-and-delivery simulation (DC-MRTA paper §IV–V).
+//!
+//! - [`tasks`]: seeded task streams (the paper's "designated" generator, in Gaussian-cluster and
+//!   region modes) and task lists parsed from CSV or JSON text.
+//! - [`sim`]: the event-driven simulator for the direct and A* modes: robots become free one at
+//!   a time, a [`dcmrta_alloc::Policy`] picks a task, the navigation metric gives the travel
+//!   delay.
+//! - [`stats`]: mean and 95% confidence intervals over seeds.
+//! - [`table`]: the paper's Table I as a grid of runs, aggregated and rendered as markdown/CSV.
+//!
+//! Nothing here does I/O or reads the clock: the caller passes text in and gets values out, so
+//! the same seed gives the same report everywhere.
+#![warn(missing_docs)]
+
+pub mod rng;
+pub mod sim;
+pub mod stats;
+pub mod table;
+pub mod tasks;
+
+pub use sim::{DecisionRecord, QueuedTaskRecord, Report, SimConfig, SimError, simulate};
+pub use tasks::{TaskError, TaskMode, generate_tasks, parse_tasks};

@@ -1,0 +1,506 @@
+//! The event-driven lifelong simulator for the direct and A* navigation modes (paper §IV).
+//!
+//! `M` robots start on distinct seeded cells of the layout's main area, all free at time 0. The
+//! visible queue holds the first `N` tasks of the stream and is refilled from it as tasks are
+//! taken. Repeatedly, the free robot is the one that becomes free earliest (ties: lowest robot
+//! index); the policy picks a queued task for it; its travel delay (TTD) is the navigation
+//! distance to the pickup (robots move one cell per second, as in the paper's Table I); it is
+//! then busy for `TTD + l` seconds, `l` being the task length (pickup to drop), plus optional
+//! noise, and becomes free again at the drop. The run ends when every task of the stream has
+//! been completed.
+//!
+//! Robots are not tracked along their paths between decisions: a busy robot is reported to
+//! policies at its drop cell, with its remaining time. Task length is computed as the distance
+//! from the drop to the pickup, which equals pickup-to-drop on the undirected grid and lets grid
+//! metrics answer every query from fields rooted at pickups.
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+use dcmrta_alloc::{AllocationRequest, Policy, PolicyError, RobotState, Task};
+use dcmrta_layout::{Cell, Layout};
+use dcmrta_nav::DistanceOracle;
+use rand::seq::index::sample;
+use serde::Serialize;
+use thiserror::Error;
+
+use crate::rng::{Stream, standard_normal, stream};
+use crate::stats::percentile;
+
+/// Parameters of one run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SimConfig {
+    /// Number of robots `M`.
+    pub robots: usize,
+    /// Visible queue length `N` (the paper uses 10).
+    pub queue: usize,
+    /// Run seed: robot starts, policy randomness and noise are drawn from its streams.
+    pub seed: u64,
+    /// Add execution-time noise N(0.25, 0.25) s, clipped at 0, to each task, as the authors'
+    /// code does. Off by default.
+    pub noise: bool,
+    /// Start cells, one per robot; `None` draws distinct cells of the main area from the seed.
+    pub starts: Option<Vec<Cell>>,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self { robots: 10, queue: 10, seed: 1, noise: false, starts: None }
+    }
+}
+
+/// The outcome of a run. Everything in it follows from the inputs and the seed.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Report {
+    /// Layout name.
+    pub layout: String,
+    /// Navigation metric name.
+    pub nav: String,
+    /// Policy name.
+    pub policy: String,
+    /// Number of robots.
+    pub robots: usize,
+    /// Number of tasks completed.
+    pub tasks: usize,
+    /// Visible queue length.
+    pub queue: usize,
+    /// Run seed.
+    pub seed: u64,
+    /// Total travel delay: the sum over tasks of the time from assignment to arrival at the
+    /// pickup, in seconds (the paper's metric).
+    pub ttd: f64,
+    /// Mean travel delay per task.
+    pub mean_ttd: f64,
+    /// Time at which the last task was completed.
+    pub makespan: f64,
+    /// Mean wait per task: from the task's entry into the visible queue to its pickup.
+    pub mean_wait: f64,
+    /// 95th percentile (nearest rank) of the wait per task.
+    pub p95_wait: f64,
+    /// Busy time (driving to pickups and carrying) over `robots × makespan`.
+    pub utilisation: f64,
+    /// Number of allocation decisions made (one per task).
+    pub decisions: usize,
+}
+
+/// One queued task as the policy saw it, for the decision log.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct QueuedTaskRecord {
+    /// Task id.
+    pub id: u64,
+    /// Pickup cell.
+    pub origin: Cell,
+    /// Drop cell.
+    pub destination: Cell,
+    /// Distance from the free robot to the pickup (`null` if unreachable).
+    pub k: Option<f64>,
+    /// Task length, pickup to drop.
+    pub l: f64,
+}
+
+/// One allocation decision, for auditing a run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DecisionRecord {
+    /// Time of the decision.
+    pub time: f64,
+    /// Id of the free robot.
+    pub robot: u32,
+    /// Its position.
+    pub position: Cell,
+    /// The visible queue, oldest first.
+    pub queue: Vec<QueuedTaskRecord>,
+    /// Id of the chosen task.
+    pub chosen: u64,
+    /// Travel delay of the chosen task.
+    pub ttd: f64,
+}
+
+/// Why a run could not be completed.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum SimError {
+    /// A parameter is out of range.
+    #[error("invalid configuration: {0}")]
+    Config(String),
+    /// A task's cell is not in the layout's main area.
+    #[error("task {id}: {which} {cell} is not a reachable free cell of layout '{layout}'")]
+    BadTask {
+        /// Task id.
+        id: u64,
+        /// `origin` or `destination`.
+        which: &'static str,
+        /// The cell.
+        cell: Cell,
+        /// Layout name.
+        layout: String,
+    },
+    /// The navigation metric cannot connect two cells the run needs.
+    #[error("no path from {from} to {to}")]
+    Unreachable {
+        /// Start.
+        from: Cell,
+        /// Goal.
+        to: Cell,
+    },
+    /// The policy failed or returned an index outside the queue.
+    #[error("policy '{policy}' failed at t = {time}: {error}")]
+    Policy {
+        /// Policy name.
+        policy: String,
+        /// Time of the decision.
+        time: f64,
+        /// What went wrong.
+        error: PolicyError,
+    },
+}
+
+/// A robot becoming free: ordered so that `BinaryHeap` pops the earliest time, then the lowest
+/// robot index.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct FreeEvent {
+    time: f64,
+    robot: usize,
+}
+
+impl Eq for FreeEvent {}
+
+impl Ord for FreeEvent {
+    fn cmp(&self, other: &Self) -> Ordering {
+        other.time.total_cmp(&self.time).then_with(|| other.robot.cmp(&self.robot))
+    }
+}
+
+impl PartialOrd for FreeEvent {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+/// Seeded distinct start cells in the layout's main area.
+pub fn start_cells(layout: &Layout, robots: usize, seed: u64) -> Result<Vec<Cell>, SimError> {
+    let area = layout.main_area();
+    if robots > area.len() {
+        return Err(SimError::Config(format!(
+            "cannot place {robots} robots on the {} reachable free cells of layout '{}'",
+            area.len(),
+            layout.name()
+        )));
+    }
+    let mut rng = stream(seed, Stream::Starts);
+    Ok(sample(&mut rng, area.len(), robots).into_iter().map(|i| area[i]).collect())
+}
+
+/// Runs `tasks` through the simulator and reports. `observer`, if given, sees every decision.
+pub fn simulate(
+    layout: &Layout,
+    nav: &dyn DistanceOracle,
+    policy: &dyn Policy,
+    tasks: &[Task],
+    config: &SimConfig,
+    mut observer: Option<&mut dyn FnMut(&DecisionRecord)>,
+) -> Result<Report, SimError> {
+    if config.robots == 0 {
+        return Err(SimError::Config("at least one robot is needed".into()));
+    }
+    if config.queue == 0 {
+        return Err(SimError::Config("the queue must hold at least one task".into()));
+    }
+    if tasks.is_empty() {
+        return Err(SimError::Config("at least one task is needed".into()));
+    }
+    for t in tasks {
+        for (which, cell) in [("origin", t.origin), ("destination", t.destination)] {
+            if !layout.in_main_area(cell) {
+                return Err(SimError::BadTask {
+                    id: t.id,
+                    which,
+                    cell,
+                    layout: layout.name().into(),
+                });
+            }
+        }
+    }
+    let starts = match &config.starts {
+        None => start_cells(layout, config.robots, config.seed)?,
+        Some(s) if s.len() != config.robots => {
+            return Err(SimError::Config(format!(
+                "{} start cells given for {} robots",
+                s.len(),
+                config.robots
+            )));
+        }
+        Some(s) => {
+            if let Some(bad) = s.iter().find(|c| !layout.in_main_area(**c)) {
+                return Err(SimError::Config(format!(
+                    "start cell {bad} is not a reachable free cell"
+                )));
+            }
+            s.clone()
+        }
+    };
+    let mut robots: Vec<RobotState> = starts
+        .iter()
+        .enumerate()
+        .map(|(i, &position)| RobotState {
+            id: i as u32,
+            position,
+            remaining_time: 0.0,
+            destination: None,
+        })
+        .collect();
+    let mut free_at = vec![0.0f64; robots.len()];
+    let mut busy = 0.0f64;
+    let mut events: BinaryHeap<FreeEvent> =
+        (0..robots.len()).map(|robot| FreeEvent { time: 0.0, robot }).collect();
+    let mut policy_rng = stream(config.seed, Stream::Policy);
+    let mut noise_rng = stream(config.seed, Stream::Noise);
+
+    // The visible queue: (task, its length l, time it entered the queue).
+    let mut stream_iter = tasks.iter();
+    let mut queue: Vec<(Task, f64, f64)> = Vec::with_capacity(config.queue);
+    let length = |t: &Task| {
+        nav.distance(t.destination, t.origin)
+            .ok_or(SimError::Unreachable { from: t.origin, to: t.destination })
+    };
+    let mut refill = |queue: &mut Vec<(Task, f64, f64)>, now: f64| -> Result<(), SimError> {
+        while queue.len() < config.queue {
+            let Some(t) = stream_iter.next() else { break };
+            queue.push((*t, length(t)?, now));
+        }
+        Ok(())
+    };
+    refill(&mut queue, 0.0)?;
+
+    let mut ttd = 0.0;
+    let mut makespan = 0.0f64;
+    let mut waits = Vec::with_capacity(tasks.len());
+    let mut visible: Vec<Task> = Vec::with_capacity(config.queue);
+    while !queue.is_empty() {
+        let FreeEvent { time: now, robot } = events.pop().expect("every robot has a pending event");
+        for (r, &f) in robots.iter_mut().zip(&free_at) {
+            r.remaining_time = (f - now).max(0.0);
+        }
+        robots[robot].destination = None;
+        visible.clear();
+        visible.extend(queue.iter().map(|q| q.0));
+        let request = AllocationRequest {
+            time: now,
+            free_robot: robot,
+            robots: &robots,
+            queue: &visible,
+            nav,
+        };
+        let policy_error =
+            |error| SimError::Policy { policy: policy.name().into(), time: now, error };
+        let choice = policy.choose(&request, &mut policy_rng).map_err(policy_error)?;
+        if choice.index >= queue.len() {
+            return Err(policy_error(PolicyError::Failed(format!(
+                "chose index {} of a {}-task queue",
+                choice.index,
+                queue.len()
+            ))));
+        }
+        let from = robots[robot].position;
+        if let Some(obs) = observer.as_deref_mut() {
+            let record = DecisionRecord {
+                time: now,
+                robot: robots[robot].id,
+                position: from,
+                queue: queue
+                    .iter()
+                    .map(|(t, l, _)| QueuedTaskRecord {
+                        id: t.id,
+                        origin: t.origin,
+                        destination: t.destination,
+                        k: nav.distance(from, t.origin),
+                        l: *l,
+                    })
+                    .collect(),
+                chosen: queue[choice.index].0.id,
+                ttd: nav.distance(from, queue[choice.index].0.origin).unwrap_or(f64::NAN),
+            };
+            obs(&record);
+        }
+        let (task, l, entered) = queue.remove(choice.index);
+        let k = nav
+            .distance(from, task.origin)
+            .ok_or(SimError::Unreachable { from, to: task.origin })?;
+        let noise = if config.noise {
+            (0.25 + 0.25 * standard_normal(&mut noise_rng)).max(0.0)
+        } else {
+            0.0
+        };
+        let duration = k + l + noise;
+        ttd += k;
+        busy += duration;
+        waits.push(now + k - entered);
+        let done = now + duration;
+        makespan = makespan.max(done);
+        free_at[robot] = done;
+        robots[robot].position = task.destination;
+        robots[robot].destination = Some(task.destination);
+        events.push(FreeEvent { time: done, robot });
+        refill(&mut queue, now)?;
+    }
+
+    let n = tasks.len();
+    Ok(Report {
+        layout: layout.name().to_string(),
+        nav: nav.metric_name().to_string(),
+        policy: policy.name().to_string(),
+        robots: config.robots,
+        tasks: n,
+        queue: config.queue,
+        seed: config.seed,
+        ttd,
+        mean_ttd: ttd / n as f64,
+        makespan,
+        mean_wait: waits.iter().sum::<f64>() / n as f64,
+        p95_wait: percentile(&waits, 95.0).unwrap_or(0.0),
+        utilisation: if makespan > 0.0 { busy / (config.robots as f64 * makespan) } else { 0.0 },
+        decisions: n,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::HashSet;
+
+    use dcmrta_alloc::{Mpdm, Rbts, baseline};
+    use dcmrta_layout::CellKind;
+    use dcmrta_nav::Direct;
+    use proptest::prelude::*;
+
+    use super::*;
+    use crate::tasks::{TaskMode, generate_tasks};
+
+    fn open(w: u32, h: u32) -> Layout {
+        Layout::new("open", w, h, vec![CellKind::Free; (w * h) as usize]).unwrap()
+    }
+
+    fn task(id: u64, o: (u32, u32), d: (u32, u32)) -> Task {
+        Task { id, origin: Cell::new(o.0, o.1), destination: Cell::new(d.0, d.1) }
+    }
+
+    /// One robot at (0,0) on a corridor, queue 2, MPDM, direct metric.
+    /// t=0: queue T0 (o 4, d 6), T1 (o 2, d 1): k = 4, 2 → T1; TTD 2, l 1, free at 3 at x=1.
+    /// T2 (o 9, d 8) enters the queue at t=0 as T1 leaves it.
+    /// Queue T0, T2: k = 3, 8 → T0; TTD 3, l 2, free at 8 at x=6.
+    /// Queue T2: k = 3; TTD 3, l 1, free at 12 at x=8. Total TTD 8, makespan 12.
+    /// Waits: T1 entered 0, picked at 2; T0 entered 0, picked at 6; T2 entered 0, picked at 11.
+    #[test]
+    fn hand_computed_single_robot() {
+        let layout = open(10, 1);
+        let tasks = [task(0, (4, 0), (6, 0)), task(1, (2, 0), (1, 0)), task(2, (9, 0), (8, 0))];
+        let config = SimConfig {
+            robots: 1,
+            queue: 2,
+            starts: Some(vec![Cell::new(0, 0)]),
+            ..SimConfig::default()
+        };
+        let mut chosen = Vec::new();
+        let mut obs = |d: &DecisionRecord| chosen.push((d.time, d.chosen, d.ttd));
+        let r = simulate(&layout, &Direct, &Mpdm, &tasks, &config, Some(&mut obs)).unwrap();
+        assert_eq!(chosen, vec![(0.0, 1, 2.0), (3.0, 0, 3.0), (8.0, 2, 3.0)]);
+        assert_eq!((r.ttd, r.makespan, r.decisions), (8.0, 12.0, 3));
+        assert!((r.mean_wait - (2.0 + 6.0 + 11.0) / 3.0).abs() < 1e-12);
+        assert_eq!(r.p95_wait, 11.0);
+        assert_eq!(r.utilisation, 1.0);
+    }
+
+    /// Two robots: the free robot is the one free earliest, ties by index.
+    #[test]
+    fn free_robot_order() {
+        let layout = open(10, 1);
+        let tasks = [task(0, (1, 0), (2, 0)), task(1, (9, 0), (8, 0)), task(2, (5, 0), (5, 0))];
+        let config = SimConfig {
+            robots: 2,
+            queue: 1,
+            starts: Some(vec![Cell::new(0, 0), Cell::new(9, 0)]),
+            ..SimConfig::default()
+        };
+        let mut seen = Vec::new();
+        let mut obs = |d: &DecisionRecord| seen.push((d.time, d.robot, d.chosen));
+        simulate(&layout, &Direct, &Mpdm, &tasks, &config, Some(&mut obs)).unwrap();
+        // R0 takes T0 at t=0 (k 1, l 1, free at 2); R1 takes T1 at t=0 (k 0, l 1, free at 1);
+        // R1 is free first and takes T2.
+        assert_eq!(seen, vec![(0.0, 0, 0), (0.0, 1, 1), (1.0, 1, 2)]);
+    }
+
+    #[test]
+    fn config_errors_are_typed() {
+        let layout = open(3, 1);
+        let tasks = [task(0, (0, 0), (1, 0))];
+        let run = |c: SimConfig, t: &[Task]| {
+            simulate(&layout, &Direct, &Mpdm, t, &c, None).unwrap_err().to_string()
+        };
+        assert_eq!(
+            run(SimConfig { robots: 4, ..SimConfig::default() }, &tasks),
+            "invalid configuration: cannot place 4 robots on the 3 reachable free cells of layout 'open'"
+        );
+        assert_eq!(
+            run(SimConfig { robots: 0, ..SimConfig::default() }, &tasks),
+            "invalid configuration: at least one robot is needed"
+        );
+        assert_eq!(
+            run(SimConfig { robots: 1, queue: 0, ..SimConfig::default() }, &tasks),
+            "invalid configuration: the queue must hold at least one task"
+        );
+        assert_eq!(
+            run(SimConfig { robots: 1, ..SimConfig::default() }, &[task(3, (0, 0), (5, 0))]),
+            "task 3: destination (5, 0) is not a reachable free cell of layout 'open'"
+        );
+        assert_eq!(
+            run(SimConfig { robots: 1, ..SimConfig::default() }, &[]),
+            "invalid configuration: at least one task is needed"
+        );
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(48))]
+
+        /// Invariants on random runs: every task assigned exactly once, TTD ≥ 0, makespan at
+        /// least the longest single task, identical reports for identical seeds.
+        #[test]
+        fn invariants(robots in 1usize..30, queue in 1usize..12, n in 1usize..120, seed in 0u64..1000, policy in 0usize..3, noise: bool) {
+            let layout = open(32, 24);
+            let tasks = generate_tasks(&layout, TaskMode::Gaussian, n, seed).unwrap();
+            let policy = baseline(["random", "mpdm", "rbts"][policy]).unwrap();
+            let config = SimConfig { robots, queue, seed, noise, starts: None };
+            let mut ids = Vec::new();
+            let mut longest = 0.0f64;
+            let mut obs = |d: &DecisionRecord| {
+                assert!(d.ttd >= 0.0);
+                let t = d.queue.iter().find(|q| q.id == d.chosen).unwrap();
+                longest = longest.max(d.ttd + t.l);
+                assert!(d.queue.len() <= queue);
+                ids.push(d.chosen);
+            };
+            let r = simulate(&layout, &Direct, policy.as_ref(), &tasks, &config, Some(&mut obs)).unwrap();
+            let unique: HashSet<_> = ids.iter().copied().collect();
+            prop_assert_eq!(ids.len(), n);
+            prop_assert_eq!(unique, tasks.iter().map(|t| t.id).collect::<HashSet<_>>());
+            prop_assert!(r.ttd >= 0.0);
+            prop_assert!(r.makespan + 1e-9 >= longest);
+            prop_assert!(r.utilisation <= 1.0 + 1e-9);
+            let again = simulate(&layout, &Direct, policy.as_ref(), &tasks, &config, None).unwrap();
+            prop_assert_eq!(r, again);
+        }
+    }
+
+    /// The same seed gives the same tasks and starts for every policy, so policies are compared
+    /// on identical inputs; RBTS and MPDM still decide differently.
+    #[test]
+    fn policies_share_inputs() {
+        let layout = open(64, 64);
+        let tasks = generate_tasks(&layout, TaskMode::Gaussian, 200, 5).unwrap();
+        let config = SimConfig { robots: 20, seed: 5, ..SimConfig::default() };
+        let mut first = Vec::new();
+        let mut obs = |d: &DecisionRecord| first.push((d.robot, d.position));
+        let a = simulate(&layout, &Direct, &Mpdm, &tasks, &config, Some(&mut obs)).unwrap();
+        let mut second = Vec::new();
+        let mut obs = |d: &DecisionRecord| second.push((d.robot, d.position));
+        let b = simulate(&layout, &Direct, &Rbts, &tasks, &config, Some(&mut obs)).unwrap();
+        assert_eq!(first[..20], second[..20], "same robots at the same starts");
+        assert_ne!(a.ttd, b.ttd);
+    }
+}
