@@ -1,1 +1,35 @@
-fn main() {}
+//! `dcmrta`: the command-line edge of the DC-MRTA warehouse task-allocation system.
+//!
+//! This binary is glue: it parses arguments, reads and writes files, runs jobs on threads and
+//! draws progress; every decision about layouts, navigation, allocation and simulation is made
+//! by the pure crates under `crates/`.
+
+mod args;
+mod error;
+mod layout_cmd;
+mod output;
+mod resolve;
+mod sim_cmd;
+mod table_cmd;
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+use crate::args::{Cli, Command};
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Sim(a) => sim_cmd::run(&a),
+        Command::Table(a) => table_cmd::run(&a),
+        Command::Layout(a) => layout_cmd::run(&a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        }
+    }
+}

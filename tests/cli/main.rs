@@ -1,1 +1,256 @@
-//! CLI integration tests (filled in with the CLI).
+//! End-to-end tests of the `dcmrta` binary: what a user types, what they see.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn dcmrta(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_dcmrta")).args(args).output().expect("the binary runs")
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8(o.stdout.clone()).unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8(o.stderr.clone()).unwrap()
+}
+
+fn temp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("dcmrta-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+/// Runs `args` and expects exit status 2 with `message` in standard error and no panic.
+fn check_error(args: &[&str], message: &str) {
+    let o = dcmrta(args);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+    assert!(err.contains(message), "{args:?}: expected '{message}' in: {err}");
+    assert!(!err.contains("panicked"), "{args:?}: {err}");
+}
+
+fn sim_json(args: &[&str]) -> serde_json::Value {
+    let mut all = vec!["sim", "--json"];
+    all.extend_from_slice(args);
+    let o = dcmrta(&all);
+    assert!(o.status.success(), "{}", stderr(&o));
+    serde_json::from_str(&stdout(&o)).unwrap()
+}
+
+#[test]
+fn sim_json_report_is_deterministic() {
+    let args = [
+        "--layout", "A", "--nav", "astar", "--robots", "10", "--tasks", "200", "--policy", "rbts",
+        "--seed", "7",
+    ];
+    let mut a = sim_json(&args);
+    let mut b = sim_json(&args);
+    assert!(a["ttd"].as_f64().unwrap() > 0.0);
+    assert_eq!(a["tasks"], 200);
+    assert_eq!(a["decisions"], 200);
+    assert_eq!(a["nav"], "astar");
+    assert!(a["wall_time_s"].as_f64().is_some());
+    a.as_object_mut().unwrap().remove("wall_time_s");
+    b.as_object_mut().unwrap().remove("wall_time_s");
+    assert_eq!(a, b);
+    let other_seed = sim_json(&[
+        "--layout", "A", "--robots", "10", "--tasks", "200", "--policy", "rbts", "--seed", "8",
+    ]);
+    assert_ne!(a["ttd"], other_seed["ttd"]);
+}
+
+/// On a layout with obstacles the A* metric is never shorter than the straight line.
+#[test]
+fn astar_ttd_at_least_direct() {
+    for layout in ["B", "gen:64x64"] {
+        let base = [
+            "--layout", layout, "--robots", "1", "--tasks", "60", "--policy", "random", "--seed",
+            "3",
+        ];
+        let mut direct = base.to_vec();
+        direct.extend(["--nav", "direct"]);
+        let mut astar = base.to_vec();
+        astar.extend(["--nav", "astar"]);
+        let (d, a) = (sim_json(&direct), sim_json(&astar));
+        assert!(a["ttd"].as_f64().unwrap() >= d["ttd"].as_f64().unwrap(), "{layout}: {a} vs {d}");
+    }
+}
+
+#[test]
+fn decision_log_has_every_decision() {
+    let path = temp("decisions.jsonl");
+    let p = path.to_str().unwrap();
+    let r = sim_json(&[
+        "--layout",
+        "C",
+        "--robots",
+        "5",
+        "--tasks",
+        "40",
+        "--queue",
+        "4",
+        "--decisions",
+        p,
+    ]);
+    let text = std::fs::read_to_string(&path).unwrap();
+    let lines: Vec<serde_json::Value> =
+        text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 40);
+    let mut chosen: Vec<u64> = lines.iter().map(|d| d["chosen"].as_u64().unwrap()).collect();
+    chosen.sort();
+    assert_eq!(chosen, (0..40).collect::<Vec<_>>());
+    let first = &lines[0];
+    assert_eq!(first["queue"].as_array().unwrap().len(), 4);
+    for key in ["time", "robot", "position", "ttd"] {
+        assert!(first.get(key).is_some(), "{key} in {first}");
+    }
+    for key in ["id", "origin", "destination", "k", "l"] {
+        assert!(first["queue"][0].get(key).is_some(), "{key} in {first}");
+    }
+    let total: f64 = lines.iter().map(|d| d["ttd"].as_f64().unwrap()).sum();
+    assert!((total - r["ttd"].as_f64().unwrap()).abs() < 1e-6);
+}
+
+#[test]
+fn task_file_is_used() {
+    let path = temp("tasks.csv");
+    std::fs::write(&path, "origin_x,origin_y,destination_x,destination_y\n1,1,5,5\n2,2,0,0\n")
+        .unwrap();
+    let r = sim_json(&[
+        "--layout",
+        "direct:8x8",
+        "--nav",
+        "direct",
+        "--robots",
+        "1",
+        "--task-file",
+        path.to_str().unwrap(),
+    ]);
+    assert_eq!(r["tasks"], 2);
+    std::fs::write(&path, "origin_x,origin_y,destination_x,destination_y\n1,1,9,9\n").unwrap();
+    check_error(
+        &["sim", "--layout", "direct:8x8", "--task-file", path.to_str().unwrap()],
+        "task 0: destination (9, 9) is not a reachable free cell of layout 'direct:8x8'",
+    );
+}
+
+#[test]
+fn human_report() {
+    let o = dcmrta(&["sim", "--layout", "D", "--robots", "3", "--tasks", "30"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    for key in ["total TTD", "makespan", "wait", "utilisation", "wall time"] {
+        assert!(out.contains(key), "{key}: {out}");
+    }
+}
+
+#[test]
+fn table_markdown_and_csv() {
+    let csv_path = temp("table.csv");
+    let o = dcmrta(&[
+        "table",
+        "--robots",
+        "2,4",
+        "--seeds",
+        "1..3",
+        "--tasks",
+        "30",
+        "--layouts",
+        "Direct,A",
+        "--jobs",
+        "2",
+        "--csv-out",
+        csv_path.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let md = stdout(&o);
+    assert!(md.starts_with("| Layout | Robots | MPDM | RBTS | % imp. RBTS vs MPDM |"), "{md}");
+    for row in ["| Direct | 2 |", "| Direct | 4 |", "| A | 2 |", "| A | 4 |"] {
+        assert!(md.contains(row), "{row}: {md}");
+    }
+    assert!(md.contains("±"), "{md}");
+    let csv = std::fs::read_to_string(&csv_path).unwrap();
+    assert_eq!(csv.lines().count(), 5, "{csv}");
+    assert!(csv.lines().next().unwrap().starts_with("layout,robots,seeds,mpdm_ttd_mean"), "{csv}");
+
+    // The table is the same however many threads ran it.
+    let one = dcmrta(&[
+        "table",
+        "--robots",
+        "2,4",
+        "--seeds",
+        "1..3",
+        "--tasks",
+        "30",
+        "--layouts",
+        "Direct,A",
+        "--jobs",
+        "1",
+        "--csv",
+    ]);
+    assert_eq!(stdout(&one), csv);
+}
+
+#[test]
+fn layout_list_and_show() {
+    let o = dcmrta(&["layout"]);
+    assert!(o.status.success());
+    assert!(stdout(&o).contains("A-256"), "{}", stdout(&o));
+    let o = dcmrta(&["layout", "A"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(out.starts_with("A: 64×64 cells"), "{out}");
+    assert_eq!(out.lines().count(), 65);
+    let o = dcmrta(&["layout", "gen:32x32", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let json: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(json["width"], 32);
+
+    // A layout written as JSON can be read back and simulated on.
+    let path = temp("gen.json");
+    std::fs::write(&path, stdout(&o)).unwrap();
+    sim_json(&[
+        "--layout",
+        path.to_str().unwrap(),
+        "--robots",
+        "2",
+        "--tasks",
+        "10",
+        "--task-mode",
+        "regions",
+    ]);
+}
+
+#[test]
+fn errors_are_messages_with_status_2() {
+    check_error(&["sim", "--layout", "Z"], "unknown layout 'Z'");
+    check_error(
+        &["sim", "--layout", "no/such/file.map"],
+        "neither a layout file nor a built-in layout",
+    );
+    check_error(&["sim", "--nav", "teleport"], "unknown navigation metric 'teleport'");
+    check_error(
+        &["sim", "--policy", "best"],
+        "unknown policy 'best', expected one of random, mpdm, rbts",
+    );
+    check_error(
+        &["sim", "--layout", "direct:4x4", "--robots", "17"],
+        "cannot place 17 robots on the 16 reachable free cells",
+    );
+    check_error(&["sim", "--tasks", "0"], "--tasks must be at least 1");
+    check_error(&["sim", "--queue", "0"], "the queue must hold at least one task");
+    check_error(&["sim", "--robots", "-3"], "error:");
+    check_error(&["table", "--seeds", "9..1"], "bad --seeds '9..1'");
+    check_error(
+        &["table", "--candidate", "random"],
+        "--candidate 'random' is not one of --policies mpdm,rbts",
+    );
+    check_error(
+        &["sim", "--task-file", "/nonexistent/tasks.csv"],
+        "/nonexistent/tasks.csv: No such file",
+    );
+    let bad = temp("bad.map");
+    std::fs::write(&bad, "type octile\nheight 2\nwidth 3\nmap\n...\n.x.\n").unwrap();
+    check_error(&["sim", "--layout", bad.to_str().unwrap()], "bad.map:6:2:");
+}

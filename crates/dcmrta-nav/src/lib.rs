@@ -2,13 +2,25 @@
 //!
 //! [`DistanceOracle`] is what allocation policies and the simulator ask. Two implementations:
 //! [`Direct`] (Euclidean distance between cell centres, a straight line, obstacles ignored) and
-//! `GridNav` (shortest paths on the layout's grid, 4-connected or 8-connected without corner
-//! cutting, answered from per-target distance fields kept in a bounded cache).
+//! [`GridNav`] (shortest paths on the layout's grid, 4-connected or 8-connected without corner
+//! cutting, see [`Connectivity`], answered from per-target [`DistanceField`]s kept in a bounded
+//! cache). [`astar`] is a plain A* for one-off queries and as a reference in tests.
 //!
 //! Distances are in cells; at the simulator's speed of one cell per second they are also seconds.
 #![warn(missing_docs)]
 
+mod astar;
+mod connectivity;
+mod field;
+mod gridnav;
+#[cfg(test)]
+mod testutil;
+
+pub use astar::astar;
+pub use connectivity::Connectivity;
 use dcmrta_layout::Cell;
+pub use field::DistanceField;
+pub use gridnav::{CacheStats, DEFAULT_CACHE_BYTES, GridNav};
 
 /// Answers travel-distance and path queries between cells.
 ///

@@ -342,7 +342,10 @@ mod tests {
         assert!(matches!(err, TaskError::CannotPlace { .. }), "{err}");
     }
 
-    fn check_parse(text: &str, name: &str, expected: Result<Vec<(u64, u32, u32, u32, u32)>, &str>) {
+    /// (id, origin x, origin y, destination x, destination y).
+    type Row = (u64, u32, u32, u32, u32);
+
+    fn check_parse(text: &str, name: &str, expected: Result<Vec<Row>, &str>) {
         let got = parse_tasks(text, name, &open(8, 8));
         match (got, expected) {
             (Ok(t), Ok(e)) => {

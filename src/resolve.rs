@@ -1,0 +1,112 @@
+//! Turning argument strings into domain values: layouts, metrics, policies, seeds, tasks.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use dcmrta_alloc::{BASELINE_NAMES, Policy, Task, baseline};
+use dcmrta_layout::Layout;
+use dcmrta_nav::{Connectivity, Direct, DistanceOracle, GridNav};
+use dcmrta_sim::{TaskMode, generate_tasks, parse_tasks};
+
+use crate::error::CliError;
+
+/// A built-in layout by name, or a layout file if `spec` names an existing file.
+pub fn layout(spec: &str) -> Result<Layout, CliError> {
+    let path = Path::new(spec);
+    if path.is_file() {
+        let text = std::fs::read_to_string(path).map_err(CliError::io(path))?;
+        return Ok(dcmrta_layout::parse(&text, spec)?);
+    }
+    match dcmrta_layout::builtin(spec) {
+        Ok(l) => Ok(l),
+        Err(e) if spec.contains(['/', '\\']) || Path::new(spec).extension().is_some() => {
+            Err(CliError::Usage(format!(
+                "'{spec}' is neither a layout file nor a built-in layout ({e})"
+            )))
+        }
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// The navigation metric `name` on `layout`.
+pub fn nav(name: &str, layout: &Arc<Layout>) -> Result<Arc<dyn DistanceOracle>, CliError> {
+    match name {
+        "direct" => Ok(Arc::new(Direct)),
+        "astar" => Ok(Arc::new(GridNav::new(Arc::clone(layout), Connectivity::Four))),
+        "astar8" => Ok(Arc::new(GridNav::new(Arc::clone(layout), Connectivity::Eight))),
+        other => Err(CliError::Usage(format!(
+            "unknown navigation metric '{other}', expected direct, astar or astar8"
+        ))),
+    }
+}
+
+/// The policy `name`.
+pub fn policy(name: &str) -> Result<Box<dyn Policy>, CliError> {
+    baseline(name).ok_or_else(|| {
+        CliError::Usage(format!(
+            "unknown policy '{name}', expected one of {}",
+            BASELINE_NAMES.join(", ")
+        ))
+    })
+}
+
+/// Seeds from `A..B` (inclusive), `A..=B`, or a comma-separated list.
+pub fn seeds(spec: &str) -> Result<Vec<u64>, CliError> {
+    let bad = || {
+        CliError::Usage(format!(
+            "bad --seeds '{spec}': expected A..B (inclusive) or a list like 1,2,5"
+        ))
+    };
+    let parse = |s: &str| s.trim().parse::<u64>().map_err(|_| bad());
+    let seeds: Vec<u64> = if let Some((a, b)) = spec.split_once("..") {
+        let (a, b) = (parse(a)?, parse(b.strip_prefix('=').unwrap_or(b))?);
+        if a > b || b - a >= 100_000 {
+            return Err(bad());
+        }
+        (a..=b).collect()
+    } else {
+        spec.split(',').map(parse).collect::<Result<_, _>>()?
+    };
+    if seeds.is_empty() {
+        return Err(bad());
+    }
+    Ok(seeds)
+}
+
+/// The run's tasks: read from `file`, or `count` generated from `seed`.
+pub fn tasks(
+    layout: &Layout,
+    file: Option<&Path>,
+    mode: TaskMode,
+    count: usize,
+    seed: u64,
+) -> Result<Vec<Task>, CliError> {
+    match file {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).map_err(CliError::io(path))?;
+            Ok(parse_tasks(&text, &path.display().to_string(), layout)?)
+        }
+        None => {
+            if count == 0 {
+                return Err(CliError::Usage("--tasks must be at least 1".into()));
+            }
+            Ok(generate_tasks(layout, mode, count, seed)?)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn seed_specs() {
+        assert_eq!(seeds("1..10").unwrap(), (1..=10).collect::<Vec<_>>());
+        assert_eq!(seeds("3..=4").unwrap(), vec![3, 4]);
+        assert_eq!(seeds("7").unwrap(), vec![7]);
+        assert_eq!(seeds("1, 5,9").unwrap(), vec![1, 5, 9]);
+        for bad in ["", "5..1", "a..b", "1,,2", "0..1000000"] {
+            assert!(seeds(bad).is_err(), "{bad}");
+        }
+    }
+}
