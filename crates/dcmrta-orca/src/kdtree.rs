@@ -1,0 +1,317 @@
+//! The k-d tree over agent positions that answers "which agents are the
+//! `max_neighbors` closest ones within `neighbor_dist`" (RVO2's
+//! `KdTree::buildAgentTree` and `queryAgentTreeRecursive`).
+//!
+//! It is rebuilt at the start of every step. Like RVO2 it partitions a
+//! persistent array of agents in place, so the order left by the previous step
+//! is the starting order of the next one; this matters for bit-exact
+//! reproduction of RVO2's neighbour order when distances tie. Unlike RVO2 the
+//! array holds a compact copy of each agent's position, velocity and radius
+//! rather than a pointer, so the queries and the ORCA-line construction read
+//! neighbours from one contiguous, cache-friendly block.
+
+use crate::agent::Agent;
+use crate::math::{Real, Vector, abs_sq, sqr};
+
+/// Largest number of agents in a leaf (RVO2's `MAX_LEAF_SIZE`).
+pub(crate) const MAX_LEAF_SIZE: usize = 10;
+
+/// What a neighbour query needs to know about an agent, in tree order.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct TreeAgent {
+    /// Current position.
+    pub position: Vector,
+    /// Current velocity (the one other agents reciprocate against).
+    pub velocity: Vector,
+    /// Disc radius.
+    pub radius: Real,
+    /// Index of the agent in the simulator.
+    pub index: usize,
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+struct Node {
+    begin: usize,
+    end: usize,
+    left: usize,
+    right: usize,
+    min_x: Real,
+    max_x: Real,
+    min_y: Real,
+    max_y: Real,
+}
+
+/// The agent k-d tree: agents in tree order plus an implicit binary tree over
+/// contiguous ranges of them.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct AgentTree {
+    agents: Vec<TreeAgent>,
+    nodes: Vec<Node>,
+}
+
+impl AgentTree {
+    /// The agents in tree order; neighbour queries return indices into this slice.
+    #[inline(always)]
+    pub(crate) fn agents(&self) -> &[TreeAgent] {
+        &self.agents
+    }
+
+    /// Rebuilds the tree from the agents' current state.
+    pub(crate) fn build(&mut self, states: &[Agent]) {
+        if self.agents.len() < states.len() {
+            // Newly added agents join at the end, as in RVO2.
+            for (index, s) in states.iter().enumerate().skip(self.agents.len()) {
+                self.agents.push(TreeAgent {
+                    position: s.position,
+                    velocity: s.velocity,
+                    radius: s.params.radius,
+                    index,
+                });
+            }
+            self.nodes.resize(2 * self.agents.len() - 1, Node::default());
+        }
+        for a in &mut self.agents {
+            let s = &states[a.index];
+            a.position = s.position;
+            a.velocity = s.velocity;
+            a.radius = s.params.radius;
+        }
+        if !self.agents.is_empty() {
+            self.build_recursive(0, self.agents.len(), 0);
+        }
+    }
+
+    /// RVO2's `buildAgentTreeRecursive`.
+    fn build_recursive(&mut self, begin: usize, end: usize, node: usize) {
+        let first = self.agents[begin].position;
+        let (mut min_x, mut max_x, mut min_y, mut max_y) = (first.x, first.x, first.y, first.y);
+        for a in &self.agents[begin + 1..end] {
+            max_x = max_x.max(a.position.x);
+            min_x = min_x.min(a.position.x);
+            max_y = max_y.max(a.position.y);
+            min_y = min_y.min(a.position.y);
+        }
+        let n = &mut self.nodes[node];
+        n.begin = begin;
+        n.end = end;
+        n.min_x = min_x;
+        n.max_x = max_x;
+        n.min_y = min_y;
+        n.max_y = max_y;
+
+        if end - begin > MAX_LEAF_SIZE {
+            // Split the longer side of the bounding box at its middle.
+            let is_vertical = max_x - min_x > max_y - min_y;
+            let split_value =
+                if is_vertical { 0.5 * (max_x + min_x) } else { 0.5 * (max_y + min_y) };
+            let coord = |a: &TreeAgent| if is_vertical { a.position.x } else { a.position.y };
+
+            // Hoare-style partition with RVO2's exact swap pattern.
+            let mut left = begin;
+            let mut right = end;
+            while left < right {
+                while left < right && coord(&self.agents[left]) < split_value {
+                    left += 1;
+                }
+                while right > left && coord(&self.agents[right - 1]) >= split_value {
+                    right -= 1;
+                }
+                if left < right {
+                    self.agents.swap(left, right - 1);
+                    left += 1;
+                    right -= 1;
+                }
+            }
+
+            // Nothing fell below the split value (coincident positions, or a box so
+            // thin that the midpoint rounds to its edge): split off one agent.
+            if left == begin {
+                left += 1;
+            }
+
+            let left_node = node + 1;
+            let right_node = node + 2 * (left - begin);
+            self.nodes[node].left = left_node;
+            self.nodes[node].right = right_node;
+            self.build_recursive(begin, left, left_node);
+            self.build_recursive(left, end, right_node);
+        }
+    }
+
+    /// RVO2's `computeAgentNeighbors`: fills `out` with up to `max_neighbors`
+    /// `(squared distance, tree slot)` pairs for the agents closest to `position`
+    /// with squared distance below `range_sq`, excluding the agent `self_index`,
+    /// sorted by increasing distance. `range_sq` shrinks to the distance of the
+    /// furthest kept neighbour once `max_neighbors` are found. `out` must be
+    /// empty and `max_neighbors` positive.
+    pub(crate) fn query(
+        &self,
+        position: Vector,
+        self_index: usize,
+        max_neighbors: usize,
+        range_sq: &mut Real,
+        out: &mut Vec<(Real, usize)>,
+    ) {
+        debug_assert!(max_neighbors > 0 && out.is_empty());
+        if !self.agents.is_empty() {
+            self.query_recursive(position, self_index, max_neighbors, range_sq, out, 0);
+        }
+    }
+
+    fn query_recursive(
+        &self,
+        p: Vector,
+        self_index: usize,
+        max_neighbors: usize,
+        range_sq: &mut Real,
+        out: &mut Vec<(Real, usize)>,
+        node: usize,
+    ) {
+        let n = &self.nodes[node];
+        if n.end - n.begin <= MAX_LEAF_SIZE {
+            for slot in n.begin..n.end {
+                let other = &self.agents[slot];
+                if other.index != self_index {
+                    insert_agent_neighbor(
+                        abs_sq(p - other.position),
+                        slot,
+                        max_neighbors,
+                        range_sq,
+                        out,
+                    );
+                }
+            }
+        } else {
+            let (left, right) = (n.left, n.right);
+            let box_dist_sq = |b: &Node| {
+                sqr((b.min_x - p.x).max(0.0))
+                    + sqr((p.x - b.max_x).max(0.0))
+                    + sqr((b.min_y - p.y).max(0.0))
+                    + sqr((p.y - b.max_y).max(0.0))
+            };
+            let dist_sq_left = box_dist_sq(&self.nodes[left]);
+            let dist_sq_right = box_dist_sq(&self.nodes[right]);
+
+            // Visit the nearer child first; the range may shrink before the other.
+            if dist_sq_left < dist_sq_right {
+                if dist_sq_left < *range_sq {
+                    self.query_recursive(p, self_index, max_neighbors, range_sq, out, left);
+                    if dist_sq_right < *range_sq {
+                        self.query_recursive(p, self_index, max_neighbors, range_sq, out, right);
+                    }
+                }
+            } else if dist_sq_right < *range_sq {
+                self.query_recursive(p, self_index, max_neighbors, range_sq, out, right);
+                if dist_sq_left < *range_sq {
+                    self.query_recursive(p, self_index, max_neighbors, range_sq, out, left);
+                }
+            }
+        }
+    }
+}
+
+/// RVO2's `insertAgentNeighbor`: keeps the `max_neighbors` closest candidates
+/// sorted by distance and tightens the search range once the list is full.
+#[inline(always)]
+fn insert_agent_neighbor(
+    dist_sq: Real,
+    slot: usize,
+    max_neighbors: usize,
+    range_sq: &mut Real,
+    out: &mut Vec<(Real, usize)>,
+) {
+    if dist_sq < *range_sq {
+        if out.len() < max_neighbors {
+            out.push((dist_sq, slot));
+        }
+        let mut i = out.len() - 1;
+        while i != 0 && dist_sq < out[i - 1].0 {
+            out[i] = out[i - 1];
+            i -= 1;
+        }
+        out[i] = (dist_sq, slot);
+        if out.len() == max_neighbors {
+            *range_sq = out[out.len() - 1].0;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::agent::{Agent, AgentParams};
+
+    fn params() -> AgentParams {
+        AgentParams {
+            neighbor_dist: 10.0,
+            max_neighbors: 10,
+            time_horizon: 1.0,
+            time_horizon_obst: 1.0,
+            radius: 0.5,
+            max_speed: 1.0,
+        }
+    }
+
+    /// A small deterministic scatter of points, with some duplicates.
+    fn scatter(n: usize) -> Vec<Agent> {
+        let mut state: u64 = 12345;
+        (0..n)
+            .map(|i| {
+                let mut next = || {
+                    state =
+                        state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    ((state >> 33) as Real / (1u64 << 31) as Real) * 40.0 - 20.0
+                };
+                let p =
+                    if i % 17 == 3 { Vector::new(1.0, 1.0) } else { Vector::new(next(), next()) };
+                Agent::new(p, params(), Vector::zeros())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn neighbour_queries_match_brute_force() {
+        for &n in &[1, 5, 11, 40, 200] {
+            let agents = scatter(n);
+            let mut tree = AgentTree::default();
+            tree.build(&agents);
+            for &(k, range) in &[(1usize, 3.0), (4, 6.0), (10, 10.0), (50, 100.0)] {
+                for (i, a) in agents.iter().enumerate() {
+                    let mut range_sq = range * range;
+                    let mut out = Vec::new();
+                    tree.query(a.position, i, k, &mut range_sq, &mut out);
+                    let got: Vec<Real> = out.iter().map(|&(d, _)| d).collect();
+                    let mut want: Vec<Real> = agents
+                        .iter()
+                        .enumerate()
+                        .filter(|&(j, _)| j != i)
+                        .map(|(_, b)| abs_sq(a.position - b.position))
+                        .filter(|&d| d < range * range)
+                        .collect();
+                    want.sort_by(Real::total_cmp);
+                    want.truncate(k);
+                    assert_eq!(got, want, "n={n} k={k} agent {i}");
+                    for &(d, slot) in &out {
+                        assert_eq!(abs_sq(a.position - tree.agents()[slot].position), d);
+                        assert_ne!(tree.agents()[slot].index, i);
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn rebuild_keeps_every_agent_exactly_once() {
+        let mut agents = scatter(57);
+        let mut tree = AgentTree::default();
+        tree.build(&agents[..30]);
+        tree.build(&agents);
+        agents[3].position = Vector::new(100.0, -100.0);
+        tree.build(&agents);
+        let mut seen: Vec<usize> = tree.agents().iter().map(|a| a.index).collect();
+        seen.sort_unstable();
+        assert_eq!(seen, (0..57).collect::<Vec<_>>());
+        let moved = tree.agents().iter().find(|a| a.index == 3).unwrap();
+        assert_eq!(moved.position, Vector::new(100.0, -100.0));
+    }
+}

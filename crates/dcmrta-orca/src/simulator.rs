@@ -1,0 +1,969 @@
+//! The simulation driver (RVO2's `RVOSimulator`): owns the agents and
+//! obstacles, and advances everything by one time step at a time.
+//!
+//! A step is two-phase, as in RVO2: first every agent's new velocity is
+//! computed from the state at the start of the step (agent k-d tree, neighbour
+//! search, ORCA lines, linear programs); only then are all velocities and
+//! positions updated. The outcome of a step therefore does not depend on the
+//! order in which agents are processed, which is what makes
+//! [`Simulator::step_parallel`] and [`Simulator::steps_parallel`] bit-for-bit
+//! identical to [`Simulator::step`].
+
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Mutex, PoisonError, RwLock};
+
+use crate::agent::{Agent, AgentParams, Scratch, World, compute_new_velocity};
+use crate::error::OrcaError;
+use crate::kdtree::AgentTree;
+use crate::math::{Real, Vector, is_finite};
+use crate::obstacle::{Obstacle, push_polygon};
+use crate::obstacle_tree::ObstacleTree;
+
+/// Fewest agents per thread for which the parallel steps use another thread.
+/// Measured on the 2-core development VM: with 1000 agents a step takes about
+/// 0.2 ms and two threads save about a third of it; with a few hundred the
+/// saving is gone. Tests use 1 so that even tiny crowds exercise the threads.
+const MIN_AGENTS_PER_THREAD: usize = if cfg!(test) { 1 } else { 256 };
+
+/// A 2-D crowd of disc-shaped agents moving among static polygonal obstacles,
+/// each agent choosing its velocity with ORCA.
+///
+/// Agents are numbered `0, 1, …` in the order they are added. Accessors that
+/// take an agent index panic on an index that is out of range (like slice
+/// indexing); setters return [`OrcaError::AgentOutOfRange`] instead.
+#[derive(Clone, Debug)]
+pub struct Simulator {
+    time_step: Real,
+    global_time: Real,
+    defaults: AgentParams,
+    agents: Vec<Agent>,
+    obstacles: Vec<Obstacle>,
+    /// Obstacles were added since the obstacle tree was last built.
+    obstacles_dirty: bool,
+    obstacle_tree: ObstacleTree,
+    agent_tree: AgentTree,
+    /// New velocities of the current step (phase one's output).
+    new_velocities: Vec<Vector>,
+    /// One scratch set per worker thread (index 0 also serves `step`).
+    scratch: Vec<Scratch>,
+    /// Per-thread output blocks of the parallel steps, kept for their capacity.
+    blocks: Vec<Vec<Vector>>,
+    /// Clamp rounding overshoots of the speed limit (deviation 6 of the crate
+    /// docs); tests switch it off to compare with RVO2 bit for bit.
+    pub(crate) clamp_speed: bool,
+}
+
+impl Simulator {
+    /// Creates an empty simulator with time step `time_step` (seconds per step)
+    /// and the parameters that [`add_agent`](Self::add_agent) gives new agents.
+    pub fn new(time_step: Real, defaults: AgentParams) -> Result<Self, OrcaError> {
+        if !(time_step.is_finite() && time_step > 0.0) {
+            return Err(OrcaError::InvalidTimeStep(time_step));
+        }
+        defaults.validate()?;
+        Ok(Simulator {
+            time_step,
+            global_time: 0.0,
+            defaults,
+            agents: Vec::new(),
+            obstacles: Vec::new(),
+            obstacles_dirty: false,
+            obstacle_tree: ObstacleTree::default(),
+            agent_tree: AgentTree::default(),
+            new_velocities: Vec::new(),
+            scratch: vec![Scratch::default()],
+            blocks: Vec::new(),
+            clamp_speed: true,
+        })
+    }
+
+    /// Adds an agent at `position` with the default parameters and zero
+    /// velocity; returns its index.
+    pub fn add_agent(&mut self, position: Vector) -> Result<usize, OrcaError> {
+        self.add_agent_with(position, self.defaults, Vector::zeros())
+    }
+
+    /// Adds an agent at `position` with its own parameters and initial velocity;
+    /// returns its index. Its preferred velocity starts at zero.
+    pub fn add_agent_with(
+        &mut self,
+        position: Vector,
+        params: AgentParams,
+        velocity: Vector,
+    ) -> Result<usize, OrcaError> {
+        check_finite("position", position)?;
+        check_finite("velocity", velocity)?;
+        params.validate()?;
+        self.agents.push(Agent::new(position, params, velocity));
+        self.new_velocities.push(velocity);
+        Ok(self.agents.len() - 1)
+    }
+
+    /// Adds a polygonal obstacle whose vertices are listed counter-clockwise
+    /// (two vertices make a segment that blocks from both sides; concave
+    /// polygons are fine) and returns the index of its first vertex, as RVO2's
+    /// `addObstacle`. Consecutive vertices must differ.
+    ///
+    /// The obstacle takes effect once the obstacle tree is rebuilt, by
+    /// [`process_obstacles`](Self::process_obstacles) or automatically at the
+    /// next step.
+    pub fn add_obstacle(&mut self, vertices: &[Vector]) -> Result<usize, OrcaError> {
+        let first = push_polygon(&mut self.obstacles, vertices)?;
+        self.obstacles_dirty = true;
+        Ok(first)
+    }
+
+    /// Builds the obstacle BSP tree (RVO2's `processObstacles`), splitting
+    /// obstacle edges that straddle a partition line; the split pieces count as
+    /// extra vertices in [`obstacle_count`](Self::obstacle_count). Call it once
+    /// after adding the obstacles. Calling it again rebuilds the tree over all
+    /// current vertices, split pieces included, as RVO2 does.
+    pub fn process_obstacles(&mut self) {
+        self.obstacle_tree = ObstacleTree::build(&mut self.obstacles);
+        self.obstacles_dirty = false;
+    }
+
+    /// Sets the velocity agent `agent` would like to move with (typically
+    /// towards its goal); ORCA picks the permitted velocity closest to it.
+    pub fn set_pref_velocity(&mut self, agent: usize, v: Vector) -> Result<(), OrcaError> {
+        check_finite("preferred velocity", v)?;
+        self.agent_mut(agent)?.pref_velocity = v;
+        Ok(())
+    }
+
+    /// Moves agent `agent` to `p` instantly (a teleport: no collision check, the
+    /// velocity is kept).
+    pub fn set_position(&mut self, agent: usize, p: Vector) -> Result<(), OrcaError> {
+        check_finite("position", p)?;
+        self.agent_mut(agent)?.position = p;
+        Ok(())
+    }
+
+    /// Overrides agent `agent`'s current velocity (the one its neighbours
+    /// reciprocate against in the next step).
+    pub fn set_velocity(&mut self, agent: usize, v: Vector) -> Result<(), OrcaError> {
+        check_finite("velocity", v)?;
+        self.agent_mut(agent)?.velocity = v;
+        Ok(())
+    }
+
+    /// Replaces agent `agent`'s parameters.
+    pub fn set_params(&mut self, agent: usize, params: AgentParams) -> Result<(), OrcaError> {
+        params.validate()?;
+        self.agent_mut(agent)?.params = params;
+        Ok(())
+    }
+
+    /// Advances the simulation by one time step on the calling thread.
+    pub fn step(&mut self) {
+        self.prepare_step();
+        let world = World {
+            agents: &self.agents,
+            tree: &self.agent_tree,
+            obstacles: &self.obstacles,
+            obstacle_tree: &self.obstacle_tree,
+            time_step: self.time_step,
+            clamp_speed: self.clamp_speed,
+        };
+        if self.scratch.is_empty() {
+            self.scratch.push(Scratch::default());
+        }
+        let scratch = &mut self.scratch[0];
+        for (i, v) in self.new_velocities.iter_mut().enumerate() {
+            *v = compute_new_velocity(&world, i, scratch);
+        }
+        self.finish_step();
+    }
+
+    /// Advances the simulation by one time step, computing the new velocities on
+    /// `threads` threads: the calling thread plus `threads − 1` scoped threads
+    /// started for this call, each handling a contiguous block of agent indices.
+    /// The result is bit-for-bit the one of [`step`](Self::step). `threads` of 0
+    /// or 1 runs on the calling thread alone, and so do crowds too small to
+    /// gain from sharing (fewer than 256 agents per thread).
+    ///
+    /// Starting threads costs tens of microseconds per call on a virtual
+    /// machine, comparable to a whole step of a thousand agents; for many steps
+    /// in a row, [`steps_parallel`](Self::steps_parallel) pays it once.
+    pub fn step_parallel(&mut self, threads: usize) {
+        self.steps_parallel(1, threads, |_| {});
+    }
+
+    /// Runs `steps` steps with the velocity computation on `threads` threads,
+    /// calling `before_step(self)` before each step (e.g. to set preferred
+    /// velocities). Equivalent, bit for bit, to
+    /// `for _ in 0..steps { before_step(sim); sim.step() }`.
+    ///
+    /// The `threads − 1` scoped threads are started once for the whole call and
+    /// handed each step's velocity phase through atomic counters; the calling
+    /// thread does `before_step`, the k-d tree and the position update in
+    /// between, and its own block of agents. The threads exist only during the
+    /// call; while waiting for the next phase they spin briefly (a phase lasts
+    /// tens of microseconds, less than putting a thread to sleep and waking it),
+    /// then yield the processor.
+    pub fn steps_parallel(
+        &mut self,
+        steps: usize,
+        threads: usize,
+        mut before_step: impl FnMut(&mut Simulator),
+    ) {
+        // Small crowds use fewer threads: the synchronisation would cost more
+        // than it saves (the result is the same either way).
+        let threads = threads.min(self.agents.len() / MIN_AGENTS_PER_THREAD);
+        if threads <= 1 || steps == 0 {
+            for _ in 0..steps {
+                before_step(self);
+                self.step();
+            }
+            return;
+        }
+
+        // The scratch buffers move out of the simulator (which is shared behind a
+        // lock during the call) to the threads, and come back at the end.
+        let mut scratches = std::mem::take(&mut self.scratch);
+        scratches.resize_with(threads, Scratch::default);
+        let mut main_scratch = scratches.swap_remove(0);
+
+        // One output block per thread, outside the lock, so the threads never contend.
+        let mut blocks = std::mem::take(&mut self.blocks);
+        blocks.resize_with(threads, Vec::new);
+        let outputs: Vec<Mutex<Vec<Vector>>> = blocks.into_iter().map(Mutex::new).collect();
+
+        let state = RwLock::new(&mut *self);
+        // `started` counts the velocity phases the main thread has opened,
+        // `finished` the workers done with the current one; `stop` ends the call,
+        // also when a thread unwinds from a panic.
+        let started = AtomicUsize::new(0);
+        let finished = AtomicUsize::new(0);
+        let stop = AtomicBool::new(false);
+
+        let returned = std::thread::scope(|scope| {
+            let handles: Vec<_> = scratches
+                .into_iter()
+                .enumerate()
+                .map(|(k, mut scratch)| {
+                    let worker = k + 1;
+                    let (state, outputs, started, finished, stop) =
+                        (&state, &outputs, &started, &finished, &stop);
+                    scope.spawn(move || {
+                        let _stop_if_panicking = StopOnDrop { stop, only_when_panicking: true };
+                        let mut seen = 0;
+                        loop {
+                            wait_until(|| {
+                                started.load(Ordering::Acquire) > seen
+                                    || stop.load(Ordering::Acquire)
+                            });
+                            if stop.load(Ordering::Acquire) {
+                                return scratch;
+                            }
+                            seen += 1;
+                            {
+                                let sim = state.read().unwrap_or_else(PoisonError::into_inner);
+                                let mut out =
+                                    outputs[worker].lock().unwrap_or_else(PoisonError::into_inner);
+                                sim.compute_chunk(worker, threads, &mut out, &mut scratch);
+                            }
+                            finished.fetch_add(1, Ordering::Release);
+                        }
+                    })
+                })
+                .collect();
+
+            {
+                let _stop_on_exit = StopOnDrop { stop: &stop, only_when_panicking: false };
+                for _ in 0..steps {
+                    {
+                        let mut sim = state.write().unwrap_or_else(PoisonError::into_inner);
+                        before_step(&mut sim);
+                        sim.prepare_step();
+                    }
+                    finished.store(0, Ordering::Relaxed);
+                    started.fetch_add(1, Ordering::Release);
+                    {
+                        let sim = state.read().unwrap_or_else(PoisonError::into_inner);
+                        let mut out = outputs[0].lock().unwrap_or_else(PoisonError::into_inner);
+                        sim.compute_chunk(0, threads, &mut out, &mut main_scratch);
+                    }
+                    wait_until(|| {
+                        finished.load(Ordering::Acquire) == threads - 1
+                            || stop.load(Ordering::Acquire)
+                    });
+                    if stop.load(Ordering::Acquire) {
+                        // A worker panicked; leaving the scope re-raises its panic.
+                        break;
+                    }
+                    let mut sim = state.write().unwrap_or_else(PoisonError::into_inner);
+                    sim.gather_and_finish(&outputs);
+                }
+            }
+            handles.into_iter().map(|h| h.join()).collect::<Vec<_>>()
+        });
+
+        let sim = state.into_inner().unwrap_or_else(PoisonError::into_inner);
+        sim.blocks = outputs
+            .into_iter()
+            .map(|m| m.into_inner().unwrap_or_else(PoisonError::into_inner))
+            .collect();
+        sim.scratch.push(main_scratch);
+        for r in returned {
+            match r {
+                Ok(scratch) => sim.scratch.push(scratch),
+                Err(panic) => std::panic::resume_unwind(panic),
+            }
+        }
+    }
+
+    /// The read-only view that the velocity computation needs.
+    fn world(&self) -> World<'_> {
+        World {
+            agents: &self.agents,
+            tree: &self.agent_tree,
+            obstacles: &self.obstacles,
+            obstacle_tree: &self.obstacle_tree,
+            time_step: self.time_step,
+            clamp_speed: self.clamp_speed,
+        }
+    }
+
+    /// Computes, into `out`, the new velocities of block `k` of `blocks`
+    /// contiguous blocks of agent indices (the same blocks as `step_parallel`).
+    fn compute_chunk(&self, k: usize, blocks: usize, out: &mut Vec<Vector>, scratch: &mut Scratch) {
+        let n = self.agents.len();
+        let chunk = n.div_ceil(blocks);
+        let start = (k * chunk).min(n);
+        let end = (start + chunk).min(n);
+        let world = self.world();
+        out.clear();
+        out.extend((start..end).map(|i| compute_new_velocity(&world, i, scratch)));
+    }
+
+    /// Phase two of `steps_parallel`: the blocks, in order, are the new velocities.
+    fn gather_and_finish(&mut self, outputs: &[Mutex<Vec<Vector>>]) {
+        let mut i = 0;
+        for block in outputs {
+            for &v in block.lock().unwrap_or_else(PoisonError::into_inner).iter() {
+                self.new_velocities[i] = v;
+                i += 1;
+            }
+        }
+        self.finish_step();
+    }
+
+    /// Phase zero: make sure the trees describe the current state.
+    fn prepare_step(&mut self) {
+        if self.obstacles_dirty {
+            self.process_obstacles();
+        }
+        self.agent_tree.build(&self.agents);
+    }
+
+    /// Phase two (RVO2's `Agent::update` for all agents): apply the new velocities.
+    fn finish_step(&mut self) {
+        let dt = self.time_step;
+        for (agent, &v) in self.agents.iter_mut().zip(&self.new_velocities) {
+            agent.velocity = v;
+            agent.position += v * dt;
+        }
+        self.global_time += dt;
+    }
+
+    /// Number of agents.
+    pub fn num_agents(&self) -> usize {
+        self.agents.len()
+    }
+
+    /// Current position of agent `i` (centre of its disc).
+    pub fn position(&self, i: usize) -> Vector {
+        self.agents[i].position
+    }
+
+    /// Current velocity of agent `i` (the one used in the last step).
+    pub fn velocity(&self, i: usize) -> Vector {
+        self.agents[i].velocity
+    }
+
+    /// Current preferred velocity of agent `i`.
+    pub fn pref_velocity(&self, i: usize) -> Vector {
+        self.agents[i].pref_velocity
+    }
+
+    /// Parameters of agent `i`.
+    pub fn params(&self, i: usize) -> &AgentParams {
+        &self.agents[i].params
+    }
+
+    /// The parameters [`add_agent`](Self::add_agent) uses.
+    pub fn defaults(&self) -> &AgentParams {
+        &self.defaults
+    }
+
+    /// Simulated time in seconds: the number of steps taken times the time step
+    /// (accumulated step by step, as in RVO2).
+    pub fn global_time(&self) -> Real {
+        self.global_time
+    }
+
+    /// Seconds of simulated time per step.
+    pub fn time_step(&self) -> Real {
+        self.time_step
+    }
+
+    /// Number of obstacle vertices (equivalently, edges), including the pieces
+    /// created by splitting edges during processing (RVO2's
+    /// `getNumObstacleVertices`).
+    pub fn obstacle_count(&self) -> usize {
+        self.obstacles.len()
+    }
+
+    /// Position of obstacle vertex `i`.
+    pub fn obstacle_vertex(&self, i: usize) -> Vector {
+        self.obstacles[i].point
+    }
+
+    /// Index of the vertex following vertex `i` on its polygon (the other end of
+    /// the edge leaving `i`).
+    pub fn next_obstacle_vertex(&self, i: usize) -> usize {
+        self.obstacles[i].next
+    }
+
+    fn agent_mut(&mut self, index: usize) -> Result<&mut Agent, OrcaError> {
+        let count = self.agents.len();
+        self.agents.get_mut(index).ok_or(OrcaError::AgentOutOfRange { index, count })
+    }
+}
+
+/// Sets `stop` when dropped (or, with `only_when_panicking`, when dropped
+/// during a panic), so that no thread of `steps_parallel` waits forever.
+struct StopOnDrop<'a> {
+    stop: &'a AtomicBool,
+    only_when_panicking: bool,
+}
+
+impl Drop for StopOnDrop<'_> {
+    fn drop(&mut self) {
+        if !self.only_when_panicking || std::thread::panicking() {
+            self.stop.store(true, Ordering::Release);
+        }
+    }
+}
+
+/// Waits for `condition`: spinning first (the phases of a step take tens of
+/// microseconds, less than a sleep/wake round trip), then yielding so that a
+/// descheduled partner thread can run.
+fn wait_until(condition: impl Fn() -> bool) {
+    let mut spins = 0u32;
+    while !condition() {
+        if spins < 2000 {
+            spins += 1;
+            std::hint::spin_loop();
+        } else {
+            std::thread::yield_now();
+        }
+    }
+}
+
+fn check_finite(what: &'static str, v: Vector) -> Result<(), OrcaError> {
+    if is_finite(v) { Ok(()) } else { Err(OrcaError::NonFinite { what, x: v.x, y: v.y }) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::test_support::{
+        assert_sane, deepest_overlap, distance_to_boundary, point_in_polygon,
+    };
+    use proptest::prelude::*;
+
+    fn params(radius: Real, max_speed: Real) -> AgentParams {
+        AgentParams {
+            neighbor_dist: 15.0,
+            max_neighbors: 10,
+            time_horizon: 10.0,
+            time_horizon_obst: 10.0,
+            radius,
+            max_speed,
+        }
+    }
+
+    fn v(x: Real, y: Real) -> Vector {
+        Vector::new(x, y)
+    }
+
+    /// Steers every agent towards its goal as RVO2's examples do (unit preferred
+    /// speed, slowing within one unit) and steps until all are within
+    /// `tolerance` or `max_steps` have passed; checks sanity and overlap every
+    /// step. Returns (steps taken, deepest overlap seen).
+    fn drive(
+        sim: &mut Simulator,
+        goals: &[Vector],
+        tolerance: Real,
+        max_steps: usize,
+    ) -> (usize, Real) {
+        let mut worst: Real = 0.0;
+        for step in 1..=max_steps {
+            for (i, &g) in goals.iter().enumerate() {
+                let mut d = g - sim.position(i);
+                if d.norm_squared() > 1.0 {
+                    d = d.normalize();
+                }
+                sim.set_pref_velocity(i, d).unwrap();
+            }
+            sim.step();
+            assert_sane(sim, &format!("step {step}"));
+            worst = worst.max(deepest_overlap(sim));
+            if goals.iter().enumerate().all(|(i, &g)| (sim.position(i) - g).norm() <= tolerance) {
+                return (step, worst);
+            }
+        }
+        (max_steps, worst)
+    }
+
+    #[test]
+    fn head_on_pairs_pass_without_overlap() {
+        // (lateral offset, radius of a, radius of b, speed limit, time step)
+        let cases = [
+            (0.0, 1.5, 1.5, 2.0, 0.25),
+            (0.0, 0.5, 2.0, 1.0, 0.1),
+            (0.3, 1.0, 1.0, 2.0, 0.25),
+            (-1.0, 1.0, 1.5, 3.0, 0.5),
+            (1e-12, 1.0, 1.0, 1.0, 0.05),
+        ];
+        for (k, &(offset, ra, rb, max_speed, dt)) in cases.iter().enumerate() {
+            let mut sim = Simulator::new(dt, params(ra, max_speed)).unwrap();
+            sim.add_agent(v(-10.0, 0.0)).unwrap();
+            sim.add_agent_with(v(10.0, offset), params(rb, max_speed), Vector::zeros()).unwrap();
+            let goals = [v(10.0, 0.0), v(-10.0, offset)];
+            let (steps, overlap) = drive(&mut sim, &goals, 0.1, 2000);
+            assert!(steps < 2000, "case {k}: goals not reached");
+            assert_eq!(overlap, 0.0, "case {k}: discs overlapped");
+        }
+    }
+
+    #[test]
+    fn agents_driven_at_walls_never_enter_them() {
+        let square = vec![v(-2.0, -2.0), v(2.0, -2.0), v(2.0, 2.0), v(-2.0, 2.0)];
+        // Concave U opening upwards (counter-clockwise), the notch is 2 wide.
+        let cup = vec![
+            v(-3.0, -3.0),
+            v(3.0, -3.0),
+            v(3.0, 3.0),
+            v(1.0, 3.0),
+            v(1.0, -1.0),
+            v(-1.0, -1.0),
+            v(-1.0, 3.0),
+            v(-3.0, 3.0),
+        ];
+        // (polygon, start, target behind the polygon, agent radius)
+        let cases: Vec<(Vec<Vector>, Vector, Vector, Real)> = vec![
+            (square.clone(), v(-10.0, 0.0), v(10.0, 0.0), 0.5),
+            (square.clone(), v(-10.0, -10.0), v(10.0, 10.0), 0.5),
+            (square.clone(), v(0.0, 9.0), v(0.0, -9.0), 1.0),
+            (square.clone(), v(-8.0, 2.0), v(8.0, 2.0), 0.3),
+            (cup.clone(), v(0.0, 10.0), v(0.0, -10.0), 0.4),
+            (cup.clone(), v(0.0, 10.0), v(0.0, -10.0), 1.2),
+            (cup, v(-10.0, 0.0), v(10.0, 0.0), 0.5),
+        ];
+        for (k, (polygon, start, target, radius)) in cases.into_iter().enumerate() {
+            let mut sim = Simulator::new(0.1, params(radius, 2.0)).unwrap();
+            sim.add_agent(start).unwrap();
+            sim.add_obstacle(&polygon).unwrap();
+            sim.process_obstacles();
+            for step in 0..600 {
+                // Always push straight at the target, through the obstacle.
+                sim.set_pref_velocity(0, (target - sim.position(0)).normalize() * 2.0).unwrap();
+                sim.step();
+                assert_sane(&sim, &format!("case {k}"));
+                let p = sim.position(0);
+                assert!(
+                    !point_in_polygon(p, &polygon),
+                    "case {k}, step {step}: centre {p:?} inside"
+                );
+                let gap = distance_to_boundary(p, &polygon);
+                assert!(
+                    gap >= 0.7 * radius,
+                    "case {k}, step {step}: {gap} from the wall, radius {radius}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn segments_block_from_both_sides() {
+        let wall = [v(0.0, -5.0), v(0.0, 5.0)];
+        for &(sx, tx) in &[(-6.0, 6.0), (6.0, -6.0)] {
+            let mut sim = Simulator::new(0.25, params(0.5, 1.0)).unwrap();
+            sim.add_agent(v(sx, 0.0)).unwrap();
+            sim.add_obstacle(&wall).unwrap();
+            sim.process_obstacles();
+            for _ in 0..200 {
+                sim.set_pref_velocity(0, v((tx - sx).signum(), 0.0)).unwrap();
+                sim.step();
+                let p = sim.position(0);
+                assert_eq!(p.x.signum(), sx.signum(), "crossed the wall: {p:?}");
+                assert!(distance_to_boundary(p, &wall) >= 0.35, "{p:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn boxed_in_agents_get_finite_bounded_velocities() {
+        // (neighbours, ring radius, agent radius, neighbour speed towards the centre, with a box around)
+        let cases = [
+            (10usize, 2.0, 1.5, 2.0, false),
+            (16, 1.0, 1.5, 2.0, false),
+            (30, 3.5, 1.0, 1.0, true),
+            (6, 0.0, 1.0, 0.0, false), // everybody on the same spot
+            (12, 2.9, 1.5, 2.0, true),
+        ];
+        for (k, &(n, ring, radius, inward, boxed)) in cases.iter().enumerate() {
+            let mut p = params(radius, 2.0);
+            p.max_neighbors = n;
+            let mut sim = Simulator::new(0.25, p).unwrap();
+            let centre = sim.add_agent(v(0.0, 0.0)).unwrap();
+            sim.set_pref_velocity(centre, v(2.0, 0.0)).unwrap();
+            for j in 0..n {
+                let a = j as Real * std::f64::consts::TAU / n as Real;
+                let dir = v(libm::cos(a), libm::sin(a));
+                let id = sim.add_agent_with(ring * dir, p, -inward * dir).unwrap();
+                sim.set_pref_velocity(id, -2.0 * dir).unwrap();
+            }
+            if boxed {
+                let h = ring + radius + 0.5;
+                sim.add_obstacle(&[v(-h, -h), v(h, -h), v(h, h), v(-h, h)].map(|c| c * 1.0))
+                    .unwrap();
+                // Counter-clockwise ring seen from inside is an obstacle to escape from:
+                // use the clockwise (hollow) version as four walls instead.
+                sim.add_obstacle(&[v(-h - 1.0, -h), v(-h - 1.0, h)]).unwrap();
+            }
+            sim.process_obstacles();
+            for step in 0..20 {
+                sim.step();
+                assert_sane(&sim, &format!("case {k}, step {step}"));
+            }
+        }
+    }
+
+    #[test]
+    fn coincident_agents_separate() {
+        // Deviation 4: two agents on the same spot with the same velocity.
+        let mut sim = Simulator::new(0.25, params(1.0, 2.0)).unwrap();
+        sim.add_agent(v(3.0, 3.0)).unwrap();
+        sim.add_agent(v(3.0, 3.0)).unwrap();
+        sim.step();
+        assert_sane(&sim, "after one step");
+        assert!(
+            sim.position(0).x < 3.0 && sim.position(1).x > 3.0,
+            "{:?} {:?}",
+            sim.position(0),
+            sim.position(1)
+        );
+        for _ in 0..20 {
+            sim.step();
+        }
+        assert!(deepest_overlap(&sim) <= 0.0, "still overlapping");
+    }
+
+    #[test]
+    fn agent_centred_on_a_vertex_is_pushed_out() {
+        // Deviation 3: the agent's centre exactly on a convex vertex.
+        let square = [v(0.0, 0.0), v(2.0, 0.0), v(2.0, 2.0), v(0.0, 2.0)];
+        for &corner in &square {
+            let mut sim = Simulator::new(0.1, params(0.5, 1.0)).unwrap();
+            sim.add_agent(corner).unwrap();
+            sim.add_obstacle(&square).unwrap();
+            sim.set_pref_velocity(0, v(1.0, 1.0) - corner).unwrap();
+            for _ in 0..30 {
+                sim.step();
+                assert_sane(&sim, "vertex start");
+            }
+            assert!(!point_in_polygon(sim.position(0), &square), "corner {corner:?}: ended inside");
+        }
+    }
+
+    #[test]
+    fn obstacles_added_after_processing_take_effect() {
+        // Deviation 8, and process_obstacles being optional before the first step.
+        for explicit in [false, true] {
+            let mut sim = Simulator::new(0.25, params(0.5, 1.0)).unwrap();
+            sim.add_agent(v(-5.0, 0.0)).unwrap();
+            sim.process_obstacles();
+            sim.add_obstacle(&[v(0.0, -5.0), v(0.0, 5.0)]).unwrap();
+            if explicit {
+                sim.process_obstacles();
+            }
+            for _ in 0..100 {
+                sim.set_pref_velocity(0, v(1.0, 0.0)).unwrap();
+                sim.step();
+            }
+            assert!(sim.position(0).x < -0.3, "explicit={explicit}: {:?}", sim.position(0));
+        }
+    }
+
+    #[test]
+    fn invalid_inputs_are_rejected() {
+        let mut sim = Simulator::new(0.25, params(1.0, 1.0)).unwrap();
+        sim.add_agent(v(0.0, 0.0)).unwrap();
+        let nan = Real::NAN;
+        let out_of_range = OrcaError::AgentOutOfRange { index: 1, count: 1 };
+        let results: Vec<(Result<(), OrcaError>, Result<(), OrcaError>)> = vec![
+            (
+                Simulator::new(0.0, params(1.0, 1.0)).map(|_| ()),
+                Err(OrcaError::InvalidTimeStep(0.0)),
+            ),
+            (
+                Simulator::new(-0.1, params(1.0, 1.0)).map(|_| ()),
+                Err(OrcaError::InvalidTimeStep(-0.1)),
+            ),
+            (sim.set_pref_velocity(1, v(0.0, 0.0)), Err(out_of_range.clone())),
+            (sim.set_position(1, v(0.0, 0.0)), Err(out_of_range.clone())),
+            (sim.set_velocity(1, v(0.0, 0.0)), Err(out_of_range.clone())),
+            (sim.set_params(1, params(1.0, 1.0)), Err(out_of_range)),
+            (
+                sim.set_position(0, v(1.0, Real::INFINITY)),
+                Err(OrcaError::NonFinite { what: "position", x: 1.0, y: Real::INFINITY }),
+            ),
+            (
+                sim.add_agent(v(0.0, -Real::INFINITY)).map(|_| ()),
+                Err(OrcaError::NonFinite { what: "position", x: 0.0, y: -Real::INFINITY }),
+            ),
+            (
+                sim.add_agent_with(v(0.0, 0.0), params(-1.0, 1.0), Vector::zeros()).map(|_| ()),
+                Err(OrcaError::InvalidParam {
+                    name: "radius",
+                    value: -1.0,
+                    requirement: "finite and non-negative",
+                }),
+            ),
+            (sim.add_obstacle(&[v(0.0, 0.0)]).map(|_| ()), Err(OrcaError::TooFewVertices(1))),
+            (sim.set_pref_velocity(0, v(2.0, 3.0)), Ok(())),
+        ];
+        for (k, (got, want)) in results.into_iter().enumerate() {
+            assert_eq!(got, want, "case {k}");
+        }
+        // NaN never compares equal, so check that case by shape.
+        assert!(matches!(
+            sim.set_velocity(0, v(nan, 0.0)),
+            Err(OrcaError::NonFinite { what: "velocity", .. })
+        ));
+        assert_eq!(sim.num_agents(), 1, "rejected agents must not be added");
+        assert_eq!(sim.pref_velocity(0), v(2.0, 3.0));
+    }
+
+    #[test]
+    fn accessors_report_the_state() {
+        let mut sim = Simulator::new(0.5, params(1.0, 2.0)).unwrap();
+        let a = sim.add_agent_with(v(1.0, 2.0), params(0.7, 3.0), v(1.0, 0.0)).unwrap();
+        assert_eq!(
+            (sim.position(a), sim.velocity(a), sim.params(a).radius),
+            (v(1.0, 2.0), v(1.0, 0.0), 0.7)
+        );
+        assert_eq!(*sim.defaults(), params(1.0, 2.0));
+        sim.set_pref_velocity(a, v(1.0, 0.0)).unwrap();
+        sim.step();
+        sim.step();
+        assert_eq!(sim.global_time(), 1.0);
+        assert_eq!(sim.time_step(), 0.5);
+        assert_eq!(sim.position(a), v(2.0, 2.0));
+        let first = sim.add_obstacle(&[v(5.0, 5.0), v(6.0, 5.0), v(6.0, 6.0)]).unwrap();
+        assert_eq!((first, sim.obstacle_count(), sim.next_obstacle_vertex(2)), (0, 3, 0));
+        assert_eq!(sim.obstacle_vertex(1), v(6.0, 5.0));
+    }
+
+    /// A busy little world: a crowd criss-crossing among assorted obstacles.
+    fn busy_world(n: usize) -> (Simulator, Vec<Vector>) {
+        let mut sim = Simulator::new(0.2, params(0.8, 1.5)).unwrap();
+        let mut goals = Vec::new();
+        for k in 0..n {
+            let a = k as Real * std::f64::consts::TAU / n as Real;
+            let p = 20.0 * v(libm::cos(a), libm::sin(a));
+            let mut own = params(0.5 + (k % 3) as Real * 0.3, 1.0 + (k % 4) as Real * 0.4);
+            own.max_neighbors = 3 + k % 8;
+            sim.add_agent_with(p, own, Vector::zeros()).unwrap();
+            goals.push(-p + v((k % 5) as Real, 0.0));
+        }
+        sim.add_obstacle(&[
+            v(-3.0, -3.0),
+            v(3.0, -3.0),
+            v(3.0, -1.0),
+            v(-1.0, -1.0),
+            v(-1.0, 3.0),
+            v(-3.0, 3.0),
+        ])
+        .unwrap();
+        sim.add_obstacle(&[v(5.0, 5.0), v(9.0, 7.0)]).unwrap();
+        sim.add_obstacle(&[v(-8.0, 6.0), v(-6.0, 6.0), v(-7.0, 9.0)]).unwrap();
+        sim.process_obstacles();
+        (sim, goals)
+    }
+
+    fn set_prefs(sim: &mut Simulator, goals: &[Vector]) {
+        for (i, &g) in goals.iter().enumerate() {
+            let mut d = g - sim.position(i);
+            if d.norm_squared() > 1.0 {
+                d = d.normalize();
+            }
+            sim.set_pref_velocity(i, d).unwrap();
+        }
+    }
+
+    fn bits(sim: &Simulator) -> Vec<[u64; 4]> {
+        (0..sim.num_agents())
+            .map(|i| {
+                let (p, v) = (sim.position(i), sim.velocity(i));
+                [p.x.to_bits(), p.y.to_bits(), v.x.to_bits(), v.y.to_bits()]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn identical_inputs_give_identical_bits() {
+        let (mut a, goals) = busy_world(48);
+        let (mut b, _) = busy_world(48);
+        for step in 0..150 {
+            set_prefs(&mut a, &goals);
+            set_prefs(&mut b, &goals);
+            a.step();
+            b.step();
+            assert_eq!(bits(&a), bits(&b), "diverged at step {step}");
+        }
+        // A clone continues identically too (the scratch buffers carry no state).
+        let mut c = a.clone();
+        for _ in 0..20 {
+            set_prefs(&mut a, &goals);
+            set_prefs(&mut c, &goals);
+            a.step();
+            c.step();
+        }
+        assert_eq!(bits(&a), bits(&c));
+    }
+
+    #[test]
+    fn parallel_steps_equal_sequential_bit_for_bit() {
+        for &threads in &[2usize, 3, 5, 64, 0] {
+            let (mut seq, goals) = busy_world(48);
+            let (mut par, _) = busy_world(48);
+            for step in 0..120 {
+                set_prefs(&mut seq, &goals);
+                set_prefs(&mut par, &goals);
+                seq.step();
+                par.step_parallel(threads);
+                assert_eq!(bits(&seq), bits(&par), "threads={threads}: diverged at step {step}");
+            }
+            assert_eq!(seq.global_time().to_bits(), par.global_time().to_bits());
+        }
+        // The empty simulator is fine as well.
+        let mut empty = Simulator::new(0.1, params(1.0, 1.0)).unwrap();
+        empty.step_parallel(4);
+        assert_eq!(empty.num_agents(), 0);
+    }
+
+    #[test]
+    fn multi_step_parallel_runs_equal_sequential_bit_for_bit() {
+        for &(threads, steps) in
+            &[(2usize, 60usize), (3, 45), (7, 30), (64, 12), (1, 10), (2, 1), (2, 0)]
+        {
+            let (mut seq, goals) = busy_world(40);
+            let (mut par, _) = busy_world(40);
+            for step in 0..steps {
+                set_prefs(&mut seq, &goals);
+                if step == 7 {
+                    // A teleport and a new agent mid-run.
+                    seq.set_position(3, v(0.0, 15.0)).unwrap();
+                    seq.add_agent(v(-15.0, 15.0)).unwrap();
+                }
+                seq.step();
+            }
+            let mut calls = 0;
+            par.steps_parallel(steps, threads, |sim| {
+                set_prefs(sim, &goals);
+                if calls == 7 {
+                    sim.set_position(3, v(0.0, 15.0)).unwrap();
+                    sim.add_agent(v(-15.0, 15.0)).unwrap();
+                }
+                calls += 1;
+            });
+            assert_eq!(calls, steps);
+            assert_eq!(bits(&seq), bits(&par), "threads={threads}, steps={steps}");
+            assert_eq!(seq.global_time().to_bits(), par.global_time().to_bits());
+            // The simulator remains usable for single steps afterwards.
+            seq.step();
+            par.step_parallel(threads);
+            assert_eq!(bits(&seq), bits(&par));
+        }
+    }
+
+    #[test]
+    fn a_panic_between_parallel_steps_does_not_hang() {
+        let (mut sim, goals) = busy_world(30);
+        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            let mut calls = 0;
+            sim.steps_parallel(10, 2, |s| {
+                calls += 1;
+                assert!(calls < 4, "deliberate failure in the caller's code");
+                set_prefs(s, &goals);
+            });
+        }));
+        assert!(result.is_err(), "the caller's panic must propagate");
+    }
+
+    /// Random small worlds: agents with random parameters, random box obstacles.
+    /// (start, goal, parameters) per agent, (corner, size) per box, time step.
+    type RandomWorld = (Vec<(Vector, Vector, AgentParams)>, Vec<(Vector, Vector)>, Real);
+
+    fn arb_world() -> impl Strategy<Value = RandomWorld> {
+        let agent = (
+            (-15.0..15.0f64, -15.0..15.0f64),
+            (-15.0..15.0f64, -15.0..15.0f64),
+            (0.1..20.0f64, 0usize..12, 0.1..12.0f64, 0.1..12.0f64, 0.0..2.5f64, 0.0..3.0f64),
+        )
+            .prop_map(|((x, y), (gx, gy), (nd, mn, th, tho, r, ms))| {
+                (
+                    v(x, y),
+                    v(gx, gy),
+                    AgentParams {
+                        neighbor_dist: nd,
+                        max_neighbors: mn,
+                        time_horizon: th,
+                        time_horizon_obst: tho,
+                        radius: r,
+                        max_speed: ms,
+                    },
+                )
+            });
+        let obstacle = ((-12.0..12.0f64, -12.0..12.0f64), (0.2..6.0f64, 0.2..6.0f64))
+            .prop_map(|((x, y), (w, h))| (v(x, y), v(w, h)));
+        (
+            proptest::collection::vec(agent, 1..14),
+            proptest::collection::vec(obstacle, 0..4),
+            0.01..1.0f64,
+        )
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+        #[test]
+        fn random_worlds_stay_finite_and_within_speed_limits((agents, boxes, dt) in arb_world()) {
+            let mut sim = Simulator::new(dt, agents[0].2).unwrap();
+            let mut goals = Vec::new();
+            for &(p, g, params) in &agents {
+                sim.add_agent_with(p, params, Vector::zeros()).unwrap();
+                goals.push(g);
+            }
+            for &(c, size) in &boxes {
+                let (x0, y0, x1, y1) = (c.x, c.y, c.x + size.x, c.y + size.y);
+                sim.add_obstacle(&[v(x0, y0), v(x1, y0), v(x1, y1), v(x0, y1)]).unwrap();
+            }
+            sim.process_obstacles();
+            for step in 0..50 {
+                set_prefs(&mut sim, &goals);
+                if step % 7 == 3 {
+                    sim.step_parallel(2);
+                } else {
+                    sim.step();
+                }
+                assert_sane(&sim, &format!("step {step}"));
+            }
+        }
+    }
+}
