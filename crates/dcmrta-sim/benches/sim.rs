@@ -5,6 +5,8 @@
 //! Each iteration builds a fresh `GridNav`, so the time includes computing every distance
 //! field the run needs (a cold cache), as a user's first run would.
 //!
+//! Also the A*+ORCA run of the paper's Table II at 100 robots.
+//!
 //! Run: `cargo bench -p dcmrta-sim --bench sim`.
 
 use std::hint::black_box;
@@ -15,7 +17,9 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use dcmrta_alloc::{Mpdm, Policy, Rbts};
 use dcmrta_layout::builtin;
 use dcmrta_nav::{Connectivity, Direct, GridNav};
-use dcmrta_sim::{SimConfig, TaskMode, generate_tasks, simulate};
+use dcmrta_sim::{
+    MotionConfig, MotionMode, SimConfig, TaskMode, generate_tasks, simulate, simulate_motion,
+};
 
 fn table_iv(c: &mut Criterion) {
     let mut group = c.benchmark_group("table_iv_1000_robots_5000_tasks");
@@ -49,5 +53,31 @@ fn table_iv(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, table_iv);
+/// The paper's Table II setting at its larger size: 100 robots, 500 tasks, A*+ORCA on layout A
+/// (and the same motion without avoidance).
+fn table_ii(c: &mut Criterion) {
+    let mut group = c.benchmark_group("table_ii_100_robots_500_tasks");
+    group
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(10))
+        .warm_up_time(Duration::from_secs(1));
+    let layout = Arc::new(builtin("A").expect("built-in layout"));
+    let tasks = generate_tasks(&layout, TaskMode::Gaussian, 500, 1).expect("tasks");
+    let config = SimConfig { robots: 100, queue: 10, seed: 1, noise: false, starts: None };
+    for mode in [MotionMode::Orca, MotionMode::Free] {
+        group.bench_function(format!("{}_A_mpdm", mode.nav_name()), |b| {
+            b.iter(|| {
+                let nav = GridNav::new(Arc::clone(&layout), Connectivity::Four);
+                let motion = MotionConfig::new(mode);
+                black_box(
+                    simulate_motion(&layout, &nav, &Mpdm, &tasks, &config, &motion, None)
+                        .expect("run"),
+                )
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, table_iv, table_ii);
 criterion_main!(benches);

@@ -12,11 +12,16 @@
 //! the same seed gives the same report everywhere.
 #![warn(missing_docs)]
 
+pub mod motion;
 pub mod rng;
 pub mod sim;
 pub mod stats;
 pub mod table;
 pub mod tasks;
+pub mod trace;
+pub mod walls;
 
+pub use motion::{MotionConfig, MotionMode, MotionStats, simulate_motion};
 pub use sim::{DecisionRecord, QueuedTaskRecord, Report, SimConfig, SimError, simulate};
 pub use tasks::{TaskError, TaskMode, generate_tasks, parse_tasks};
+pub use trace::{Frame, FrameRecorder, Observer, RobotFrame, RobotPhase};

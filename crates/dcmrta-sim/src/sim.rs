@@ -26,6 +26,7 @@ use thiserror::Error;
 
 use crate::rng::{Stream, standard_normal, stream};
 use crate::stats::percentile;
+use crate::trace::{Frame, Observer, Polyline, RobotFrame, RobotPhase};
 
 /// Parameters of one run.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -81,6 +82,9 @@ pub struct Report {
     pub utilisation: f64,
     /// Number of allocation decisions made (one per task).
     pub decisions: usize,
+    /// Collisions, stuck robots and completion, for the continuous motion modes only.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub motion: Option<crate::motion::MotionStats>,
 }
 
 /// One queued task as the policy saw it, for the decision log.
@@ -111,7 +115,9 @@ pub struct DecisionRecord {
     pub queue: Vec<QueuedTaskRecord>,
     /// Id of the chosen task.
     pub chosen: u64,
-    /// Travel delay of the chosen task.
+    /// Travel delay of the chosen task by the navigation metric (`k` of the chosen task). In
+    /// the event-driven modes this is the realised delay; in the continuous modes the realised
+    /// delay comes from the motion and is summed in the report.
     pub ttd: f64,
 }
 
@@ -189,15 +195,151 @@ pub fn start_cells(layout: &Layout, robots: usize, seed: u64) -> Result<Vec<Cell
     Ok(sample(&mut rng, area.len(), robots).into_iter().map(|i| area[i]).collect())
 }
 
-/// Runs `tasks` through the simulator and reports. `observer`, if given, sees every decision.
+/// Runs `tasks` through the simulator and reports. `observer`, if given, sees every decision
+/// and, if it asks for them, frames with each robot placed along its path (see [`crate::trace`]).
 pub fn simulate(
     layout: &Layout,
     nav: &dyn DistanceOracle,
     policy: &dyn Policy,
     tasks: &[Task],
     config: &SimConfig,
-    mut observer: Option<&mut dyn FnMut(&DecisionRecord)>,
+    mut observer: Option<&mut dyn Observer>,
 ) -> Result<Report, SimError> {
+    let starts = prepare(layout, tasks, config)?;
+    let mut robots = initial_states(&starts);
+    let mut free_at = vec![0.0f64; robots.len()];
+    let mut busy = 0.0f64;
+    let mut events: BinaryHeap<FreeEvent> =
+        (0..robots.len()).map(|robot| FreeEvent { time: 0.0, robot }).collect();
+    let mut noise_rng = stream(config.seed, Stream::Noise);
+    let mut dispatcher = Dispatcher::new(nav, policy, tasks, config)?;
+
+    let mut ttd = 0.0;
+    let mut makespan = 0.0f64;
+    let mut waits = Vec::with_capacity(tasks.len());
+    let interval = observer.as_ref().and_then(|o| o.frame_interval());
+    let mut plans: Vec<Option<Plan>> = vec![None; robots.len()];
+    let mut next_frame = 0.0f64;
+    while !dispatcher.is_empty() {
+        let FreeEvent { time: now, robot } = events.pop().expect("every robot has a pending event");
+        if let (Some(dt), Some(obs)) = (interval, observer.as_deref_mut()) {
+            while next_frame <= now {
+                obs.frame(&event_frame(next_frame, &robots, &plans, &dispatcher));
+                next_frame += dt;
+            }
+        }
+        for (r, &f) in robots.iter_mut().zip(&free_at) {
+            r.remaining_time = (f - now).max(0.0);
+        }
+        robots[robot].destination = None;
+        let Assignment { task, l, entered, k } =
+            dispatcher.assign(now, robot, &robots, &mut observer)?;
+        let noise = if config.noise {
+            (0.25 + 0.25 * standard_normal(&mut noise_rng)).max(0.0)
+        } else {
+            0.0
+        };
+        let duration = k + l + noise;
+        ttd += k;
+        busy += duration;
+        waits.push(now + k - entered);
+        let done = now + duration;
+        makespan = makespan.max(done);
+        free_at[robot] = done;
+        if interval.is_some() {
+            let from = robots[robot].position;
+            let line =
+                |a: Cell, b: Cell| Polyline::through(&nav.path(a, b).unwrap_or_else(|| vec![a, b]));
+            plans[robot] = Some(Plan {
+                start: now,
+                k,
+                done,
+                task,
+                to_pickup: line(from, task.origin),
+                to_drop: line(task.origin, task.destination),
+            });
+        }
+        robots[robot].position = task.destination;
+        robots[robot].destination = Some(task.destination);
+        events.push(FreeEvent { time: done, robot });
+    }
+    if let (Some(dt), Some(obs)) = (interval, observer) {
+        let mut last = f64::NEG_INFINITY;
+        while next_frame <= makespan {
+            obs.frame(&event_frame(next_frame, &robots, &plans, &dispatcher));
+            last = next_frame;
+            next_frame += dt;
+        }
+        // One frame at the very end, so that a replay covers the whole run.
+        if last < makespan {
+            obs.frame(&event_frame(makespan, &robots, &plans, &dispatcher));
+        }
+    }
+
+    Ok(Report {
+        layout: layout.name().to_string(),
+        nav: nav.metric_name().to_string(),
+        policy: policy.name().to_string(),
+        robots: config.robots,
+        tasks: tasks.len(),
+        queue: config.queue,
+        seed: config.seed,
+        ttd,
+        mean_ttd: ttd / tasks.len() as f64,
+        makespan,
+        mean_wait: waits.iter().sum::<f64>() / tasks.len() as f64,
+        p95_wait: percentile(&waits, 95.0).unwrap_or(0.0),
+        utilisation: if makespan > 0.0 { busy / (config.robots as f64 * makespan) } else { 0.0 },
+        decisions: tasks.len(),
+        motion: None,
+    })
+}
+
+/// An event-driven robot's current task, for placing it along its path in frames.
+#[derive(Clone)]
+struct Plan {
+    start: f64,
+    k: f64,
+    done: f64,
+    task: Task,
+    to_pickup: Polyline,
+    to_drop: Polyline,
+}
+
+/// Where every robot is at `time` if it drives its paths at one cell per second.
+fn event_frame(
+    time: f64,
+    robots: &[RobotState],
+    plans: &[Option<Plan>],
+    dispatcher: &Dispatcher<'_>,
+) -> Frame {
+    let robots = robots
+        .iter()
+        .zip(plans)
+        .map(|(r, plan)| {
+            let (x, y) = r.position.centre();
+            let idle = RobotFrame { id: r.id, x, y, phase: RobotPhase::Idle, goal: None };
+            let Some(p) = plan else { return idle };
+            // Frames are taken before the decisions of their time, so `time ≥ p.start`.
+            let ((x, y), phase, goal) = if time < p.start + p.k {
+                (p.to_pickup.at(time - p.start), RobotPhase::ToPickup, Some(p.task.origin))
+            } else if time < p.done {
+                (p.to_drop.at(time - p.start - p.k), RobotPhase::ToDrop, Some(p.task.destination))
+            } else {
+                (p.task.destination.centre(), RobotPhase::Idle, None)
+            };
+            RobotFrame { id: r.id, x, y, phase, goal }
+        })
+        .collect();
+    Frame { time, robots, queue: dispatcher.queued(), collisions: Vec::new() }
+}
+
+/// Checks the configuration and tasks against the layout and returns the robots' start cells.
+pub(crate) fn prepare(
+    layout: &Layout,
+    tasks: &[Task],
+    config: &SimConfig,
+) -> Result<Vec<Cell>, SimError> {
     if config.robots == 0 {
         return Err(SimError::Config("at least one robot is needed".into()));
     }
@@ -219,25 +361,25 @@ pub fn simulate(
             }
         }
     }
-    let starts = match &config.starts {
-        None => start_cells(layout, config.robots, config.seed)?,
-        Some(s) if s.len() != config.robots => {
-            return Err(SimError::Config(format!(
-                "{} start cells given for {} robots",
-                s.len(),
-                config.robots
-            )));
-        }
-        Some(s) => {
-            if let Some(bad) = s.iter().find(|c| !layout.in_main_area(**c)) {
-                return Err(SimError::Config(format!(
-                    "start cell {bad} is not a reachable free cell"
-                )));
+    match &config.starts {
+        None => start_cells(layout, config.robots, config.seed),
+        Some(s) if s.len() != config.robots => Err(SimError::Config(format!(
+            "{} start cells given for {} robots",
+            s.len(),
+            config.robots
+        ))),
+        Some(s) => match s.iter().find(|c| !layout.in_main_area(**c)) {
+            Some(bad) => {
+                Err(SimError::Config(format!("start cell {bad} is not a reachable free cell")))
             }
-            s.clone()
-        }
-    };
-    let mut robots: Vec<RobotState> = starts
+            None => Ok(s.clone()),
+        },
+    }
+}
+
+/// Free robots at their start cells.
+pub(crate) fn initial_states(starts: &[Cell]) -> Vec<RobotState> {
+    starts
         .iter()
         .enumerate()
         .map(|(i, &position)| RobotState {
@@ -246,119 +388,147 @@ pub fn simulate(
             remaining_time: 0.0,
             destination: None,
         })
-        .collect();
-    let mut free_at = vec![0.0f64; robots.len()];
-    let mut busy = 0.0f64;
-    let mut events: BinaryHeap<FreeEvent> =
-        (0..robots.len()).map(|robot| FreeEvent { time: 0.0, robot }).collect();
-    let mut policy_rng = stream(config.seed, Stream::Policy);
-    let mut noise_rng = stream(config.seed, Stream::Noise);
+        .collect()
+}
 
-    // The visible queue: (task, its length l, time it entered the queue).
-    let mut stream_iter = tasks.iter();
-    let mut queue: Vec<(Task, f64, f64)> = Vec::with_capacity(config.queue);
-    let length = |t: &Task| {
-        nav.distance(t.destination, t.origin)
-            .ok_or(SimError::Unreachable { from: t.origin, to: t.destination })
-    };
-    let mut refill = |queue: &mut Vec<(Task, f64, f64)>, now: f64| -> Result<(), SimError> {
-        while queue.len() < config.queue {
-            let Some(t) = stream_iter.next() else { break };
-            queue.push((*t, length(t)?, now));
+/// A task in the visible queue.
+struct Queued {
+    task: Task,
+    /// Task length, pickup to drop.
+    l: f64,
+    /// When it entered the visible queue.
+    entered: f64,
+}
+
+/// What the dispatcher gave a free robot.
+pub(crate) struct Assignment {
+    /// The task.
+    pub task: Task,
+    /// Its length, pickup to drop, by the metric.
+    pub l: f64,
+    /// When it entered the visible queue.
+    pub entered: f64,
+    /// The metric's distance from the robot to the pickup.
+    pub k: f64,
+}
+
+/// The visible queue and the policy: shared by the event-driven and the continuous simulator,
+/// so both allocate in exactly the same way.
+pub(crate) struct Dispatcher<'a> {
+    nav: &'a dyn DistanceOracle,
+    policy: &'a dyn Policy,
+    capacity: usize,
+    stream: std::slice::Iter<'a, Task>,
+    queue: Vec<Queued>,
+    visible: Vec<Task>,
+    rng: rand_chacha::ChaCha8Rng,
+}
+
+impl<'a> Dispatcher<'a> {
+    /// A dispatcher whose queue holds the first tasks of the stream at time 0.
+    pub fn new(
+        nav: &'a dyn DistanceOracle,
+        policy: &'a dyn Policy,
+        tasks: &'a [Task],
+        config: &SimConfig,
+    ) -> Result<Self, SimError> {
+        let mut d = Dispatcher {
+            nav,
+            policy,
+            capacity: config.queue,
+            stream: tasks.iter(),
+            queue: Vec::with_capacity(config.queue),
+            visible: Vec::with_capacity(config.queue),
+            rng: stream(config.seed, Stream::Policy),
+        };
+        d.refill(0.0)?;
+        Ok(d)
+    }
+
+    /// Whether every task has been handed out.
+    pub fn is_empty(&self) -> bool {
+        self.queue.is_empty()
+    }
+
+    /// The visible queue as (pickup, drop) pairs, oldest first.
+    pub fn queued(&self) -> Vec<(Cell, Cell)> {
+        self.queue.iter().map(|q| (q.task.origin, q.task.destination)).collect()
+    }
+
+    fn refill(&mut self, now: f64) -> Result<(), SimError> {
+        while self.queue.len() < self.capacity {
+            let Some(&task) = self.stream.next() else { break };
+            // Pickup-to-drop length, asked as drop-to-pickup: equal on the undirected grid,
+            // and it keeps every field the grid metric computes rooted at a pickup.
+            let l = self
+                .nav
+                .distance(task.destination, task.origin)
+                .ok_or(SimError::Unreachable { from: task.origin, to: task.destination })?;
+            self.queue.push(Queued { task, l, entered: now });
         }
         Ok(())
-    };
-    refill(&mut queue, 0.0)?;
+    }
 
-    let mut ttd = 0.0;
-    let mut makespan = 0.0f64;
-    let mut waits = Vec::with_capacity(tasks.len());
-    let mut visible: Vec<Task> = Vec::with_capacity(config.queue);
-    while !queue.is_empty() {
-        let FreeEvent { time: now, robot } = events.pop().expect("every robot has a pending event");
-        for (r, &f) in robots.iter_mut().zip(&free_at) {
-            r.remaining_time = (f - now).max(0.0);
-        }
-        robots[robot].destination = None;
-        visible.clear();
-        visible.extend(queue.iter().map(|q| q.0));
+    /// Asks the policy for robot `robot`'s next task, logs the decision, takes the task out
+    /// of the queue and refills it. The queue must not be empty.
+    pub fn assign(
+        &mut self,
+        now: f64,
+        robot: usize,
+        robots: &[RobotState],
+        observer: &mut Option<&mut dyn Observer>,
+    ) -> Result<Assignment, SimError> {
+        self.visible.clear();
+        self.visible.extend(self.queue.iter().map(|q| q.task));
         let request = AllocationRequest {
             time: now,
             free_robot: robot,
-            robots: &robots,
-            queue: &visible,
-            nav,
+            robots,
+            queue: &self.visible,
+            nav: self.nav,
         };
+        let policy = self.policy;
         let policy_error =
             |error| SimError::Policy { policy: policy.name().into(), time: now, error };
-        let choice = policy.choose(&request, &mut policy_rng).map_err(policy_error)?;
-        if choice.index >= queue.len() {
+        let choice = policy.choose(&request, &mut self.rng).map_err(policy_error)?;
+        if choice.index >= self.queue.len() {
             return Err(policy_error(PolicyError::Failed(format!(
                 "chose index {} of a {}-task queue",
                 choice.index,
-                queue.len()
+                self.queue.len()
             ))));
         }
         let from = robots[robot].position;
-        if let Some(obs) = observer.as_deref_mut() {
+        let chosen = self.queue[choice.index].task;
+        let k = self
+            .nav
+            .distance(from, chosen.origin)
+            .ok_or(SimError::Unreachable { from, to: chosen.origin })?;
+        if let Some(obs) = observer.as_mut() {
             let record = DecisionRecord {
                 time: now,
                 robot: robots[robot].id,
                 position: from,
-                queue: queue
+                queue: self
+                    .queue
                     .iter()
-                    .map(|(t, l, _)| QueuedTaskRecord {
-                        id: t.id,
-                        origin: t.origin,
-                        destination: t.destination,
-                        k: nav.distance(from, t.origin),
-                        l: *l,
+                    .map(|q| QueuedTaskRecord {
+                        id: q.task.id,
+                        origin: q.task.origin,
+                        destination: q.task.destination,
+                        k: self.nav.distance(from, q.task.origin),
+                        l: q.l,
                     })
                     .collect(),
-                chosen: queue[choice.index].0.id,
-                ttd: nav.distance(from, queue[choice.index].0.origin).unwrap_or(f64::NAN),
+                chosen: chosen.id,
+                ttd: k,
             };
-            obs(&record);
+            obs.decision(&record);
         }
-        let (task, l, entered) = queue.remove(choice.index);
-        let k = nav
-            .distance(from, task.origin)
-            .ok_or(SimError::Unreachable { from, to: task.origin })?;
-        let noise = if config.noise {
-            (0.25 + 0.25 * standard_normal(&mut noise_rng)).max(0.0)
-        } else {
-            0.0
-        };
-        let duration = k + l + noise;
-        ttd += k;
-        busy += duration;
-        waits.push(now + k - entered);
-        let done = now + duration;
-        makespan = makespan.max(done);
-        free_at[robot] = done;
-        robots[robot].position = task.destination;
-        robots[robot].destination = Some(task.destination);
-        events.push(FreeEvent { time: done, robot });
-        refill(&mut queue, now)?;
+        let Queued { task, l, entered } = self.queue.remove(choice.index);
+        self.refill(now)?;
+        Ok(Assignment { task, l, entered, k })
     }
-
-    let n = tasks.len();
-    Ok(Report {
-        layout: layout.name().to_string(),
-        nav: nav.metric_name().to_string(),
-        policy: policy.name().to_string(),
-        robots: config.robots,
-        tasks: n,
-        queue: config.queue,
-        seed: config.seed,
-        ttd,
-        mean_ttd: ttd / n as f64,
-        makespan,
-        mean_wait: waits.iter().sum::<f64>() / n as f64,
-        p95_wait: percentile(&waits, 95.0).unwrap_or(0.0),
-        utilisation: if makespan > 0.0 { busy / (config.robots as f64 * makespan) } else { 0.0 },
-        decisions: n,
-    })
 }
 
 #[cfg(test)]
@@ -405,6 +575,45 @@ mod tests {
         assert!((r.mean_wait - (2.0 + 6.0 + 11.0) / 3.0).abs() < 1e-12);
         assert_eq!(r.p95_wait, 11.0);
         assert_eq!(r.utilisation, 1.0);
+    }
+
+    /// Frames place the robot along its path at one cell per second.
+    #[test]
+    fn event_frames_follow_paths() {
+        let layout = open(10, 1);
+        let tasks = [task(0, (4, 0), (6, 0)), task(1, (2, 0), (1, 0)), task(2, (9, 0), (8, 0))];
+        let config = SimConfig {
+            robots: 1,
+            queue: 2,
+            starts: Some(vec![Cell::new(0, 0)]),
+            ..SimConfig::default()
+        };
+        let mut rec = crate::trace::FrameRecorder::new(1.0);
+        simulate(&layout, &Direct, &Mpdm, &tasks, &config, Some(&mut rec)).unwrap();
+        let xs: Vec<(f64, RobotPhase)> =
+            rec.frames.iter().map(|f| (f.robots[0].x, f.robots[0].phase)).collect();
+        use RobotPhase::*;
+        // T1: 0.5 → 2.5 (t 0..2), carry to 1.5 (t 2..3); T0: → 4.5 (t 3..6), carry to 6.5 (6..8);
+        // T2: → 9.5 (8..11), carry to 8.5 (11..12); done at 12. A frame at a decision's time
+        // is taken just before the decision, so the robot is idle at t = 0, 3 and 8.
+        let expected = [
+            (0.5, Idle),
+            (1.5, ToPickup),
+            (2.5, ToDrop),
+            (1.5, Idle),
+            (2.5, ToPickup),
+            (3.5, ToPickup),
+            (4.5, ToDrop),
+            (5.5, ToDrop),
+            (6.5, Idle),
+            (7.5, ToPickup),
+            (8.5, ToPickup),
+            (9.5, ToDrop),
+            (8.5, Idle),
+        ];
+        assert_eq!(xs, expected, "frames at t = 0, 1, ..., 12 (the makespan)");
+        assert_eq!(rec.frames[0].queue.len(), 2);
+        assert_eq!(rec.frames.last().unwrap().queue.len(), 0);
     }
 
     /// Two robots: the free robot is the one free earliest, ties by index.
