@@ -24,6 +24,63 @@ pub enum Command {
     Table(TableArgs),
     /// List the built-in layouts or show one (or a layout file).
     Layout(LayoutArgs),
+    /// The paper's Table III: robot collisions with A* paths, without and with ORCA.
+    Collisions(CollisionArgs),
+    /// Run an open-space ORCA scenario and dump positions (for checking against other
+    /// implementations).
+    Orca(OrcaArgs),
+}
+
+/// `dcmrta collisions`.
+#[derive(Debug, Args)]
+pub struct CollisionArgs {
+    /// Layouts (columns), comma-separated.
+    #[arg(long, default_value = "A,B,C,D,E", value_delimiter = ',')]
+    pub layouts: Vec<String>,
+    /// Number of robots.
+    #[arg(long, default_value_t = 10)]
+    pub robots: usize,
+    /// Policy.
+    #[arg(long, default_value = "mpdm")]
+    pub policy: String,
+    /// Seeds: `A..B` (inclusive) or a comma list.
+    #[arg(long, default_value = "1..10")]
+    pub seeds: String,
+    /// Tasks per run.
+    #[arg(long, default_value_t = 10)]
+    pub tasks: usize,
+    /// Visible queue length.
+    #[arg(long, default_value_t = 10)]
+    pub queue: usize,
+    /// Task generator: gaussian or regions.
+    #[arg(long, default_value = "gaussian")]
+    pub task_mode: TaskMode,
+    /// Print CSV instead of markdown.
+    #[arg(long)]
+    pub csv: bool,
+    /// Worker threads (default: the number of cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+}
+
+/// `dcmrta orca`.
+#[derive(Debug, Args)]
+pub struct OrcaArgs {
+    /// Scenario file (JSON; see `crates/dcmrta-orca/scenarios/`).
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// Number of steps to simulate.
+    #[arg(long, default_value_t = 1000)]
+    pub steps: usize,
+    /// Write `step,id,x,y` rows to this CSV file.
+    #[arg(long)]
+    pub dump: Option<PathBuf>,
+    /// Dump every N-th step (step 0 and the last step are always written).
+    #[arg(long, default_value_t = 1)]
+    pub every: usize,
+    /// Threads for the velocity computation (results are identical for any count).
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
 }
 
 /// Arguments shared by `sim` and `table` that describe the runs.
@@ -51,9 +108,17 @@ pub struct SimArgs {
     /// file (.cfg, .map, .lp, .json).
     #[arg(long, default_value = "A")]
     pub layout: String,
-    /// Navigation metric: direct, astar (4-connected) or astar8 (8-connected, no corner cutting).
+    /// Navigation: direct, astar (4-connected), astar8 (8-connected, no corner cutting), orca
+    /// (continuous motion on A* paths with ORCA collision avoidance) or astar-continuous (the
+    /// same motion without avoidance).
     #[arg(long, default_value = "astar")]
     pub nav: String,
+    /// Threads for the ORCA velocity computation (results are identical for any count).
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+    /// Simulated-time cap in seconds for the continuous modes (default: scaled to the run).
+    #[arg(long)]
+    pub max_time: Option<f64>,
     /// Number of robots.
     #[arg(long, default_value_t = 10)]
     pub robots: usize,
@@ -75,12 +140,32 @@ pub struct SimArgs {
     /// Write every decision as a JSON line to this file.
     #[arg(long)]
     pub decisions: Option<PathBuf>,
+    /// Write a replay of the run to this file: one self-contained HTML page (canvas and
+    /// script, no network) with play/pause, speed and a timeline; `FILE#t=42.5&paused` opens
+    /// it at a time.
+    #[arg(long, value_name = "FILE")]
+    pub replay: Option<PathBuf>,
+    /// Seconds of simulated time between recorded frames (for --replay and --snapshot).
+    /// Replays of long runs keep every k-th frame to stay a few MB.
+    #[arg(long, value_name = "SECONDS", default_value_t = 0.5, allow_negative_numbers = true)]
+    pub frame_interval: f64,
+    /// Draw the frame nearest this simulated time (seconds) to --png and/or --svg (the
+    /// paper's Fig. 3).
+    #[arg(long, value_name = "SECONDS", allow_negative_numbers = true)]
+    pub snapshot: Option<f64>,
+    /// Write the --snapshot frame to this PNG file.
+    #[arg(long, value_name = "FILE")]
+    pub png: Option<PathBuf>,
+    /// Write the --snapshot frame to this SVG file.
+    #[arg(long, value_name = "FILE")]
+    pub svg: Option<PathBuf>,
 }
 
 /// `dcmrta table`.
 #[derive(Debug, Args)]
 pub struct TableArgs {
-    /// Navigation metric for the layout rows (the Direct row always uses `direct`).
+    /// Navigation for the layout rows (the Direct row always uses `direct`): direct, astar,
+    /// astar8, orca or astar-continuous.
     #[arg(long, default_value = "astar")]
     pub nav: String,
     /// Robot counts, comma-separated.
@@ -95,9 +180,10 @@ pub struct TableArgs {
     /// The policy whose % improvement over the others is reported (default: the last).
     #[arg(long)]
     pub candidate: Option<String>,
-    /// Rows, comma-separated: `Direct` and/or layout names (built-in or files).
-    #[arg(long, default_value = "Direct,A,B,C,D,E", value_delimiter = ',')]
-    pub layouts: Vec<String>,
+    /// Rows, comma-separated: `Direct` and/or layout names (built-in or files). Default:
+    /// Direct,A,B,C,D,E, or A,B,C,D,E for the continuous modes (the paper's Table II).
+    #[arg(long, value_delimiter = ',')]
+    pub layouts: Option<Vec<String>>,
     #[command(flatten)]
     pub run: RunArgs,
     /// Print CSV instead of markdown.
@@ -112,6 +198,10 @@ pub struct TableArgs {
     /// Worker threads (default: the number of cores).
     #[arg(long)]
     pub jobs: Option<usize>,
+    /// Also draw the table as grouped bars (mean total TTD per row, robot count and policy,
+    /// 95% CI whiskers, the candidate's % improvement) to this file: `.svg` or `.png`.
+    #[arg(long, value_name = "FILE")]
+    pub plot: Option<PathBuf>,
 }
 
 /// `dcmrta layout`.

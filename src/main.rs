@@ -5,9 +5,12 @@
 //! by the pure crates under `crates/`.
 
 mod args;
+mod collisions_cmd;
 mod error;
 mod layout_cmd;
+mod orca_cmd;
 mod output;
+mod parallel;
 mod resolve;
 mod sim_cmd;
 mod table_cmd;
@@ -24,6 +27,8 @@ fn main() -> ExitCode {
         Command::Sim(a) => sim_cmd::run(&a),
         Command::Table(a) => table_cmd::run(&a),
         Command::Layout(a) => layout_cmd::run(&a),
+        Command::Collisions(a) => collisions_cmd::run(&a),
+        Command::Orca(a) => orca_cmd::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -6,7 +6,10 @@ use std::sync::Arc;
 use dcmrta_alloc::{BASELINE_NAMES, Policy, Task, baseline};
 use dcmrta_layout::Layout;
 use dcmrta_nav::{Connectivity, Direct, DistanceOracle, GridNav};
-use dcmrta_sim::{TaskMode, generate_tasks, parse_tasks};
+use dcmrta_sim::{
+    MotionConfig, MotionMode, Observer, Report, SimConfig, TaskMode, generate_tasks, parse_tasks,
+    simulate, simulate_motion,
+};
 
 use crate::error::CliError;
 
@@ -28,15 +31,59 @@ pub fn layout(spec: &str) -> Result<Layout, CliError> {
     }
 }
 
-/// The navigation metric `name` on `layout`.
-pub fn nav(name: &str, layout: &Arc<Layout>) -> Result<Arc<dyn DistanceOracle>, CliError> {
+/// How robots move: an event-driven metric, or continuous motion on A* paths.
+pub enum Navigation {
+    /// Travel time is the metric's distance (`direct`, `astar`, `astar8`).
+    Metric(Arc<dyn DistanceOracle>),
+    /// Robots move in continuous space (`orca`, `astar-continuous`).
+    Motion(Arc<GridNav>, MotionConfig),
+}
+
+/// Names accepted by [`navigation`].
+pub const NAV_NAMES: &str = "direct, astar, astar8, orca or astar-continuous";
+
+/// The navigation `name` on `layout`.
+pub fn navigation(name: &str, layout: &Arc<Layout>) -> Result<Navigation, CliError> {
+    let grid = |c| Arc::new(GridNav::new(Arc::clone(layout), c));
     match name {
-        "direct" => Ok(Arc::new(Direct)),
-        "astar" => Ok(Arc::new(GridNav::new(Arc::clone(layout), Connectivity::Four))),
-        "astar8" => Ok(Arc::new(GridNav::new(Arc::clone(layout), Connectivity::Eight))),
-        other => Err(CliError::Usage(format!(
-            "unknown navigation metric '{other}', expected direct, astar or astar8"
-        ))),
+        "direct" => Ok(Navigation::Metric(Arc::new(Direct))),
+        "astar" => Ok(Navigation::Metric(grid(Connectivity::Four))),
+        "astar8" => Ok(Navigation::Metric(grid(Connectivity::Eight))),
+        "orca" => {
+            Ok(Navigation::Motion(grid(Connectivity::Four), MotionConfig::new(MotionMode::Orca)))
+        }
+        "astar-continuous" => {
+            Ok(Navigation::Motion(grid(Connectivity::Four), MotionConfig::new(MotionMode::Free)))
+        }
+        other => {
+            Err(CliError::Usage(format!("unknown navigation '{other}', expected {NAV_NAMES}")))
+        }
+    }
+}
+
+impl Navigation {
+    /// Whether `name` is one of the continuous motion modes.
+    pub fn is_motion(name: &str) -> bool {
+        matches!(name, "orca" | "astar-continuous")
+    }
+
+    /// Runs one simulation.
+    pub fn simulate(
+        &self,
+        layout: &Layout,
+        policy: &dyn Policy,
+        tasks: &[Task],
+        config: &SimConfig,
+        observer: Option<&mut dyn Observer>,
+    ) -> Result<Report, CliError> {
+        Ok(match self {
+            Navigation::Metric(nav) => {
+                simulate(layout, nav.as_ref(), policy, tasks, config, observer)?
+            }
+            Navigation::Motion(nav, motion) => {
+                simulate_motion(layout, nav, policy, tasks, config, motion, observer)?
+            }
+        })
     }
 }
 

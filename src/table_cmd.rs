@@ -1,28 +1,86 @@
-//! `dcmrta table`: the paper's Table I, its runs spread over worker threads.
+//! `dcmrta table`: the paper's Tables I and II, their runs spread over worker threads.
 
-use std::io::Write;
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 use dcmrta_alloc::Policy;
 use dcmrta_layout::Layout;
-use dcmrta_nav::DistanceOracle;
 use dcmrta_sim::table::{Job, RowSpec, TableSpec, aggregate};
-use dcmrta_sim::{Report, SimConfig, simulate};
-use indicatif::{ProgressBar, ProgressStyle};
+use dcmrta_sim::{Report, SimConfig};
 
-use crate::args::TableArgs;
+use crate::args::{RunArgs, TableArgs};
 use crate::error::CliError;
-use crate::{output, resolve};
+use crate::resolve::{self, Navigation};
+use crate::{output, parallel};
 
 /// A row, resolved once and shared by every job on it (so is the distance-field cache).
-struct Row {
-    layout: Arc<Layout>,
-    nav: Arc<dyn DistanceOracle>,
+pub struct Row {
+    pub layout: Arc<Layout>,
+    pub nav: Navigation,
+}
+
+impl Row {
+    /// Resolves a layout and navigation by name.
+    pub fn new(layout: &str, nav: &str) -> Result<Row, CliError> {
+        let layout = Arc::new(resolve::layout(layout)?);
+        let nav = resolve::navigation(nav, &layout)?;
+        Ok(Row { layout, nav })
+    }
+
+    /// One run on this row.
+    pub fn run(
+        &self,
+        policy: &dyn Policy,
+        robots: usize,
+        seed: u64,
+        run: &RunArgs,
+    ) -> Result<Report, CliError> {
+        let tasks = resolve::tasks(&self.layout, None, run.task_mode, run.tasks, seed)?;
+        let config = SimConfig { robots, queue: run.queue, seed, noise: run.noise, starts: None };
+        self.nav.simulate(&self.layout, policy, &tasks, &config, None)
+    }
+}
+
+/// The picture format of `--plot FILE`, by extension.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum PlotFormat {
+    Svg,
+    Png,
+}
+
+fn plot_format(path: &Path) -> Result<PlotFormat, CliError> {
+    match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+        Some("svg") => Ok(PlotFormat::Svg),
+        Some("png") => Ok(PlotFormat::Png),
+        _ => Err(CliError::Usage(format!(
+            "--plot {}: unknown picture format, expected a file ending in .svg or .png",
+            path.display()
+        ))),
+    }
 }
 
 pub fn run(a: &TableArgs) -> Result<(), CliError> {
+    // A bad plot path fails before any work is done (and leaves no empty file behind).
+    let plot = match &a.plot {
+        Some(path) => {
+            let format = plot_format(path)?;
+            let file = std::fs::File::create(path).map_err(CliError::io(path))?;
+            Some((path, format, file))
+        }
+        None => None,
+    };
+    let result = run_table(a, plot.as_ref().map(|(p, f, _)| (*p, *f)));
+    if result.is_err()
+        && let Some((path, _, file)) = plot
+    {
+        drop(file);
+        let _ = std::fs::remove_file(path);
+    }
+    result
+}
+
+fn run_table(a: &TableArgs, plot: Option<(&PathBuf, PlotFormat)>) -> Result<(), CliError> {
     let seeds = resolve::seeds(&a.seeds)?;
     if a.robots.is_empty() || a.robots.contains(&0) {
         return Err(CliError::Usage("--robots needs positive counts".into()));
@@ -47,8 +105,10 @@ pub fn run(a: &TableArgs) -> Result<(), CliError> {
         a.run.queue,
     );
     spec.candidate = candidate;
-    spec.rows = a
-        .layouts
+    let default_rows = if Navigation::is_motion(&a.nav) { "A,B,C,D,E" } else { "Direct,A,B,C,D,E" };
+    let layouts: Vec<String> =
+        a.layouts.clone().unwrap_or_else(|| default_rows.split(',').map(String::from).collect());
+    spec.rows = layouts
         .iter()
         .map(|l| match l.as_str() {
             "Direct" => {
@@ -57,15 +117,8 @@ pub fn run(a: &TableArgs) -> Result<(), CliError> {
             other => RowSpec { label: other.into(), layout: other.into(), nav: a.nav.clone() },
         })
         .collect();
-    let rows: Vec<Row> = spec
-        .rows
-        .iter()
-        .map(|r| {
-            let layout = Arc::new(resolve::layout(&r.layout)?);
-            let nav = resolve::nav(&r.nav, &layout)?;
-            Ok(Row { layout, nav })
-        })
-        .collect::<Result<_, CliError>>()?;
+    let rows: Vec<Row> =
+        spec.rows.iter().map(|r| Row::new(&r.layout, &r.nav)).collect::<Result<_, _>>()?;
     // Check the task streams up front so that a layout the generator cannot use fails before
     // any work is done.
     for row in &rows {
@@ -73,91 +126,42 @@ pub fn run(a: &TableArgs) -> Result<(), CliError> {
     }
 
     let jobs = spec.jobs();
-    let threads = a
-        .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-        .max(1);
-    let bar = ProgressBar::new(jobs.len() as u64).with_style(
-        ProgressStyle::with_template(
-            "{bar:40} {pos}/{len} runs  {elapsed_precise} elapsed, ETA {eta}  {msg}",
-        )
-        .expect("static template"),
-    );
-    let next = AtomicUsize::new(0);
-    let results: Mutex<Vec<Option<Result<Report, CliError>>>> =
-        Mutex::new((0..jobs.len()).map(|_| None).collect());
+    let threads = parallel::threads(a.jobs);
     let start = Instant::now();
-    std::thread::scope(|s| {
-        for _ in 0..threads.min(jobs.len()) {
-            s.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(job) = jobs.get(i) else { break };
-                    let out = run_job(&rows, &policies, a, job);
-                    let failed = out.is_err();
-                    results.lock().expect("no worker panics")[i] = Some(out);
-                    bar.inc(1);
-                    if failed {
-                        // Stop handing out work; the first error is reported below.
-                        next.store(jobs.len(), Ordering::Relaxed);
-                    }
-                }
-            });
-        }
-    });
-    bar.finish_and_clear();
+    let reports = parallel::run(&jobs, threads, |job: &Job| {
+        rows[job.row].run(policies[job.policy].as_ref(), job.robots, job.seed, &a.run)
+    })?;
     let wall = start.elapsed().as_secs_f64();
-
-    let mut reports = Vec::with_capacity(jobs.len());
-    for (job, r) in jobs.iter().zip(results.into_inner().expect("no worker panics")) {
-        match r {
-            Some(Ok(report)) => reports.push((*job, report)),
-            Some(Err(e)) => return Err(e),
-            None => {}
-        }
+    let incomplete =
+        reports.iter().filter(|r| r.motion.as_ref().is_some_and(|m| m.incomplete)).count();
+    let results: Vec<(Job, f64)> = jobs.iter().zip(&reports).map(|(j, r)| (*j, r.ttd)).collect();
+    let table = aggregate(&spec, &results).map_err(CliError::Usage)?;
+    let mut text = if a.csv { table.to_csv() } else { table.to_markdown() };
+    if incomplete > 0 && !a.csv {
+        text += &format!(
+            "\nWARNING: {incomplete} run(s) hit the simulated-time cap; their TTD covers only the tasks picked up.\n"
+        );
     }
-    if reports.len() != jobs.len() {
-        return Err(CliError::Usage("a run failed before all runs finished".into()));
-    }
-    let table = aggregate(&spec, &reports.iter().map(|(j, r)| (*j, r.ttd)).collect::<Vec<_>>())
-        .map_err(CliError::Usage)?;
-    output::print(&if a.csv { table.to_csv() } else { table.to_markdown() })?;
+    output::print(&text)?;
     if let Some(path) = &a.csv_out {
         std::fs::write(path, table.to_csv()).map_err(CliError::io(path))?;
     }
     if let Some(path) = &a.runs_out {
         let mut out = String::new();
-        for (_, r) in &reports {
+        for r in &reports {
             out.push_str(&serde_json::to_string(r).expect("reports serialise"));
             out.push('\n');
         }
         std::fs::write(path, out).map_err(CliError::io(path))?;
     }
-    let _ = writeln!(std::io::stderr(), "{} runs on {threads} threads in {wall:.2} s", jobs.len());
+    if let Some((path, format)) = plot {
+        let bytes = match format {
+            PlotFormat::Svg => dcmrta_viz::table_plot_svg(&table).map(String::into_bytes),
+            PlotFormat::Png => dcmrta_viz::table_plot_png(&table),
+        }
+        .map_err(|e| CliError::Usage(format!("{}: {e}", path.display())))?;
+        std::fs::write(path, bytes).map_err(CliError::io(path))?;
+    }
+    eprintln!("{} runs on {threads} threads in {wall:.2} s", jobs.len());
     Ok(())
-}
-
-fn run_job(
-    rows: &[Row],
-    policies: &[Box<dyn Policy>],
-    a: &TableArgs,
-    job: &Job,
-) -> Result<Report, CliError> {
-    let row = &rows[job.row];
-    let tasks = resolve::tasks(&row.layout, None, a.run.task_mode, a.run.tasks, job.seed)?;
-    let config = SimConfig {
-        robots: job.robots,
-        queue: a.run.queue,
-        seed: job.seed,
-        noise: a.run.noise,
-        starts: None,
-    };
-    Ok(simulate(
-        &row.layout,
-        row.nav.as_ref(),
-        policies[job.policy].as_ref(),
-        &tasks,
-        &config,
-        None,
-    )?)
 }

@@ -1,5 +1,7 @@
 //! End-to-end tests of the `dcmrta` binary: what a user types, what they see.
 
+mod replay;
+
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
@@ -229,7 +231,10 @@ fn errors_are_messages_with_status_2() {
         &["sim", "--layout", "no/such/file.map"],
         "neither a layout file nor a built-in layout",
     );
-    check_error(&["sim", "--nav", "teleport"], "unknown navigation metric 'teleport'");
+    check_error(
+        &["sim", "--nav", "teleport"],
+        "unknown navigation 'teleport', expected direct, astar, astar8, orca or astar-continuous",
+    );
     check_error(
         &["sim", "--policy", "best"],
         "unknown policy 'best', expected one of random, mpdm, rbts",
@@ -253,4 +258,124 @@ fn errors_are_messages_with_status_2() {
     let bad = temp("bad.map");
     std::fs::write(&bad, "type octile\nheight 2\nwidth 3\nmap\n...\n.x.\n").unwrap();
     check_error(&["sim", "--layout", bad.to_str().unwrap()], "bad.map:6:2:");
+}
+
+#[test]
+fn sim_with_orca_motion() {
+    let r = sim_json(&[
+        "--layout", "A", "--nav", "orca", "--robots", "10", "--tasks", "40", "--seed", "2",
+    ]);
+    assert_eq!(r["nav"], "orca");
+    let m = &r["motion"];
+    assert_eq!(m["completed"], 40, "{r}");
+    assert_eq!(m["incomplete"], false);
+    assert_eq!(m["radius"], 0.4);
+    for key in ["robot_collisions", "wall_collisions", "stuck_events", "steps", "max_overlap"] {
+        assert!(m.get(key).is_some(), "{key} in {m}");
+    }
+    // Identical with two threads computing the velocities.
+    let mut two = sim_json(&[
+        "--layout",
+        "A",
+        "--nav",
+        "orca",
+        "--robots",
+        "10",
+        "--tasks",
+        "40",
+        "--seed",
+        "2",
+        "--threads",
+        "2",
+    ]);
+    let mut one = r.clone();
+    one.as_object_mut().unwrap().remove("wall_time_s");
+    two.as_object_mut().unwrap().remove("wall_time_s");
+    assert_eq!(one, two);
+    // The event-driven report has no motion section.
+    assert!(sim_json(&["--tasks", "5"]).get("motion").is_none());
+}
+
+#[test]
+fn collisions_table() {
+    let o = dcmrta(&[
+        "collisions",
+        "--layouts",
+        "A,D",
+        "--seeds",
+        "1..2",
+        "--robots",
+        "10",
+        "--tasks",
+        "10",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(out.starts_with("| Robot–robot collisions | A | D |"), "{out}");
+    assert!(out.contains("| A* (no avoidance) |") && out.contains("| A*+ORCA |"), "{out}");
+    assert!(out.contains("| Robot–wall contacts | A | D |"), "{out}");
+}
+
+#[test]
+fn table_with_orca_defaults_to_layout_rows() {
+    let o = dcmrta(&[
+        "table",
+        "--nav",
+        "orca",
+        "--robots",
+        "5",
+        "--seeds",
+        "1",
+        "--tasks",
+        "15",
+        "--layouts",
+        "B",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("| B | 5 |"), "{}", stdout(&o));
+}
+
+#[test]
+fn orca_scenario_dump() {
+    let scenario = temp("pair.json");
+    std::fs::write(
+        &scenario,
+        r#"{"time_step": 0.25,
+            "defaults": {"neighbor_dist": 15.0, "max_neighbors": 10, "time_horizon": 10.0, "time_horizon_obst": 10.0, "radius": 1.5, "max_speed": 2.0},
+            "agents": [{"start": [-10.0, 0.0], "goal": [10.0, 0.0]}, {"start": [10.0, 0.0], "goal": [-10.0, 0.0]}]}"#,
+    )
+    .unwrap();
+    let dump = temp("pair.csv");
+    let o = dcmrta(&[
+        "orca",
+        "--scenario",
+        scenario.to_str().unwrap(),
+        "--steps",
+        "200",
+        "--every",
+        "50",
+        "--dump",
+        dump.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("all agents at their goals: yes"), "{}", stdout(&o));
+    let csv = std::fs::read_to_string(&dump).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines[0], "step,id,x,y");
+    // Steps 0, 50, 100, 150, 200, two agents each.
+    assert_eq!(lines.len(), 1 + 5 * 2, "{csv}");
+    assert!(lines[1].starts_with("0,0,-10,0"), "{csv}");
+
+    std::fs::write(&scenario, r#"{"time_step": 0.25}"#).unwrap();
+    check_error(&["orca", "--scenario", scenario.to_str().unwrap()], "pair.json:");
+}
+
+#[test]
+fn shipped_scenarios_load() {
+    for name in ["circle", "blocks"] {
+        let path =
+            format!("{}/crates/dcmrta-orca/scenarios/{name}.json", env!("CARGO_MANIFEST_DIR"));
+        let o = dcmrta(&["orca", "--scenario", &path, "--steps", "2"]);
+        assert!(o.status.success(), "{name}: {}", stderr(&o));
+    }
 }

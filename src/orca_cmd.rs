@@ -1,0 +1,69 @@
+//! `dcmrta orca`: run an open-space ORCA scenario file and dump positions as CSV.
+
+use std::time::Instant;
+
+use dcmrta_orca::scenario::{CSV_HEADER, Scenario, write_csv_rows};
+
+use crate::args::OrcaArgs;
+use crate::error::CliError;
+use crate::output;
+
+pub fn run(a: &OrcaArgs) -> Result<(), CliError> {
+    let text = std::fs::read_to_string(&a.scenario).map_err(CliError::io(&a.scenario))?;
+    let scenario = Scenario::from_json(&text)
+        .map_err(|e| CliError::Usage(format!("{}: {e}", a.scenario.display())))?;
+    let every = a.every.max(1);
+    let mut run =
+        scenario.start().map_err(|e| CliError::Usage(format!("{}: {e}", a.scenario.display())))?;
+    let mut csv = a.dump.as_ref().map(|_| String::from(CSV_HEADER));
+    if let Some(out) = csv.as_mut() {
+        let _ = write_csv_rows(out, 0, run.simulator());
+    }
+    let start = Instant::now();
+    let mut reached_at = None;
+    for step in 1..=a.steps {
+        if a.threads > 1 {
+            run.advance_parallel(a.threads);
+        } else {
+            run.advance();
+        }
+        if let Some(out) = csv.as_mut()
+            && (step % every == 0 || step == a.steps)
+        {
+            let _ = write_csv_rows(out, step, run.simulator());
+        }
+        if reached_at.is_none() && run.reached_goals(run.simulator().params(0).radius) {
+            reached_at = Some(step);
+        }
+    }
+    let wall = start.elapsed().as_secs_f64();
+    let sim = run.simulator();
+    let n = sim.num_agents();
+    // The deepest overlap between any two agents in the final state, as a fraction of the
+    // smaller radius.
+    let mut deepest: f64 = 0.0;
+    for i in 0..n {
+        for j in i + 1..n {
+            let r = sim.params(i).radius + sim.params(j).radius;
+            let depth = r - (sim.position(i) - sim.position(j)).norm();
+            deepest = deepest.max(depth / sim.params(i).radius.min(sim.params(j).radius));
+        }
+    }
+    if let (Some(path), Some(text)) = (&a.dump, &csv) {
+        std::fs::write(path, text).map_err(CliError::io(path))?;
+    }
+    output::print(&format!(
+        "{n} agents, {} steps of {} s in {wall:.3} s ({:.2} M agent-steps/s, {} thread(s))\n\
+         all agents at their goals: {}\n\
+         deepest overlap in the final state: {:.1}% of the radius\n",
+        a.steps,
+        sim.time_step(),
+        (n * a.steps) as f64 / wall.max(1e-9) / 1e6,
+        a.threads.max(1),
+        match reached_at {
+            Some(s) => format!("yes, from step {s}"),
+            None => "no".into(),
+        },
+        100.0 * deepest.max(0.0)
+    ))
+}
