@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Regenerates the pictures in docs/ with the release CLI (see docs/pictures.md).
+# Regenerates the pictures in docs/ with the release CLI (see the Pictures section of README.md).
 # Every picture is a pure function of the command and its seed, so a rerun on any machine
 # gives the same files unless the simulator itself changed.
 set -euo pipefail

@@ -81,6 +81,10 @@ pub struct OrcaArgs {
     /// Threads for the velocity computation (results are identical for any count).
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
+    /// Distance at which an agent counts as at its goal (default: its radius, as RVO2's
+    /// Circle example; its Blocks example uses 20).
+    #[arg(long)]
+    pub goal_tolerance: Option<f64>,
 }
 
 /// Arguments shared by `sim` and `table` that describe the runs.
@@ -149,9 +153,9 @@ pub struct SimArgs {
     /// Replays of long runs keep every k-th frame to stay a few MB.
     #[arg(long, value_name = "SECONDS", default_value_t = 0.5, allow_negative_numbers = true)]
     pub frame_interval: f64,
-    /// Draw the frame nearest this simulated time (seconds) to --png and/or --svg (the
-    /// paper's Fig. 3).
-    #[arg(long, value_name = "SECONDS", allow_negative_numbers = true)]
+    /// Draw the frame nearest this simulated time (seconds, `42.5` or `t=42.5`) to --png
+    /// and/or --svg (the paper's Fig. 3).
+    #[arg(long, value_name = "SECONDS", allow_negative_numbers = true, value_parser = parse_time)]
     pub snapshot: Option<f64>,
     /// Write the --snapshot frame to this PNG file.
     #[arg(long, value_name = "FILE")]
@@ -212,4 +216,13 @@ pub struct LayoutArgs {
     /// Print the layout in the JSON grid format instead of text.
     #[arg(long)]
     pub json: bool,
+}
+
+/// A time in seconds, written `42.5` or `t=42.5`.
+fn parse_time(text: &str) -> Result<f64, String> {
+    let number = text.strip_prefix("t=").unwrap_or(text);
+    number
+        .trim()
+        .parse::<f64>()
+        .map_err(|_| format!("expected seconds such as 42.5 or t=42.5, got '{text}'"))
 }

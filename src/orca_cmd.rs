@@ -2,7 +2,7 @@
 
 use std::time::Instant;
 
-use dcmrta_orca::scenario::{CSV_HEADER, Scenario, write_csv_rows};
+use dcmrta_orca::scenario::{CSV_HEADER, Scenario, ScenarioRun, write_csv_rows};
 
 use crate::args::OrcaArgs;
 use crate::error::CliError;
@@ -32,7 +32,7 @@ pub fn run(a: &OrcaArgs) -> Result<(), CliError> {
         {
             let _ = write_csv_rows(out, step, run.simulator());
         }
-        if reached_at.is_none() && run.reached_goals(run.simulator().params(0).radius) {
+        if reached_at.is_none() && at_goal(&run, a.goal_tolerance) == run.simulator().num_agents() {
             reached_at = Some(step);
         }
     }
@@ -54,16 +54,27 @@ pub fn run(a: &OrcaArgs) -> Result<(), CliError> {
     }
     output::print(&format!(
         "{n} agents, {} steps of {} s in {wall:.3} s ({:.2} M agent-steps/s, {} thread(s))\n\
-         all agents at their goals: {}\n\
+         agents at their goals at the end: {} of {n}; all at their goals: {}\n\
          deepest overlap in the final state: {:.1}% of the radius\n",
         a.steps,
         sim.time_step(),
         (n * a.steps) as f64 / wall.max(1e-9) / 1e6,
         a.threads.max(1),
+        at_goal(&run, a.goal_tolerance),
         match reached_at {
             Some(s) => format!("yes, from step {s}"),
             None => "no".into(),
         },
         100.0 * deepest.max(0.0)
     ))
+}
+
+/// How many agents are within the tolerance (default: their own radius) of their goals.
+fn at_goal(run: &ScenarioRun, tolerance: Option<f64>) -> usize {
+    let sim = run.simulator();
+    run.goals()
+        .iter()
+        .enumerate()
+        .filter(|&(i, g)| (sim.position(i) - g).norm() <= tolerance.unwrap_or(sim.params(i).radius))
+        .count()
 }

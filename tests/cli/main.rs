@@ -358,7 +358,7 @@ fn orca_scenario_dump() {
         dump.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(stdout(&o).contains("all agents at their goals: yes"), "{}", stdout(&o));
+    assert!(stdout(&o).contains("all at their goals: yes"), "{}", stdout(&o));
     let csv = std::fs::read_to_string(&dump).unwrap();
     let lines: Vec<&str> = csv.lines().collect();
     assert_eq!(lines[0], "step,id,x,y");

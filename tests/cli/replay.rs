@@ -119,7 +119,7 @@ fn replay_and_snapshot_files() {
         "--tasks",
         "8",
         "--snapshot",
-        "5",
+        "t=5",
         "--png",
         png.to_str().unwrap(),
     ]);

@@ -529,7 +529,7 @@ pub fn simulate_motion(
         } else {
             0.0
         },
-        decisions: tasks.len() - dispatcher_remaining(tasks.len(), &stats, &movers),
+        decisions: dispatcher.decisions(),
         motion: Some(stats),
     })
 }
@@ -576,12 +576,6 @@ fn motion_frame(
         })
         .collect();
     Frame { time, robots, queue: dispatcher.queued(), collisions }
-}
-
-/// Tasks never handed out: those neither delivered nor in a robot's hands.
-fn dispatcher_remaining(total: usize, stats: &MotionStats, movers: &[Mover]) -> usize {
-    let in_hand = movers.iter().filter(|m| m.task.is_some()).count();
-    total.saturating_sub(stats.completed + in_hand)
 }
 
 /// Updates what policies see: each robot's cell, remaining time (A* distance to its goal, plus
@@ -690,10 +684,9 @@ mod tests {
         assert_eq!(a, parallel);
     }
 
-    /// Two robots swapping ends of a corridor: without avoidance they drive through each
-    /// other (one collision), with ORCA they pass without overlapping.
-    #[test]
-    fn head_on_in_a_corridor() {
+    /// Two robots at the ends of a 12×3 corridor, each with the other's cell as its pickup
+    /// (a one-task queue forces the assignment), so they drive straight at each other.
+    fn corridor_swap() -> (Layout, [Task; 2], GridNav, SimConfig) {
         let layout = Layout::new("corridor", 12, 3, vec![CellKind::Free; 36]).unwrap();
         let tasks = [
             Task { id: 0, origin: Cell::new(11, 1), destination: Cell::new(10, 1) },
@@ -706,14 +699,20 @@ mod tests {
             starts: Some(vec![Cell::new(0, 1), Cell::new(11, 1)]),
             ..SimConfig::default()
         };
+        (layout, tasks, nav, config)
+    }
+
+    /// Two robots swapping ends of a corridor: without avoidance they drive through each
+    /// other (one collision), with ORCA they pass without overlapping.
+    #[test]
+    fn head_on_in_a_corridor() {
+        let (layout, tasks, nav, config) = corridor_swap();
         let go = |mode| {
             simulate_motion(&layout, &nav, &Mpdm, &tasks, &config, &MotionConfig::new(mode), None)
                 .unwrap()
         };
         let free = go(MotionMode::Free);
         let orca = go(MotionMode::Orca);
-        // With a one-task queue robot 0 must take the pickup where robot 1 stands and robot 1
-        // the one where robot 0 stands, so they drive at each other.
         assert_eq!(free.motion.as_ref().unwrap().robot_collisions, 1, "{free:?}");
         let m = orca.motion.unwrap();
         assert_eq!(m.robot_collisions, 0, "{m:?}");
@@ -723,18 +722,7 @@ mod tests {
 
     #[test]
     fn motion_frames_record_positions_and_collisions() {
-        let layout = Layout::new("corridor", 12, 3, vec![CellKind::Free; 36]).unwrap();
-        let tasks = [
-            Task { id: 0, origin: Cell::new(11, 1), destination: Cell::new(10, 1) },
-            Task { id: 1, origin: Cell::new(0, 1), destination: Cell::new(1, 1) },
-        ];
-        let nav = GridNav::new(Arc::new(layout.clone()), Connectivity::Four);
-        let config = SimConfig {
-            robots: 2,
-            queue: 1,
-            starts: Some(vec![Cell::new(0, 1), Cell::new(11, 1)]),
-            ..SimConfig::default()
-        };
+        let (layout, tasks, nav, config) = corridor_swap();
         let mut rec = crate::trace::FrameRecorder::new(0.5);
         let motion = MotionConfig::new(MotionMode::Free);
         let r = simulate_motion(&layout, &nav, &Mpdm, &tasks, &config, &motion, Some(&mut rec))

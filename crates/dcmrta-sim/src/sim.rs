@@ -290,7 +290,7 @@ pub fn simulate(
         mean_wait: waits.iter().sum::<f64>() / tasks.len() as f64,
         p95_wait: percentile(&waits, 95.0).unwrap_or(0.0),
         utilisation: if makespan > 0.0 { busy / (config.robots as f64 * makespan) } else { 0.0 },
-        decisions: tasks.len(),
+        decisions: dispatcher.decisions(),
         motion: None,
     })
 }
@@ -422,6 +422,7 @@ pub(crate) struct Dispatcher<'a> {
     queue: Vec<Queued>,
     visible: Vec<Task>,
     rng: rand_chacha::ChaCha8Rng,
+    decisions: usize,
 }
 
 impl<'a> Dispatcher<'a> {
@@ -440,6 +441,7 @@ impl<'a> Dispatcher<'a> {
             queue: Vec::with_capacity(config.queue),
             visible: Vec::with_capacity(config.queue),
             rng: stream(config.seed, Stream::Policy),
+            decisions: 0,
         };
         d.refill(0.0)?;
         Ok(d)
@@ -448,6 +450,11 @@ impl<'a> Dispatcher<'a> {
     /// Whether every task has been handed out.
     pub fn is_empty(&self) -> bool {
         self.queue.is_empty()
+    }
+
+    /// Decisions made so far.
+    pub fn decisions(&self) -> usize {
+        self.decisions
     }
 
     /// The visible queue as (pickup, drop) pairs, oldest first.
@@ -526,6 +533,7 @@ impl<'a> Dispatcher<'a> {
             obs.decision(&record);
         }
         let Queued { task, l, entered } = self.queue.remove(choice.index);
+        self.decisions += 1;
         self.refill(now)?;
         Ok(Assignment { task, l, entered, k })
     }
@@ -551,6 +559,18 @@ mod tests {
         Task { id, origin: Cell::new(o.0, o.1), destination: Cell::new(d.0, d.1) }
     }
 
+    /// One robot at (0, 0) on a 10×1 corridor, a 2-task queue and three tasks.
+    fn single_robot_corridor() -> (Layout, [Task; 3], SimConfig) {
+        let tasks = [task(0, (4, 0), (6, 0)), task(1, (2, 0), (1, 0)), task(2, (9, 0), (8, 0))];
+        let config = SimConfig {
+            robots: 1,
+            queue: 2,
+            starts: Some(vec![Cell::new(0, 0)]),
+            ..SimConfig::default()
+        };
+        (open(10, 1), tasks, config)
+    }
+
     /// One robot at (0,0) on a corridor, queue 2, MPDM, direct metric.
     /// t=0: queue T0 (o 4, d 6), T1 (o 2, d 1): k = 4, 2 → T1; TTD 2, l 1, free at 3 at x=1.
     /// T2 (o 9, d 8) enters the queue at t=0 as T1 leaves it.
@@ -559,14 +579,7 @@ mod tests {
     /// Waits: T1 entered 0, picked at 2; T0 entered 0, picked at 6; T2 entered 0, picked at 11.
     #[test]
     fn hand_computed_single_robot() {
-        let layout = open(10, 1);
-        let tasks = [task(0, (4, 0), (6, 0)), task(1, (2, 0), (1, 0)), task(2, (9, 0), (8, 0))];
-        let config = SimConfig {
-            robots: 1,
-            queue: 2,
-            starts: Some(vec![Cell::new(0, 0)]),
-            ..SimConfig::default()
-        };
+        let (layout, tasks, config) = single_robot_corridor();
         let mut chosen = Vec::new();
         let mut obs = |d: &DecisionRecord| chosen.push((d.time, d.chosen, d.ttd));
         let r = simulate(&layout, &Direct, &Mpdm, &tasks, &config, Some(&mut obs)).unwrap();
@@ -580,14 +593,7 @@ mod tests {
     /// Frames place the robot along its path at one cell per second.
     #[test]
     fn event_frames_follow_paths() {
-        let layout = open(10, 1);
-        let tasks = [task(0, (4, 0), (6, 0)), task(1, (2, 0), (1, 0)), task(2, (9, 0), (8, 0))];
-        let config = SimConfig {
-            robots: 1,
-            queue: 2,
-            starts: Some(vec![Cell::new(0, 0)]),
-            ..SimConfig::default()
-        };
+        let (layout, tasks, config) = single_robot_corridor();
         let mut rec = crate::trace::FrameRecorder::new(1.0);
         simulate(&layout, &Direct, &Mpdm, &tasks, &config, Some(&mut rec)).unwrap();
         let xs: Vec<(f64, RobotPhase)> =
