@@ -126,7 +126,7 @@ pub struct SimArgs {
     /// Number of robots.
     #[arg(long, default_value_t = 10)]
     pub robots: usize,
-    /// Policy: random, mpdm or rbts.
+    /// Policy: random, mpdm, rbts or lookahead.
     #[arg(long, default_value = "mpdm")]
     pub policy: String,
     /// Run seed (tasks, robot starts, policy randomness, noise).

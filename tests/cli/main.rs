@@ -237,7 +237,7 @@ fn errors_are_messages_with_status_2() {
     );
     check_error(
         &["sim", "--policy", "best"],
-        "unknown policy 'best', expected one of random, mpdm, rbts",
+        "unknown policy 'best', expected one of random, mpdm, rbts, lookahead",
     );
     check_error(
         &["sim", "--layout", "direct:4x4", "--robots", "17"],

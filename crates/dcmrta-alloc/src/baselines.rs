@@ -191,7 +191,7 @@ mod tests {
     #[test]
     fn errors_are_typed() {
         let robots = [robot(0, 0, 0)];
-        for name in ["random", "mpdm", "rbts"] {
+        for name in crate::BASELINE_NAMES {
             let p = baseline(name).unwrap();
             let mut rng = ChaCha8Rng::seed_from_u64(0);
             let empty = AllocationRequest {

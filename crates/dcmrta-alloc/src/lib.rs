@@ -11,6 +11,7 @@
 #![warn(missing_docs)]
 
 mod baselines;
+mod lookahead;
 
 use dcmrta_layout::Cell;
 use dcmrta_nav::DistanceOracle;
@@ -19,6 +20,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 pub use baselines::{Mpdm, RandomPolicy, Rbts};
+pub use lookahead::Lookahead;
 
 /// A pickup-and-delivery task: drive to `origin`, pick up, drive to `destination`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -138,15 +140,16 @@ pub fn argmax(scores: &[f64]) -> Option<usize> {
     best
 }
 
-/// Looks up a baseline policy by name: `random`, `mpdm` or `rbts`.
+/// Looks up a non-learned policy by name: `random`, `mpdm`, `rbts` or `lookahead`.
 pub fn baseline(name: &str) -> Option<Box<dyn Policy>> {
     match name {
         "random" => Some(Box::new(RandomPolicy)),
         "mpdm" => Some(Box::new(Mpdm)),
         "rbts" => Some(Box::new(Rbts)),
+        "lookahead" => Some(Box::new(Lookahead::default())),
         _ => None,
     }
 }
 
 /// Names accepted by [`baseline`].
-pub const BASELINE_NAMES: &[&str] = &["random", "mpdm", "rbts"];
+pub const BASELINE_NAMES: &[&str] = &["random", "mpdm", "rbts", "lookahead"];
