@@ -29,6 +29,8 @@ pub enum Command {
     /// Run an open-space ORCA scenario and dump positions (for checking against other
     /// implementations).
     Orca(OrcaArgs),
+    /// Plot a learning-curve log.
+    Plot(PlotArgs),
 }
 
 /// `dcmrta collisions`.
@@ -61,6 +63,35 @@ pub struct CollisionArgs {
     /// Worker threads (default: the number of cores).
     #[arg(long)]
     pub jobs: Option<usize>,
+}
+
+/// `dcmrta plot`.
+#[derive(Debug, Args)]
+pub struct PlotArgs {
+    /// What to plot.
+    #[command(subcommand)]
+    pub what: PlotWhat,
+}
+
+/// Things `dcmrta plot` draws.
+#[derive(Debug, Subcommand)]
+pub enum PlotWhat {
+    /// A learning-curve CSV (first column the x axis, every other column a series) as one line
+    /// chart per series.
+    Curve(CurveArgs),
+}
+
+/// `dcmrta plot curve`.
+#[derive(Debug, Args)]
+pub struct CurveArgs {
+    /// The CSV log, e.g. the trainer's.
+    pub log: PathBuf,
+    /// The picture: `.svg` or `.png`.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Title (default: the log's file name).
+    #[arg(long)]
+    pub title: Option<String>,
 }
 
 /// `dcmrta orca`.

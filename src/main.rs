@@ -11,6 +11,7 @@ mod layout_cmd;
 mod orca_cmd;
 mod output;
 mod parallel;
+mod plot_cmd;
 mod resolve;
 mod sim_cmd;
 mod table_cmd;
@@ -29,6 +30,7 @@ fn main() -> ExitCode {
         Command::Layout(a) => layout_cmd::run(&a),
         Command::Collisions(a) => collisions_cmd::run(&a),
         Command::Orca(a) => orca_cmd::run(&a),
+        Command::Plot(a) => plot_cmd::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

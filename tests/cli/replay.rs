@@ -371,3 +371,39 @@ fn replay_plays_in_headless_chromium() {
         started.elapsed().as_secs_f64()
     );
 }
+
+#[test]
+fn learning_curve_plot() {
+    let log = temp("curve.csv");
+    std::fs::write(&log, "iteration,mean_ttd,loss\n0,14.2,0.9\n10,,0.7\n20,13.0,0.55\n").unwrap();
+    let svg = temp("curve.svg");
+    let o = dcmrta(&["plot", "curve", log.to_str().unwrap(), "--out", svg.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&svg).unwrap();
+    for label in ["mean_ttd", "loss", "iteration", "learning curve"] {
+        assert!(text.contains(label), "{label}");
+    }
+    let png = temp("curve.png");
+    let o = dcmrta(&[
+        "plot",
+        "curve",
+        log.to_str().unwrap(),
+        "--out",
+        png.to_str().unwrap(),
+        "--title",
+        "A",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (w, h, _) = decode_png(&png);
+    assert!(w >= 800 && h >= 400, "{w}×{h}");
+
+    check_error(
+        &["plot", "curve", log.to_str().unwrap(), "--out", "/tmp/x.gif"],
+        "must end in .svg or .png",
+    );
+    std::fs::write(&log, "iteration,mean_ttd\n0,14.2\n1,oops\n").unwrap();
+    check_error(
+        &["plot", "curve", log.to_str().unwrap(), "--out", svg.to_str().unwrap()],
+        "curve.csv:3: column 'mean_ttd': 'oops' is not a finite number",
+    );
+}

@@ -7,6 +7,8 @@
 //! - [`snapshot_svg`] / [`snapshot_png`]: one frame as a picture (the paper's Fig. 3).
 //! - [`table_plot_svg`] / [`table_plot_png`]: a [`Table`](dcmrta_sim::table::Table) as grouped
 //!   bars with 95% CI whiskers and the candidate's % improvement.
+//! - [`parse_curve_csv`] / [`curve_plot_svg`] / [`curve_plot_png`]: a learning-curve log as
+//!   one line chart per series.
 //!
 //! Everything here is a pure function from values to a `String` or PNG bytes: no files, no
 //! clock. Text in PNGs is drawn with DejaVu Sans, compiled in (`fonts/`, Bitstream Vera
@@ -16,6 +18,7 @@
 //! All pictures share one [`palette`], so a test can find robots and shelves by colour.
 #![warn(missing_docs)]
 
+mod curve;
 mod draw;
 pub mod palette;
 mod plot;
@@ -23,6 +26,7 @@ mod replay;
 mod snapshot;
 mod typeset;
 
+pub use curve::{Curve, curve_plot_png, curve_plot_svg, parse_curve_csv};
 pub use plot::{table_plot_png, table_plot_svg};
 pub use replay::{ReplayOptions, ReplayRecorder, replay_html};
 pub use snapshot::{SnapshotOptions, nearest_frame, snapshot_png, snapshot_svg};
@@ -38,6 +42,9 @@ pub enum VizError {
     /// The drawing backend failed.
     #[error("drawing failed: {0}")]
     Draw(String),
+    /// The input data is malformed (the message says where and why).
+    #[error("bad input: {0}")]
+    Input(String),
     /// The picture is larger than a bitmap may be.
     #[error("picture too large: {0}")]
     TooLarge(String),
