@@ -31,6 +31,56 @@ pub enum Command {
     Orca(OrcaArgs),
     /// Plot a learning-curve log.
     Plot(PlotArgs),
+    /// Run the allocation service (HTTP and WebSocket; see the README).
+    Serve(ServeArgs),
+}
+
+/// `dcmrta serve`. Every flag can also be set through the environment variable named.
+#[derive(Debug, Args)]
+pub struct ServeArgs {
+    /// Address to listen on (port 0: any free port; the address is printed at start).
+    #[arg(long, env = "DCMRTA_LISTEN", default_value = "127.0.0.1:8080")]
+    pub listen: String,
+    /// Database: `sqlite://FILE?mode=rwc` or `postgres://USER@HOST/DB`.
+    #[arg(long, env = "DATABASE_URL", default_value = "sqlite://dcmrta.db?mode=rwc")]
+    pub database_url: String,
+    /// Most database connections.
+    #[arg(long, env = "DCMRTA_DB_CONNECTIONS", default_value_t = 8)]
+    pub db_connections: u32,
+    /// Bearer token of the admin endpoints (layout writes); without it they are disabled.
+    #[arg(long, env = "DCMRTA_ADMIN_TOKEN", hide_env_values = true)]
+    pub admin_token: Option<String>,
+    /// Largest JSON body and WebSocket message, in bytes.
+    #[arg(long, env = "DCMRTA_MAX_BODY_BYTES", default_value_t = 1 << 20)]
+    pub max_body_bytes: usize,
+    /// Largest layout upload, in bytes.
+    #[arg(long, env = "DCMRTA_MAX_LAYOUT_BYTES", default_value_t = 8 << 20)]
+    pub max_layout_bytes: usize,
+    /// Most robots in one request.
+    #[arg(long, env = "DCMRTA_MAX_ROBOTS", default_value_t = 1000)]
+    pub max_robots: usize,
+    /// Most queued tasks in one request.
+    #[arg(long, env = "DCMRTA_MAX_TASKS", default_value_t = 1000)]
+    pub max_tasks: usize,
+    /// Requests worked on at once per WebSocket connection.
+    #[arg(long, env = "DCMRTA_WS_WINDOW", default_value_t = 16)]
+    pub ws_window: usize,
+    /// Seconds between the server's WebSocket pings.
+    #[arg(long, env = "DCMRTA_WS_PING_SECS", default_value_t = 30)]
+    pub ws_ping_secs: u64,
+    /// Seconds a replica trusts its copy of a registered layout before re-checking the
+    /// database.
+    #[arg(long, env = "DCMRTA_LAYOUT_TTL_SECS", default_value_t = 5)]
+    pub layout_ttl_secs: u64,
+    /// Distance-field cache budget per layout, in MiB.
+    #[arg(long, env = "DCMRTA_NAV_CACHE_MIB", default_value_t = 64)]
+    pub nav_cache_mib: usize,
+    /// Decision log channel capacity; decisions beyond it are dropped and counted.
+    #[arg(long, env = "DCMRTA_LOG_CAPACITY", default_value_t = 10_000)]
+    pub log_capacity: usize,
+    /// Print the OpenAPI description and exit.
+    #[arg(long)]
+    pub print_openapi: bool,
 }
 
 /// `dcmrta collisions`.

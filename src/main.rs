@@ -13,6 +13,8 @@ mod output;
 mod parallel;
 mod plot_cmd;
 mod resolve;
+mod serve_cmd;
+mod service;
 mod sim_cmd;
 mod table_cmd;
 
@@ -31,6 +33,7 @@ fn main() -> ExitCode {
         Command::Collisions(a) => collisions_cmd::run(&a),
         Command::Orca(a) => orca_cmd::run(&a),
         Command::Plot(a) => plot_cmd::run(&a),
+        Command::Serve(a) => serve_cmd::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,6 +1,7 @@
 //! End-to-end tests of the `dcmrta` binary: what a user types, what they see.
 
 mod replay;
+mod service;
 
 use std::path::PathBuf;
 use std::process::{Command, Output};

@@ -1,0 +1,43 @@
+# syntax=docker/dockerfile:1
+# The allocation service (`dcmrta serve`) as a container image.
+#
+#   docker build -t dcmrta .
+#   docker run -p 8080:8080 -e DCMRTA_ADMIN_TOKEN=change-me dcmrta
+#   docker run -p 8080:8080 -e DATABASE_URL=postgres://user:pass@db/dcmrta dcmrta
+#
+# Builder and runtime are the same Debian release, so the binary's glibc matches.
+
+FROM rust:1.95-bookworm AS builder
+WORKDIR /src
+COPY . .
+# Cache mounts keep the registry and the target directory between builds; the binary is copied
+# out of the cached target directory because the mount is not part of the image.
+RUN --mount=type=cache,target=/usr/local/cargo/registry \
+    --mount=type=cache,target=/src/target \
+    cargo build --release --locked --bin dcmrta \
+ && cp target/release/dcmrta /usr/local/bin/dcmrta
+
+FROM debian:bookworm-slim
+# curl only for the HEALTHCHECK; ca-certificates for TLS-terminating proxies' certificates.
+RUN apt-get update \
+ && apt-get install -y --no-install-recommends ca-certificates curl \
+ && rm -rf /var/lib/apt/lists/* \
+ && useradd --system --uid 10001 --user-group --home-dir /var/lib/dcmrta --create-home dcmrta
+COPY --from=builder /usr/local/bin/dcmrta /usr/local/bin/dcmrta
+# The migrations are compiled into the binary and applied at start; the SQL ships alongside
+# for operators who want to read or apply it themselves.
+COPY migrations /usr/share/dcmrta/migrations
+USER dcmrta
+WORKDIR /var/lib/dcmrta
+# Inside the container the service must listen on all interfaces; the SQLite default lives on
+# the volume. Set DATABASE_URL to a postgres:// URL to share layouts between replicas.
+ENV DCMRTA_LISTEN=0.0.0.0:8080 \
+    DATABASE_URL=sqlite:///var/lib/dcmrta/dcmrta.db?mode=rwc
+VOLUME ["/var/lib/dcmrta"]
+EXPOSE 8080
+# SIGTERM stops the server gracefully: in-flight requests finish, the decision log is flushed.
+STOPSIGNAL SIGTERM
+HEALTHCHECK --interval=10s --timeout=3s --start-period=10s --retries=3 \
+    CMD curl -fsS http://127.0.0.1:8080/healthz > /dev/null || exit 1
+ENTRYPOINT ["dcmrta"]
+CMD ["serve"]

@@ -1,0 +1,243 @@
+//! The layout registry over HTTP: `GET /v1/layouts`, `GET|PUT|DELETE /v1/layouts/{name}`.
+//!
+//! Reads are open; writes need the admin token (`Authorization: Bearer <token>`), compared in
+//! constant time. Without a configured token the write endpoints refuse every request.
+
+use axum::extract::rejection::StringRejection;
+use axum::extract::{Path, State};
+use axum::http::{HeaderMap, StatusCode, header};
+use serde::{Deserialize, Serialize};
+use subtle::ConstantTimeEq;
+use utoipa::ToSchema;
+
+use super::AppState;
+use super::problem::{ApiError, ApiJson, Problem};
+use super::registry::{Entry, Map, is_builtin, summary_counts, unavailable};
+
+/// A layout as listed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct LayoutInfo {
+    /// Name to use in allocation requests.
+    pub name: String,
+    /// Compiled into the service (cannot be replaced or deleted).
+    pub builtin: bool,
+    /// Columns.
+    pub width: u32,
+    /// Rows.
+    pub height: u32,
+    /// For registered layouts, changes on every write.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub revision: Option<String>,
+}
+
+/// One layout in full.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct LayoutDetail {
+    /// Name, kind, size and revision.
+    #[serde(flatten)]
+    pub info: LayoutInfo,
+    /// Cells of the main area (where robots and tasks may be).
+    pub main_area_cells: usize,
+    /// Pickup cells.
+    pub pickup_cells: usize,
+    /// Drop cells.
+    pub drop_cells: usize,
+    /// The grid as text: `.` free, `#` blocked, `P` pickup, `D` drop.
+    pub grid: String,
+}
+
+/// All layouts.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct LayoutList {
+    /// Built-ins first, then registered layouts by name.
+    pub layouts: Vec<LayoutInfo>,
+}
+
+fn info(entry: &Entry) -> LayoutInfo {
+    let (width, height) = match &entry.map {
+        Map::Direct { width, height } => (*width, *height),
+        Map::Grid(nav) => (nav.layout().width(), nav.layout().height()),
+    };
+    LayoutInfo {
+        name: entry.name.clone(),
+        builtin: entry.revision.is_none(),
+        width,
+        height,
+        revision: entry.revision.clone(),
+    }
+}
+
+fn detail(entry: &Entry) -> LayoutDetail {
+    let info = info(entry);
+    match &entry.map {
+        Map::Grid(nav) => {
+            let (main_area_cells, pickup_cells, drop_cells) = summary_counts(nav.layout());
+            LayoutDetail {
+                info,
+                main_area_cells,
+                pickup_cells,
+                drop_cells,
+                grid: nav.layout().to_ascii(),
+            }
+        }
+        Map::Direct { width, height } => LayoutDetail {
+            main_area_cells: *width as usize * *height as usize,
+            pickup_cells: 0,
+            drop_cells: 0,
+            grid: String::new(),
+            info,
+        },
+    }
+}
+
+/// Checks the admin bearer token.
+pub fn authorize(state: &AppState, headers: &HeaderMap) -> Result<(), ApiError> {
+    let Some(expected) = state.admin_token.as_deref() else {
+        return Err(ApiError::Unauthorized(
+            "layout writes are disabled: the server has no admin token (--admin-token)".to_owned(),
+        ));
+    };
+    let Some(value) = headers.get(header::AUTHORIZATION) else {
+        return Err(ApiError::Unauthorized(
+            "missing Authorization: Bearer <token> header".to_owned(),
+        ));
+    };
+    let token = value.to_str().ok().and_then(|v| v.strip_prefix("Bearer ")).ok_or_else(|| {
+        ApiError::Unauthorized("malformed Authorization header: expected Bearer <token>".to_owned())
+    })?;
+    if bool::from(token.as_bytes().ct_eq(expected.as_bytes())) {
+        Ok(())
+    } else {
+        Err(ApiError::Unauthorized("wrong admin token".to_owned()))
+    }
+}
+
+/// List the built-in and registered layouts.
+#[utoipa::path(
+    get, path = "/v1/layouts", tag = "layouts",
+    responses(
+        (status = 200, description = "All layouts", body = LayoutList),
+        (status = 503, description = "The layout database is unavailable", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub async fn list(State(state): State<AppState>) -> Result<ApiJson<LayoutList>, ApiError> {
+    let mut layouts = Vec::new();
+    for name in dcmrta_layout::BUILTIN_NAMES {
+        let entry = if *name == "direct" {
+            state.registry.resolve("direct", None, None).await?
+        } else {
+            match state.registry.builtin(name) {
+                Some(e) => e,
+                None => continue,
+            }
+        };
+        let mut i = info(&entry);
+        i.name = (*name).to_owned();
+        layouts.push(i);
+    }
+    for stored in state.registry.db().layouts().await.map_err(unavailable)? {
+        layouts.push(LayoutInfo {
+            name: stored.name,
+            builtin: false,
+            width: u32::try_from(stored.width).unwrap_or(0),
+            height: u32::try_from(stored.height).unwrap_or(0),
+            revision: Some(stored.revision),
+        });
+    }
+    Ok(ApiJson(LayoutList { layouts }))
+}
+
+/// One layout: size, region counts and the grid as text.
+#[utoipa::path(
+    get, path = "/v1/layouts/{name}", tag = "layouts",
+    params(("name" = String, Path, description = "Layout name")),
+    responses(
+        (status = 200, description = "The layout", body = LayoutDetail),
+        (status = 404, description = "No such layout", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The layout database is unavailable", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub async fn get(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+) -> Result<ApiJson<LayoutDetail>, ApiError> {
+    let entry = if name == "direct" {
+        Some(state.registry.resolve("direct", None, None).await?)
+    } else if let Some(e) = state.registry.builtin(&name) {
+        Some(e)
+    } else if is_builtin(&name) {
+        None
+    } else {
+        state.registry.registered(&name).await?
+    };
+    let entry = entry.ok_or_else(|| ApiError::NotFound(format!("no layout named '{name}'")))?;
+    let mut d = detail(&entry);
+    d.info.name = name;
+    Ok(ApiJson(d))
+}
+
+/// Register or replace a layout (admin). The body is the layout text: MovingAI `.map`, SBPL
+/// `.cfg` or the JSON grid format, recognised by its content.
+#[utoipa::path(
+    put, path = "/v1/layouts/{name}", tag = "layouts",
+    params(("name" = String, Path, description = "Layout name: 1-64 of A-Z a-z 0-9 _ - .")),
+    request_body(content = String, content_type = "text/plain", description = "Layout text"),
+    responses(
+        (status = 200, description = "Replaced", body = LayoutInfo),
+        (status = 201, description = "Created", body = LayoutInfo),
+        (status = 400, description = "The text does not parse (line and column in the detail)", body = Problem, content_type = "application/problem+json"),
+        (status = 401, description = "Missing, malformed or wrong admin token", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "A built-in layout", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body over the layout size limit", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid name or invalid layout (no free cell, unreachable pickup or drop, bad dimensions)", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The layout database is unavailable", body = Problem, content_type = "application/problem+json"),
+    ),
+    security(("admin_token" = []))
+)]
+pub async fn put(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+    headers: HeaderMap,
+    body: Result<String, StringRejection>,
+) -> Result<(StatusCode, ApiJson<LayoutInfo>), ApiError> {
+    authorize(&state, &headers)?;
+    let body = body.map_err(|e| {
+        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+            ApiError::TooLarge(format!(
+                "the layout is larger than the limit of {} bytes",
+                state.limits.max_layout_bytes
+            ))
+        } else {
+            ApiError::BadLayout(format!("the body is not UTF-8 text: {}", e.body_text()))
+        }
+    })?;
+    let (entry, replaced) = state.registry.put(&name, body).await?;
+    let status = if replaced { StatusCode::OK } else { StatusCode::CREATED };
+    Ok((status, ApiJson(info(&entry))))
+}
+
+/// Delete a registered layout (admin).
+#[utoipa::path(
+    delete, path = "/v1/layouts/{name}", tag = "layouts",
+    params(("name" = String, Path, description = "Layout name")),
+    responses(
+        (status = 204, description = "Deleted"),
+        (status = 401, description = "Missing, malformed or wrong admin token", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such registered layout", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "A built-in layout", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The layout database is unavailable", body = Problem, content_type = "application/problem+json"),
+    ),
+    security(("admin_token" = []))
+)]
+pub async fn delete(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+    headers: HeaderMap,
+) -> Result<StatusCode, ApiError> {
+    authorize(&state, &headers)?;
+    if state.registry.delete(&name).await? {
+        Ok(StatusCode::NO_CONTENT)
+    } else {
+        Err(ApiError::NotFound(format!("no registered layout named '{name}'")))
+    }
+}

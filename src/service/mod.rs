@@ -1,0 +1,156 @@
+//! The allocation service behind `dcmrta serve`: HTTP and WebSocket over axum, layouts and
+//! the decision log in SQLite or PostgreSQL.
+//!
+//! [`app`] builds the router from an [`AppState`], so tests drive it with
+//! `tower::ServiceExt::oneshot` as well as over a real socket. Every route module is named
+//! after its resource; every error is an [`problem::ApiError`] answered as RFC 9457 problem
+//! details. The policies and navigation are the pure crates' (`dcmrta-alloc`, `dcmrta-nav`):
+//! the service only parses requests, resolves layouts and logs decisions.
+
+pub mod allocate;
+pub mod db;
+pub mod decision_log;
+pub mod layouts;
+pub mod openapi;
+pub mod problem;
+pub mod registry;
+pub mod ws;
+
+#[cfg(test)]
+mod tests;
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use axum::Router;
+use axum::extract::{DefaultBodyLimit, State};
+use axum::response::IntoResponse;
+use axum::routing::{get, post};
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+use self::decision_log::{DecisionLog, LogStats};
+use self::problem::ApiJson;
+use self::registry::Registry;
+
+/// Configurable limits.
+#[derive(Debug, Clone)]
+pub struct Limits {
+    /// Largest JSON body (and WebSocket message), in bytes.
+    pub max_body_bytes: usize,
+    /// Largest layout upload, in bytes.
+    pub max_layout_bytes: usize,
+    /// Most robots in one request.
+    pub max_robots: usize,
+    /// Most queued tasks in one request.
+    pub max_tasks: usize,
+    /// Requests worked on at once per WebSocket connection.
+    pub ws_window: usize,
+    /// Interval between the server's WebSocket pings.
+    pub ws_ping_interval: Duration,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            max_body_bytes: 1 << 20,
+            max_layout_bytes: 8 << 20,
+            max_robots: 1000,
+            max_tasks: 1000,
+            ws_window: 16,
+            ws_ping_interval: Duration::from_secs(30),
+        }
+    }
+}
+
+/// Everything a handler needs; cheap to clone.
+#[derive(Clone)]
+pub struct AppState {
+    /// Layouts and their navigators.
+    pub registry: Arc<Registry>,
+    /// Where decisions are recorded.
+    pub log: DecisionLog,
+    /// The admin token; `None` disables layout writes.
+    pub admin_token: Option<Arc<str>>,
+    /// Limits.
+    pub limits: Arc<Limits>,
+}
+
+/// `GET /healthz`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Health {
+    /// Always `ok` while the process answers.
+    pub status: String,
+    /// `ok` or `unavailable`.
+    pub database: String,
+    /// The service's version.
+    pub version: String,
+    /// Decision log counters.
+    pub decision_log: LogStatsBody,
+}
+
+/// Decision log counters (see [`LogStats`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+pub struct LogStatsBody {
+    /// Decisions written to the database.
+    pub written: u64,
+    /// Decisions dropped because the log's channel was full.
+    pub dropped: u64,
+    /// Decisions waiting to be written.
+    pub pending: u64,
+    /// Failed insert attempts (each retried).
+    pub failed_attempts: u64,
+    /// Decisions given up at shutdown because the database stayed unavailable.
+    pub lost: u64,
+}
+
+impl From<LogStats> for LogStatsBody {
+    fn from(s: LogStats) -> Self {
+        LogStatsBody {
+            written: s.written,
+            dropped: s.dropped,
+            pending: s.pending,
+            failed_attempts: s.failed_attempts,
+            lost: s.lost,
+        }
+    }
+}
+
+/// Liveness, database state and decision log counters.
+#[utoipa::path(
+    get, path = "/healthz", tag = "service",
+    responses((status = 200, description = "The service answers", body = Health))
+)]
+pub async fn healthz(State(state): State<AppState>) -> ApiJson<Health> {
+    let database = if state.registry.db().ping().await { "ok" } else { "unavailable" };
+    ApiJson(Health {
+        status: "ok".to_owned(),
+        database: database.to_owned(),
+        version: env!("CARGO_PKG_VERSION").to_owned(),
+        decision_log: state.log.stats().into(),
+    })
+}
+
+/// The service's routes.
+pub fn app(state: AppState) -> Router {
+    let body_limit = DefaultBodyLimit::max(state.limits.max_body_bytes);
+    let layout_limit = DefaultBodyLimit::max(state.limits.max_layout_bytes);
+    Router::new()
+        .route("/v1/allocate", post(allocate::allocate).layer(body_limit))
+        .route("/v1/allocate/batch", post(allocate::batch).layer(body_limit))
+        .route("/v1/layouts", get(layouts::list))
+        .route(
+            "/v1/layouts/{name}",
+            get(layouts::get).put(layouts::put).delete(layouts::delete).layer(layout_limit),
+        )
+        .route("/v1/ws", get(ws::handler))
+        .route("/healthz", get(healthz))
+        .route("/openapi.json", get(openapi::serve))
+        .fallback(problem::not_found)
+        .method_not_allowed_fallback(problem::method_not_allowed)
+        .with_state(state)
+        // A panic is a bug; answer it as a 500 problem rather than dropping the connection.
+        .layer(tower_http::catch_panic::CatchPanicLayer::custom(|_| {
+            problem::ApiError::Internal("a handler panicked".to_owned()).into_response()
+        }))
+}

@@ -1,0 +1,70 @@
+//! The OpenAPI 3.1 description of the service, generated from the handlers' and types'
+//! annotations, served at `/openapi.json` and committed as `openapi/openapi.json`
+//! (regenerate with `dcmrta serve --print-openapi > openapi/openapi.json`).
+
+use axum::response::{IntoResponse, Response};
+use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
+use utoipa::{Modify, OpenApi};
+
+use super::allocate::{
+    AllocateBody, BatchBody, BatchDecision, Decision, Distance, Point, RobotBody, Score, TaskBody,
+};
+use super::layouts::{LayoutDetail, LayoutInfo, LayoutList};
+use super::problem::Problem;
+use super::{Health, LogStatsBody};
+
+/// The API description.
+#[derive(OpenApi)]
+#[openapi(
+    info(
+        title = "dcmrta allocation service",
+        description = "Warehouse multi-robot task allocation (DC-MRTA): which queued task a free robot takes next. Errors are RFC 9457 problem details. WebSocket: GET /v1/ws with messages {seq, type: \"allocate\", ...AllocateBody} answered by {seq, type: \"decision\", ...Decision} or {seq, type: \"error\", problem}.",
+        license(name = "MIT")
+    ),
+    paths(
+        super::allocate::allocate,
+        super::allocate::batch,
+        super::layouts::list,
+        super::layouts::get,
+        super::layouts::put,
+        super::layouts::delete,
+        super::ws::handler,
+        super::healthz,
+        serve,
+    ),
+    components(schemas(
+        AllocateBody, BatchBody, Decision, BatchDecision, Score, Distance, Point, RobotBody,
+        TaskBody, Problem, LayoutInfo, LayoutDetail, LayoutList, Health, LogStatsBody
+    )),
+    modifiers(&AdminToken)
+)]
+pub struct ApiDoc;
+
+struct AdminToken;
+
+impl Modify for AdminToken {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        let components = openapi.components.get_or_insert_with(Default::default);
+        components.add_security_scheme(
+            "admin_token",
+            SecurityScheme::Http(HttpBuilder::new().scheme(HttpAuthScheme::Bearer).build()),
+        );
+    }
+}
+
+/// The description as pretty-printed JSON with a final newline, exactly as committed.
+pub fn json() -> String {
+    let mut text =
+        ApiDoc::openapi().to_pretty_json().unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
+    text.push('\n');
+    text
+}
+
+/// This OpenAPI description.
+#[utoipa::path(
+    get, path = "/openapi.json", tag = "service",
+    responses((status = 200, description = "The OpenAPI 3.1 description", content_type = "application/json"))
+)]
+pub async fn serve() -> Response {
+    ([(axum::http::header::CONTENT_TYPE, "application/json")], json()).into_response()
+}

@@ -1,0 +1,200 @@
+//! The service's one error type and its wire form, RFC 9457 problem details.
+//!
+//! Every failure a handler can meet is an [`ApiError`]; it maps once to a status code, a stable
+//! `type` URI and a human-readable `detail`. Server-side failures (5xx) are logged with their
+//! cause and answered without it. [`ApiJson`] is the JSON extractor whose rejections come back
+//! in the same format, so a malformed body never produces axum's plain-text answer.
+
+use axum::extract::rejection::JsonRejection;
+use axum::extract::{FromRequest, Request};
+use axum::http::{HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+/// An RFC 9457 problem details object (`application/problem+json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Problem {
+    /// A URI identifying the kind of problem; stable, for programs to match on.
+    #[serde(rename = "type")]
+    pub kind: String,
+    /// A short summary of the kind of problem, the same for every occurrence.
+    pub title: String,
+    /// The HTTP status code.
+    pub status: u16,
+    /// What went wrong in this occurrence, precise enough to fix the request.
+    pub detail: String,
+}
+
+/// The media type of problem details.
+pub const PROBLEM_JSON: &str = "application/problem+json";
+
+/// Why a request failed.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ApiError {
+    /// The body is not JSON, or not well-formed (400).
+    MalformedJson(String),
+    /// Uploaded layout text does not parse (400); the detail has line and column.
+    BadLayout(String),
+    /// The body is JSON but does not have the expected shape or types (422).
+    InvalidBody(String),
+    /// The request is well-formed but its content cannot be used (422): unknown ids, off-grid
+    /// cells, duplicates, an empty queue and the like.
+    Unprocessable {
+        /// Stable slug of the problem type.
+        slug: &'static str,
+        /// What exactly is wrong.
+        detail: String,
+    },
+    /// The body is not `application/json` (415).
+    UnsupportedMediaType(String),
+    /// The body, or a list in it, is larger than the configured limit (413).
+    TooLarge(String),
+    /// No such resource (404).
+    NotFound(String),
+    /// Missing, malformed or wrong admin token (401).
+    Unauthorized(String),
+    /// The path exists but not with this method (405).
+    MethodNotAllowed(String),
+    /// The operation is not allowed on this resource, e.g. deleting a built-in layout (409).
+    Conflict(String),
+    /// The database cannot be reached right now (503).
+    Unavailable(String),
+    /// A bug or an unexpected server-side failure (500); the detail is logged, not sent.
+    Internal(String),
+}
+
+impl ApiError {
+    /// A 422 with the given problem slug.
+    pub fn unprocessable(slug: &'static str, detail: impl Into<String>) -> Self {
+        ApiError::Unprocessable { slug, detail: detail.into() }
+    }
+
+    /// The status code this error is answered with.
+    pub fn status(&self) -> StatusCode {
+        match self {
+            ApiError::MalformedJson(_) | ApiError::BadLayout(_) => StatusCode::BAD_REQUEST,
+            ApiError::InvalidBody(_) | ApiError::Unprocessable { .. } => {
+                StatusCode::UNPROCESSABLE_ENTITY
+            }
+            ApiError::UnsupportedMediaType(_) => StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            ApiError::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
+            ApiError::NotFound(_) => StatusCode::NOT_FOUND,
+            ApiError::Unauthorized(_) => StatusCode::UNAUTHORIZED,
+            ApiError::Conflict(_) => StatusCode::CONFLICT,
+            ApiError::MethodNotAllowed(_) => StatusCode::METHOD_NOT_ALLOWED,
+            ApiError::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
+            ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+        }
+    }
+
+    fn slug_and_title(&self) -> (&'static str, &'static str) {
+        match self {
+            ApiError::MalformedJson(_) => ("malformed-json", "Malformed JSON"),
+            ApiError::BadLayout(_) => ("layout-syntax", "Layout does not parse"),
+            ApiError::InvalidBody(_) => ("invalid-body", "Invalid request body"),
+            ApiError::Unprocessable { slug, .. } => (slug, "Unprocessable request"),
+            ApiError::UnsupportedMediaType(_) => {
+                ("unsupported-media-type", "Unsupported media type")
+            }
+            ApiError::TooLarge(_) => ("too-large", "Request too large"),
+            ApiError::NotFound(_) => ("not-found", "Not found"),
+            ApiError::Unauthorized(_) => ("unauthorized", "Unauthorized"),
+            ApiError::Conflict(_) => ("conflict", "Conflict"),
+            ApiError::MethodNotAllowed(_) => ("method-not-allowed", "Method not allowed"),
+            ApiError::Unavailable(_) => ("unavailable", "Service unavailable"),
+            ApiError::Internal(_) => ("internal", "Internal server error"),
+        }
+    }
+
+    /// The problem details object of this error; 5xx details are replaced by a generic text.
+    pub fn problem(&self) -> Problem {
+        let (slug, title) = self.slug_and_title();
+        let detail = match self {
+            ApiError::Internal(_) => "the server failed to answer; the cause is logged".to_owned(),
+            ApiError::MalformedJson(d)
+            | ApiError::BadLayout(d)
+            | ApiError::InvalidBody(d)
+            | ApiError::Unprocessable { detail: d, .. }
+            | ApiError::UnsupportedMediaType(d)
+            | ApiError::TooLarge(d)
+            | ApiError::NotFound(d)
+            | ApiError::Unauthorized(d)
+            | ApiError::Conflict(d)
+            | ApiError::MethodNotAllowed(d)
+            | ApiError::Unavailable(d) => d.clone(),
+        };
+        Problem {
+            kind: format!("https://dcmrta.invalid/problems/{slug}"),
+            title: title.to_owned(),
+            status: self.status().as_u16(),
+            detail,
+        }
+    }
+}
+
+impl From<JsonRejection> for ApiError {
+    fn from(rejection: JsonRejection) -> Self {
+        match rejection {
+            JsonRejection::JsonSyntaxError(e) => ApiError::MalformedJson(e.body_text()),
+            JsonRejection::JsonDataError(e) => ApiError::InvalidBody(e.body_text()),
+            JsonRejection::MissingJsonContentType(_) => ApiError::UnsupportedMediaType(
+                "expected a body with Content-Type: application/json".to_owned(),
+            ),
+            JsonRejection::BytesRejection(e) if e.status() == StatusCode::PAYLOAD_TOO_LARGE => {
+                ApiError::TooLarge(format!("the body is larger than the limit: {}", e.body_text()))
+            }
+            other => ApiError::MalformedJson(other.body_text()),
+        }
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        if let ApiError::Internal(cause) = &self {
+            eprintln!("dcmrta serve: internal error: {cause}");
+        }
+        problem_response(&self.problem())
+    }
+}
+
+/// The HTTP response carrying `problem`.
+pub fn problem_response(problem: &Problem) -> Response {
+    let status = StatusCode::from_u16(problem.status).unwrap_or(StatusCode::INTERNAL_SERVER_ERROR);
+    let mut response = (status, axum::Json(problem)).into_response();
+    response.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static(PROBLEM_JSON));
+    response
+}
+
+/// `axum::Json` with rejections answered as problem details.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ApiJson<T>(pub T);
+
+impl<S: Send + Sync, T: serde::de::DeserializeOwned> FromRequest<S> for ApiJson<T> {
+    type Rejection = ApiError;
+
+    async fn from_request(request: Request, state: &S) -> Result<Self, ApiError> {
+        let axum::Json(value) = axum::Json::<T>::from_request(request, state).await?;
+        Ok(ApiJson(value))
+    }
+}
+
+impl<T: Serialize> IntoResponse for ApiJson<T> {
+    fn into_response(self) -> Response {
+        axum::Json(self.0).into_response()
+    }
+}
+
+/// Requests for an unknown path are answered as problem details, not an empty 404.
+pub async fn not_found(request: Request) -> ApiError {
+    ApiError::NotFound(format!("no route for {} {}", request.method(), request.uri().path()))
+}
+
+/// A known path asked with a method it does not have.
+pub async fn method_not_allowed(request: Request) -> ApiError {
+    ApiError::MethodNotAllowed(format!(
+        "{} is not allowed on {}",
+        request.method(),
+        request.uri().path()
+    ))
+}

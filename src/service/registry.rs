@@ -1,0 +1,331 @@
+//! Layouts the service can allocate on, and one navigator per layout shared by all requests.
+//!
+//! Built-in layouts are compiled in and built on first use. Registered layouts live in the
+//! database so that every replica sees them; a replica keeps each one it has loaded, with its
+//! `GridNav` (and so its distance-field cache), and re-checks the stored revision after
+//! `ttl`, so a layout replaced through another replica is picked up within `ttl`. While the
+//! database is unavailable a cached copy keeps being used.
+//!
+//! The `direct` metric needs no grid: a [`Map::Direct`] is only its bounds.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::{Duration, Instant};
+
+use dcmrta_layout::{BUILTIN_NAMES, Cell, CellKind, Layout, LayoutError, MAX_SIDE};
+use dcmrta_nav::{Connectivity, Direct, DistanceOracle, GridNav};
+
+use super::db::{Db, StoredLayout};
+use super::problem::ApiError;
+
+/// What distances are measured on.
+pub enum Map {
+    /// An obstacle-free `width × height` grid with the Euclidean metric.
+    Direct {
+        /// Columns.
+        width: u32,
+        /// Rows.
+        height: u32,
+    },
+    /// A grid layout with 4-connected shortest paths from a shared cache.
+    Grid(Arc<GridNav>),
+}
+
+/// A resolved layout: its name and navigator.
+pub struct Entry {
+    /// The name decisions are logged under (`direct:WxH` for the direct metric).
+    pub name: String,
+    /// The map.
+    pub map: Map,
+    /// For registered layouts, the stored revision this entry was built from.
+    pub revision: Option<String>,
+}
+
+impl Entry {
+    /// The metric.
+    pub fn oracle(&self) -> &dyn DistanceOracle {
+        match &self.map {
+            Map::Direct { .. } => &Direct,
+            Map::Grid(nav) => nav.as_ref(),
+        }
+    }
+
+    /// Checks that `cell` can be used as a robot position or task end: on the grid and in the
+    /// main area (so every distance between two usable cells is finite).
+    pub fn check_cell(&self, cell: Cell, what: &str) -> Result<(), ApiError> {
+        let (width, height) = match &self.map {
+            Map::Direct { width, height } => (*width, *height),
+            Map::Grid(nav) => (nav.layout().width(), nav.layout().height()),
+        };
+        if cell.x >= width || cell.y >= height {
+            return Err(ApiError::unprocessable(
+                "off-grid",
+                format!(
+                    "{what} ({}, {}) is outside the {width}×{height} layout '{}'",
+                    cell.x, cell.y, self.name
+                ),
+            ));
+        }
+        if let Map::Grid(nav) = &self.map {
+            let layout = nav.layout();
+            if !layout.is_passable(cell) {
+                return Err(ApiError::unprocessable(
+                    "blocked-cell",
+                    format!(
+                        "{what} ({}, {}) is a blocked cell of layout '{}'",
+                        cell.x, cell.y, self.name
+                    ),
+                ));
+            }
+            if !layout.in_main_area(cell) {
+                return Err(ApiError::unprocessable(
+                    "unreachable-cell",
+                    format!(
+                        "{what} ({}, {}) cannot be reached from the main area of layout '{}'",
+                        cell.x, cell.y, self.name
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Summary of a layout for listings.
+pub fn summary_counts(layout: &Layout) -> (usize, usize, usize) {
+    (
+        layout.main_area().len(),
+        layout.cells_of(CellKind::Pickup).len(),
+        layout.cells_of(CellKind::Drop).len(),
+    )
+}
+
+/// Whether `name` is a built-in layout name (the parametric `direct:WxH` included).
+pub fn is_builtin(name: &str) -> bool {
+    BUILTIN_NAMES.contains(&name) || name.starts_with("direct:") || name.starts_with("gen:")
+}
+
+/// Checks a name for registration: 1–64 characters of `A–Z a–z 0–9 _ - .`, not a built-in.
+pub fn check_new_name(name: &str) -> Result<(), ApiError> {
+    if is_builtin(name) {
+        return Err(ApiError::Conflict(format!(
+            "'{name}' is a built-in layout; built-ins cannot be replaced or deleted"
+        )));
+    }
+    let ok_char = |c: char| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.');
+    if name.is_empty() || name.len() > 64 || !name.chars().all(ok_char) {
+        return Err(ApiError::unprocessable(
+            "invalid-layout-name",
+            format!(
+                "layout name {name:?} must be 1 to 64 characters of letters, digits, '_', '-' \
+                 and '.'"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+struct Cached {
+    entry: Arc<Entry>,
+    checked: Instant,
+}
+
+/// The layouts of one service instance.
+pub struct Registry {
+    db: Db,
+    ttl: Duration,
+    cache_bytes: usize,
+    builtins: Mutex<HashMap<String, Arc<Entry>>>,
+    registered: Mutex<HashMap<String, Cached>>,
+}
+
+impl Registry {
+    /// A registry over `db`; `cache_bytes` is each grid navigator's distance-field budget.
+    pub fn new(db: Db, ttl: Duration, cache_bytes: usize) -> Self {
+        Registry {
+            db,
+            ttl,
+            cache_bytes,
+            builtins: Mutex::new(HashMap::new()),
+            registered: Mutex::new(HashMap::new()),
+        }
+    }
+
+    /// The database the registry stores layouts in.
+    pub fn db(&self) -> &Db {
+        &self.db
+    }
+
+    fn grid_entry(&self, name: &str, layout: Layout, revision: Option<String>) -> Arc<Entry> {
+        let nav = GridNav::with_cache_bytes(Arc::new(layout), Connectivity::Four, self.cache_bytes);
+        Arc::new(Entry { name: name.to_owned(), map: Map::Grid(Arc::new(nav)), revision })
+    }
+
+    /// The built-in layout `name` (not `direct`), built once.
+    pub fn builtin(&self, name: &str) -> Option<Arc<Entry>> {
+        if !BUILTIN_NAMES.contains(&name) {
+            return None;
+        }
+        let mut builtins = self.builtins.lock().unwrap_or_else(PoisonError::into_inner);
+        if let Some(e) = builtins.get(name) {
+            return Some(Arc::clone(e));
+        }
+        let layout = dcmrta_layout::builtin(name).ok()?;
+        let entry = self.grid_entry(name, layout, None);
+        builtins.insert(name.to_owned(), Arc::clone(&entry));
+        Some(entry)
+    }
+
+    /// The layout a request names: `direct` (with its optional size), a built-in or a
+    /// registered layout.
+    pub async fn resolve(
+        &self,
+        name: &str,
+        width: Option<u32>,
+        height: Option<u32>,
+    ) -> Result<Arc<Entry>, ApiError> {
+        if name == "direct" {
+            let (width, height) = (width.unwrap_or(64), height.unwrap_or(64));
+            if width == 0 || height == 0 || width > MAX_SIDE || height > MAX_SIDE {
+                return Err(ApiError::unprocessable(
+                    "invalid-size",
+                    format!(
+                        "direct layout {width}×{height} is outside 1×1 ..= {MAX_SIDE}×{MAX_SIDE}"
+                    ),
+                ));
+            }
+            return Ok(Arc::new(Entry {
+                name: format!("direct:{width}x{height}"),
+                map: Map::Direct { width, height },
+                revision: None,
+            }));
+        }
+        if width.is_some() || height.is_some() {
+            return Err(ApiError::unprocessable(
+                "invalid-size",
+                format!("width and height apply only to layout \"direct\", not to '{name}'"),
+            ));
+        }
+        if let Some(entry) = self.builtin(name) {
+            return Ok(entry);
+        }
+        if is_builtin(name) {
+            return Err(unknown_layout(name));
+        }
+        self.registered(name).await?.ok_or_else(|| unknown_layout(name))
+    }
+
+    /// A registered layout, from the local cache while fresh, else from the database.
+    pub async fn registered(&self, name: &str) -> Result<Option<Arc<Entry>>, ApiError> {
+        let cached = {
+            let map = self.registered.lock().unwrap_or_else(PoisonError::into_inner);
+            map.get(name).map(|c| (Arc::clone(&c.entry), c.checked.elapsed() < self.ttl))
+        };
+        if let Some((entry, true)) = &cached {
+            return Ok(Some(Arc::clone(entry)));
+        }
+        let revision = match self.db.layout_revision(name).await {
+            Ok(r) => r,
+            // A stale copy is better than failing the decision while the database is down.
+            Err(e) => match cached {
+                Some((entry, _)) => return Ok(Some(entry)),
+                None => return Err(unavailable(e)),
+            },
+        };
+        let Some(revision) = revision else {
+            self.forget(name);
+            return Ok(None);
+        };
+        if let Some((entry, _)) = cached
+            && entry.revision.as_deref() == Some(revision.as_str())
+        {
+            self.remember(name, Arc::clone(&entry));
+            return Ok(Some(entry));
+        }
+        let Some(stored) = self.db.layout(name).await.map_err(unavailable)? else {
+            self.forget(name);
+            return Ok(None);
+        };
+        let layout = dcmrta_layout::parse(&stored.source, name).map_err(|e| {
+            ApiError::Internal(format!("stored layout '{name}' no longer parses: {e}"))
+        })?;
+        let entry = self.grid_entry(name, layout, Some(stored.revision));
+        self.remember(name, Arc::clone(&entry));
+        Ok(Some(entry))
+    }
+
+    /// Parses and stores a layout; returns its entry and whether it replaced one.
+    pub async fn put(&self, name: &str, source: String) -> Result<(Arc<Entry>, bool), ApiError> {
+        check_new_name(name)?;
+        let layout = parse_upload(&source)?;
+        let stored = StoredLayout {
+            name: name.to_owned(),
+            source,
+            width: i64::from(layout.width()),
+            height: i64::from(layout.height()),
+            revision: uuid::Uuid::new_v4().to_string(),
+            updated_at_ms: now_ms(),
+        };
+        let existed = self.db.put_layout(&stored).await.map_err(unavailable)?;
+        let entry = self.grid_entry(name, layout.with_name(name), Some(stored.revision));
+        self.remember(name, Arc::clone(&entry));
+        Ok((entry, existed))
+    }
+
+    /// Deletes a registered layout; `false` if there was none.
+    pub async fn delete(&self, name: &str) -> Result<bool, ApiError> {
+        if is_builtin(name) {
+            return Err(ApiError::Conflict(format!(
+                "'{name}' is a built-in layout; built-ins cannot be replaced or deleted"
+            )));
+        }
+        let existed = self.db.delete_layout(name).await.map_err(unavailable)?;
+        self.forget(name);
+        Ok(existed)
+    }
+
+    fn remember(&self, name: &str, entry: Arc<Entry>) {
+        let mut map = self.registered.lock().unwrap_or_else(PoisonError::into_inner);
+        map.insert(name.to_owned(), Cached { entry, checked: Instant::now() });
+    }
+
+    fn forget(&self, name: &str) {
+        self.registered.lock().unwrap_or_else(PoisonError::into_inner).remove(name);
+    }
+}
+
+/// Parses uploaded layout text; syntax errors are 400, invalid layouts 422.
+pub fn parse_upload(source: &str) -> Result<Layout, ApiError> {
+    dcmrta_layout::parse(source, "<request body>").map_err(|e| match e {
+        LayoutError::Parse(p) => ApiError::BadLayout(p.to_string()),
+        other => ApiError::unprocessable("invalid-layout", other.to_string()),
+    })
+}
+
+fn unknown_layout(name: &str) -> ApiError {
+    ApiError::unprocessable(
+        "unknown-layout",
+        format!(
+            "unknown layout '{name}': expected direct, a built-in ({}) or a registered layout",
+            BUILTIN_NAMES
+                .iter()
+                .filter(|n| **n != "direct")
+                .copied()
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    )
+}
+
+/// The database error as a 503 (logged with its cause).
+pub fn unavailable(e: sqlx::Error) -> ApiError {
+    eprintln!("dcmrta serve: database error: {e}");
+    ApiError::Unavailable("the layout database is unavailable; try again".to_owned())
+}
+
+/// Unix milliseconds now.
+pub fn now_ms() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| i64::try_from(d.as_millis()).unwrap_or(i64::MAX))
+}

@@ -1,0 +1,873 @@
+//! Unit tests of the service through its router (`tower::ServiceExt::oneshot`, no socket), of
+//! the decision log and of the WebSocket session over channels.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use axum::Router;
+use axum::body::Body;
+use axum::http::{Request, StatusCode, header};
+use dcmrta_alloc::{AllocationRequest, Policy, Rbts, RobotState, Task};
+use dcmrta_layout::{Cell, CellKind};
+use dcmrta_nav::{Connectivity, GridNav};
+use serde_json::{Value, json};
+use tower::ServiceExt;
+
+use super::db::{Db, DecisionRow};
+use super::decision_log::{DecisionLog, LogWriter};
+use super::registry::Registry;
+use super::ws::{Frame, session};
+use super::{AppState, Limits, app};
+
+const TOKEN: &str = "s3cret-token";
+
+/// A layout with a passable cell outside the main area: (4, 0)–(4, 2) is a 3-cell strip cut
+/// off by the wall in column 3 from the 9-cell main area.
+const ISLAND_MAP: &str = "type octile\nheight 3\nwidth 5\nmap\n...@.\n...@.\n...@.\n";
+
+async fn state(limits: Limits) -> (AppState, LogWriter) {
+    let db = Db::connect("sqlite::memory:", 1).await.unwrap();
+    let (log, writer) = DecisionLog::start(db.clone(), 1000);
+    let state = AppState {
+        registry: Arc::new(Registry::new(db, Duration::from_secs(5), 8 << 20)),
+        log,
+        admin_token: Some(Arc::from(TOKEN)),
+        limits: Arc::new(limits),
+    };
+    (state, writer)
+}
+
+struct Reply {
+    status: StatusCode,
+    content_type: String,
+    body: Value,
+}
+
+async fn call(app: &Router, method: &str, uri: &str, auth: Option<&str>, body: Body) -> Reply {
+    let mut request = Request::builder().method(method).uri(uri);
+    if method == "POST" {
+        request = request.header(header::CONTENT_TYPE, "application/json");
+    }
+    if let Some(a) = auth {
+        request = request.header(header::AUTHORIZATION, a);
+    }
+    let response = app.clone().oneshot(request.body(body).unwrap()).await.unwrap();
+    let status = response.status();
+    let content_type = response
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .map(|v| v.to_str().unwrap().to_owned())
+        .unwrap_or_default();
+    let bytes = axum::body::to_bytes(response.into_body(), usize::MAX).await.unwrap();
+    let body = if bytes.is_empty() { Value::Null } else { serde_json::from_slice(&bytes).unwrap() };
+    Reply { status, content_type, body }
+}
+
+async fn post(app: &Router, uri: &str, body: &Value) -> Reply {
+    call(app, "POST", uri, None, Body::from(body.to_string())).await
+}
+
+/// Asserts a problem-details answer with `status`, type slug and a detail containing `detail`.
+fn assert_problem(reply: &Reply, status: u16, slug: &str, detail: &str, case: &str) {
+    assert_eq!(reply.status.as_u16(), status, "{case}: {}", reply.body);
+    assert_eq!(reply.content_type, "application/problem+json", "{case}");
+    let p = &reply.body;
+    assert_eq!(p["status"], status, "{case}");
+    assert_eq!(p["type"], format!("https://dcmrta.invalid/problems/{slug}"), "{case}: {p}");
+    assert!(p["title"].as_str().is_some_and(|t| !t.is_empty()), "{case}");
+    let d = p["detail"].as_str().unwrap();
+    assert!(d.contains(detail), "{case}: expected '{detail}' in '{d}'");
+}
+
+fn robot(id: u64, x: u32, y: u32, remaining: f64) -> Value {
+    json!({"id": id, "position": {"x": x, "y": y}, "remaining_time": remaining})
+}
+
+fn task(id: u64, o: (u32, u32), d: (u32, u32)) -> Value {
+    json!({"id": id, "origin": {"x": o.0, "y": o.1}, "destination": {"x": d.0, "y": d.1}})
+}
+
+/// A valid `direct` request: robot 1 at (0, 0) is free; task 7's pickup is 5 away, task 8's 1.
+fn direct_body() -> Value {
+    json!({
+        "layout": "direct", "width": 10, "height": 10,
+        "robots": [robot(1, 0, 0, 0.0), robot(2, 9, 9, 4.5)],
+        "queue": [task(7, (3, 4), (3, 0)), task(8, (1, 0), (1, 3))],
+        "free_robot": 1, "policy": "mpdm"
+    })
+}
+
+fn with(mut body: Value, key: &str, value: Value) -> Value {
+    body[key] = value;
+    body
+}
+
+#[tokio::test]
+async fn mpdm_on_direct_takes_the_nearest_pickup_and_reports_k_and_l() {
+    let (state, _writer) = state(Limits::default()).await;
+    let app = app(state);
+    let r = post(&app, "/v1/allocate", &direct_body()).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    assert_eq!(r.content_type, "application/json");
+    let b = &r.body;
+    assert_eq!(b["task_id"], 8);
+    assert_eq!(b["robot_id"], 1);
+    assert_eq!(b["policy"], "mpdm");
+    assert_eq!(b["version"], env!("CARGO_PKG_VERSION"));
+    assert_eq!(b["scores"], json!([{"task_id": 7, "score": -5.0}, {"task_id": 8, "score": -1.0}]));
+    assert_eq!(
+        b["distances"],
+        json!([{"task_id": 7, "k": 5.0, "l": 4.0}, {"task_id": 8, "k": 1.0, "l": 3.0}])
+    );
+    assert!(uuid::Uuid::parse_str(b["decision_id"].as_str().unwrap()).is_ok());
+    assert!(b["latency_us"].as_u64().is_some());
+    assert!(b.get("seed").is_none());
+}
+
+/// The service's answer on a grid layout is the policy's own answer with A* distances.
+#[tokio::test]
+async fn rbts_on_layout_a_matches_the_policy_in_process() {
+    let (state, _writer) = state(Limits::default()).await;
+    let app = app(state);
+    let layout = Arc::new(dcmrta_layout::builtin("A").unwrap());
+    let cells = layout.main_area();
+    let pick = |i: usize| cells[(i * 7919) % cells.len()];
+    let robots: Vec<RobotState> = (0..6)
+        .map(|i| RobotState {
+            id: i as u32 + 1,
+            position: pick(i),
+            remaining_time: if i == 0 { 0.0 } else { i as f64 },
+            destination: None,
+        })
+        .collect();
+    let queue: Vec<Task> = (0..8)
+        .map(|i| Task { id: 100 + i as u64, origin: pick(10 + i), destination: pick(30 + i) })
+        .collect();
+    let nav = GridNav::new(Arc::clone(&layout), Connectivity::Four);
+    let request =
+        AllocationRequest { time: 0.0, free_robot: 0, robots: &robots, queue: &queue, nav: &nav };
+    let expected = Rbts
+        .choose(&request, &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0))
+        .unwrap();
+    let body = json!({
+        "layout": "A",
+        "robots": robots.iter().map(|r| robot(r.id.into(), r.position.x, r.position.y, r.remaining_time)).collect::<Vec<_>>(),
+        "queue": queue.iter().map(|t| task(t.id, (t.origin.x, t.origin.y), (t.destination.x, t.destination.y))).collect::<Vec<_>>(),
+        "free_robot": 1, "policy": "rbts"
+    });
+    let r = post(&app, "/v1/allocate", &body).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    assert_eq!(r.body["task_id"], queue[expected.index].id);
+    let scores: Vec<f64> =
+        r.body["scores"].as_array().unwrap().iter().map(|s| s["score"].as_f64().unwrap()).collect();
+    assert_eq!(scores, expected.scores);
+}
+
+#[tokio::test]
+async fn random_is_reproducible_with_a_seed_and_reports_a_drawn_seed() {
+    let (state, _writer) = state(Limits::default()).await;
+    let app = app(state);
+    let queue: Vec<Value> = (0..20).map(|i| task(i, (i as u32 % 10, 5), (0, 0))).collect();
+    let body = with(with(direct_body(), "queue", json!(queue)), "policy", json!("random"));
+    let seeded = with(body.clone(), "seed", json!(42));
+    let a = post(&app, "/v1/allocate", &seeded).await.body;
+    let b = post(&app, "/v1/allocate", &seeded).await.body;
+    assert_eq!(a["task_id"], b["task_id"]);
+    assert_eq!(a["seed"], 42);
+    let mut chosen = std::collections::HashSet::new();
+    for s in 0..30 {
+        let r = post(&app, "/v1/allocate", &with(body.clone(), "seed", json!(s))).await;
+        chosen.insert(r.body["task_id"].as_u64().unwrap());
+    }
+    assert!(chosen.len() > 1, "different seeds choose different tasks");
+    let drawn = post(&app, "/v1/allocate", &body).await.body;
+    assert!(drawn["seed"].as_u64().is_some());
+}
+
+/// Every way a request can be wrong, with its status, problem type and detail.
+#[tokio::test]
+async fn bad_requests_are_problem_details() {
+    let limits = Limits { max_body_bytes: 4096, max_robots: 3, max_tasks: 3, ..Limits::default() };
+    let (state, _writer) = state(limits).await;
+    let app = app(state);
+    let layout_a = dcmrta_layout::builtin("A").unwrap();
+    let blocked = layout_a.cells_of(CellKind::Blocked)[0];
+    let ok = direct_body();
+    let blocked_detail =
+        format!("robot 1 position ({}, {}) is a blocked cell of layout 'A'", blocked.x, blocked.y);
+    let on_a = |cell: Cell| {
+        json!({"layout": "A", "robots": [robot(1, cell.x, cell.y, 0.0)],
+               "queue": [task(7, (1, 1), (1, 2))], "free_robot": 1, "policy": "mpdm"})
+    };
+    // Register the island layout for the unreachable-cell case.
+    let put = call(
+        &app,
+        "PUT",
+        "/v1/layouts/island",
+        Some(&format!("Bearer {TOKEN}")),
+        Body::from(ISLAND_MAP),
+    )
+    .await;
+    assert_eq!(put.status, StatusCode::CREATED, "{}", put.body);
+    let on_island = json!({"layout": "island", "robots": [robot(1, 0, 0, 0.0)],
+        "queue": [task(7, (1, 1), (4, 1))], "free_robot": 1, "policy": "mpdm"});
+
+    let cases: Vec<(&str, Value, u16, &str, &str)> = vec![
+        (
+            "unknown layout",
+            with(on_a(Cell::new(1, 1)), "layout", json!("Z")),
+            422,
+            "unknown-layout",
+            "unknown layout 'Z'",
+        ),
+        (
+            "unknown policy",
+            with(ok.clone(), "policy", json!("greedy")),
+            422,
+            "unknown-policy",
+            "unknown policy 'greedy', expected one of random, mpdm, rbts",
+        ),
+        (
+            "free robot not in fleet",
+            with(ok.clone(), "free_robot", json!(9)),
+            422,
+            "unknown-robot",
+            "free robot 9 is not among the 2 robots",
+        ),
+        (
+            "empty queue",
+            with(ok.clone(), "queue", json!([])),
+            422,
+            "empty-queue",
+            "the task queue is empty",
+        ),
+        (
+            "duplicate robot",
+            with(ok.clone(), "robots", json!([robot(1, 0, 0, 0.0), robot(1, 2, 2, 0.0)])),
+            422,
+            "duplicate-id",
+            "robot id 1 appears more than once",
+        ),
+        (
+            "duplicate task",
+            with(ok.clone(), "queue", json!([task(7, (1, 1), (2, 2)), task(7, (3, 3), (2, 2))])),
+            422,
+            "duplicate-id",
+            "task id 7 appears more than once",
+        ),
+        (
+            "NaN as a string",
+            with(
+                ok.clone(),
+                "robots",
+                json!([{"id": 1, "position": {"x": 0, "y": 0}, "remaining_time": "NaN"}]),
+            ),
+            422,
+            "invalid-body",
+            "robots[0].remaining_time: invalid type: string \"NaN\", expected f64",
+        ),
+        (
+            "negative time",
+            with(ok.clone(), "robots", json!([robot(1, 0, 0, -1.0)])),
+            422,
+            "invalid-number",
+            "robot 1: remaining_time -1 is not a finite number ≥ 0",
+        ),
+        (
+            "fractional cell",
+            with(
+                ok.clone(),
+                "robots",
+                json!([{"id": 1, "position": {"x": 0.5, "y": 0}, "remaining_time": 0}]),
+            ),
+            422,
+            "invalid-body",
+            "robots[0].position.x: invalid type: floating point `0.5`, expected u32",
+        ),
+        (
+            "missing field",
+            json!({"layout": "direct"}),
+            422,
+            "invalid-body",
+            "missing field `robots`",
+        ),
+        (
+            "unknown field",
+            with(ok.clone(), "robot", json!(1)),
+            422,
+            "invalid-body",
+            "unknown field `robot`",
+        ),
+        (
+            "task id over 2^53",
+            with(ok.clone(), "queue", json!([task(1 << 53, (1, 1), (2, 2))])),
+            422,
+            "invalid-id",
+            "task id 9007199254740992 is larger than 2^53 - 1",
+        ),
+        (
+            "robot id over u32",
+            with(
+                with(ok.clone(), "robots", json!([robot(1 << 32, 0, 0, 0.0)])),
+                "free_robot",
+                json!(1u64 << 32),
+            ),
+            422,
+            "invalid-id",
+            "robot id 4294967296 is larger than 4294967295",
+        ),
+        (
+            "off-grid robot",
+            with(ok.clone(), "robots", json!([robot(1, 10, 0, 0.0)])),
+            422,
+            "off-grid",
+            "robot 1 position (10, 0) is outside the 10×10 layout 'direct:10x10'",
+        ),
+        (
+            "off-grid task",
+            with(ok.clone(), "queue", json!([task(7, (1, 1), (2, 99))])),
+            422,
+            "off-grid",
+            "task 7 destination (2, 99) is outside",
+        ),
+        ("blocked cell", on_a(blocked), 422, "blocked-cell", &blocked_detail),
+        (
+            "unreachable cell",
+            on_island,
+            422,
+            "unreachable-cell",
+            "task 7 destination (4, 1) cannot be reached from the main area of layout 'island'",
+        ),
+        (
+            "size for a grid layout",
+            with(on_a(Cell::new(1, 1)), "width", json!(10)),
+            422,
+            "invalid-size",
+            "width and height apply only to layout \"direct\"",
+        ),
+        (
+            "direct too large",
+            with(ok.clone(), "width", json!(5000)),
+            422,
+            "invalid-size",
+            "direct layout 5000×10 is outside",
+        ),
+        (
+            "too many robots",
+            with(
+                ok.clone(),
+                "robots",
+                json!((1..=4).map(|i| robot(i, 0, 0, 0.0)).collect::<Vec<_>>()),
+            ),
+            413,
+            "too-large",
+            "4 robots, more than the limit of 3",
+        ),
+        (
+            "too many tasks",
+            with(
+                ok.clone(),
+                "queue",
+                json!((1..=4).map(|i| task(i, (1, 1), (2, 2))).collect::<Vec<_>>()),
+            ),
+            413,
+            "too-large",
+            "4 queued tasks, more than the limit of 3",
+        ),
+        (
+            "body too large",
+            with(ok.clone(), "layout", json!("x".repeat(5000))),
+            413,
+            "too-large",
+            "the body is larger than the limit",
+        ),
+    ];
+    for (case, body, status, slug, detail) in cases {
+        let r = post(&app, "/v1/allocate", &body).await;
+        assert_problem(&r, status, slug, detail, case);
+    }
+    // Bodies that are not JSON at all.
+    let raw: Vec<(&str, &str, u16, &str, &str)> = vec![
+        (
+            "syntax",
+            "{\"layout\": ",
+            400,
+            "malformed-json",
+            "Failed to parse the request body as JSON",
+        ),
+        (
+            "number out of range",
+            "{\"layout\": \"direct\", \"robots\": [{\"id\": 1, \"position\": {\"x\": 0, \"y\": 0}, \"remaining_time\": 1e999}], \"queue\": [], \"free_robot\": 1, \"policy\": \"mpdm\"}",
+            400,
+            "malformed-json",
+            "number out of range",
+        ),
+        (
+            "not an object",
+            "42",
+            422,
+            "invalid-body",
+            "invalid type: integer `42`, expected struct AllocateBody",
+        ),
+    ];
+    for (case, text, status, slug, detail) in raw {
+        let r = call(&app, "POST", "/v1/allocate", None, Body::from(text)).await;
+        assert_problem(&r, status, slug, detail, case);
+    }
+    let no_type = app
+        .clone()
+        .oneshot(Request::post("/v1/allocate").body(Body::from(ok.to_string())).unwrap())
+        .await
+        .unwrap();
+    assert_eq!(no_type.status(), StatusCode::UNSUPPORTED_MEDIA_TYPE);
+    let r = call(&app, "GET", "/v1/nothing", None, Body::empty()).await;
+    assert_problem(&r, 404, "not-found", "no route for GET /v1/nothing", "unknown path");
+    let r = call(&app, "GET", "/v1/allocate", None, Body::empty()).await;
+    assert_problem(
+        &r,
+        405,
+        "method-not-allowed",
+        "GET is not allowed on /v1/allocate",
+        "wrong method",
+    );
+}
+
+#[tokio::test]
+async fn batch_assigns_in_order_and_never_the_same_task_twice() {
+    let (state, _writer) = state(Limits::default()).await;
+    let app = app(state);
+    let body = json!({
+        "layout": "direct", "width": 10, "height": 10,
+        "robots": [robot(1, 0, 0, 0.0), robot(2, 1, 0, 0.0), robot(3, 9, 9, 0.0)],
+        "queue": [task(7, (2, 0), (2, 5)), task(8, (9, 8), (0, 9)), task(9, (5, 5), (0, 0))],
+        "free_robots": [2, 1, 3], "policy": "mpdm"
+    });
+    let r = post(&app, "/v1/allocate/batch", &body).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    let d = r.body["decisions"].as_array().unwrap();
+    let pairs: Vec<(u64, u64)> = d
+        .iter()
+        .map(|d| (d["robot_id"].as_u64().unwrap(), d["task_id"].as_u64().unwrap()))
+        .collect();
+    // Robot 2 takes the nearest (7); robot 1 chooses among the rest (9 is nearer than 8);
+    // robot 3 gets the last.
+    assert_eq!(pairs, vec![(2, 7), (1, 9), (3, 8)]);
+    assert_eq!(d[1]["scores"].as_array().unwrap().len(), 2, "the chosen task left the queue");
+    let cases: Vec<(&str, Value, &str, &str)> = vec![
+        (
+            "more robots than tasks",
+            with(body.clone(), "queue", json!([task(7, (2, 0), (2, 5))])),
+            "not-enough-tasks",
+            "3 free robots but only 1 queued tasks",
+        ),
+        (
+            "repeated free robot",
+            with(body.clone(), "free_robots", json!([1, 1])),
+            "duplicate-id",
+            "free robot 1 appears more than once in free_robots",
+        ),
+        (
+            "unknown free robot",
+            with(body.clone(), "free_robots", json!([1, 5])),
+            "unknown-robot",
+            "free robot 5 is not among the 3 robots",
+        ),
+        (
+            "no free robot",
+            with(body.clone(), "free_robots", json!([])),
+            "no-free-robot",
+            "free_robots is empty",
+        ),
+    ];
+    for (case, body, slug, detail) in cases {
+        let r = post(&app, "/v1/allocate/batch", &body).await;
+        assert_problem(&r, 422, slug, detail, case);
+    }
+}
+
+#[tokio::test]
+async fn layout_registry_round_trip_and_admin_auth() {
+    let limits = Limits { max_layout_bytes: 2000, ..Limits::default() };
+    let (state, _writer) = state(limits).await;
+    let app = app(state);
+    let bearer = format!("Bearer {TOKEN}");
+    let put = |name: &str, auth: Option<&str>, text: &str| {
+        let app = app.clone();
+        let uri = format!("/v1/layouts/{name}");
+        let auth = auth.map(str::to_owned);
+        let text = text.to_owned();
+        async move { call(&app, "PUT", &uri, auth.as_deref(), Body::from(text)).await }
+    };
+    let auth_cases: Vec<(Option<&str>, &str)> = vec![
+        (None, "missing Authorization: Bearer <token> header"),
+        (Some("Bearer wrong"), "wrong admin token"),
+        (Some("Bearer s3cret-token-and-more"), "wrong admin token"),
+        (Some("Basic czNjcmV0"), "malformed Authorization header: expected Bearer <token>"),
+        (Some(TOKEN), "malformed Authorization header"),
+    ];
+    for (auth, detail) in &auth_cases {
+        assert_problem(
+            &put("island", *auth, ISLAND_MAP).await,
+            401,
+            "unauthorized",
+            detail,
+            "put auth",
+        );
+        let r = call(&app, "DELETE", "/v1/layouts/island", *auth, Body::empty()).await;
+        assert_problem(&r, 401, "unauthorized", detail, "delete auth");
+    }
+    let created = put("island", Some(&bearer), ISLAND_MAP).await;
+    assert_eq!(created.status, StatusCode::CREATED, "{}", created.body);
+    assert_eq!(created.body["name"], "island");
+    assert_eq!(created.body["width"], 5);
+    let first_revision = created.body["revision"].clone();
+    let replaced = put("island", Some(&bearer), ISLAND_MAP).await;
+    assert_eq!(replaced.status, StatusCode::OK);
+    assert_ne!(replaced.body["revision"], first_revision);
+
+    let got = call(&app, "GET", "/v1/layouts/island", None, Body::empty()).await;
+    assert_eq!(got.status, StatusCode::OK);
+    assert_eq!(got.body["grid"], "...#.\n...#.\n...#.\n");
+    assert_eq!(got.body["main_area_cells"], 9);
+    assert_eq!(got.body["builtin"], false);
+    let a = call(&app, "GET", "/v1/layouts/A", None, Body::empty()).await;
+    assert_eq!((a.body["builtin"].clone(), a.body["width"].clone()), (json!(true), json!(64)));
+
+    let list = call(&app, "GET", "/v1/layouts", None, Body::empty()).await;
+    let names: Vec<&str> = list.body["layouts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|l| l["name"].as_str().unwrap())
+        .collect();
+    let mut expected: Vec<&str> = dcmrta_layout::BUILTIN_NAMES.to_vec();
+    expected.push("island");
+    assert_eq!(names, expected);
+
+    let bad: Vec<(&str, String, u16, &str, &str)> = vec![
+        (
+            "A",
+            ISLAND_MAP.to_owned(),
+            409,
+            "conflict",
+            "'A' is a built-in layout; built-ins cannot be replaced or deleted",
+        ),
+        ("direct:8x8", ISLAND_MAP.to_owned(), 409, "conflict", "built-in"),
+        (
+            "bad name!",
+            ISLAND_MAP.to_owned(),
+            422,
+            "invalid-layout-name",
+            "must be 1 to 64 characters",
+        ),
+        (
+            "syntax",
+            "type octile\nheight 2\nwidth 2\nmap\n.x\n..\n".to_owned(),
+            400,
+            "layout-syntax",
+            "<request body>:5:2: unknown symbol 'x'",
+        ),
+        ("unknown-format", "hello\n".to_owned(), 400, "layout-syntax", "<request body>:1:1:"),
+        (
+            "no-free-cell",
+            "type octile\nheight 1\nwidth 2\nmap\n@@\n".to_owned(),
+            422,
+            "invalid-layout",
+            "layout has no free cell",
+        ),
+        (
+            "too-large",
+            format!("{ISLAND_MAP}{}", " ".repeat(3000)),
+            413,
+            "too-large",
+            "the layout is larger than the limit of 2000 bytes",
+        ),
+    ];
+    for (name, text, status, slug, detail) in bad {
+        let r = put(&name.replace(' ', "%20").replace('!', "%21"), Some(&bearer), &text).await;
+        assert_problem(&r, status, slug, detail, name);
+    }
+    let r = call(&app, "DELETE", "/v1/layouts/A", Some(&bearer), Body::empty()).await;
+    assert_problem(&r, 409, "conflict", "built-in", "delete built-in");
+    let r = call(&app, "DELETE", "/v1/layouts/island", Some(&bearer), Body::empty()).await;
+    assert_eq!(r.status, StatusCode::NO_CONTENT);
+    let r = call(&app, "DELETE", "/v1/layouts/island", Some(&bearer), Body::empty()).await;
+    assert_problem(&r, 404, "not-found", "no registered layout named 'island'", "delete twice");
+    let r = call(&app, "GET", "/v1/layouts/island", None, Body::empty()).await;
+    assert_problem(&r, 404, "not-found", "no layout named 'island'", "get deleted");
+}
+
+#[tokio::test]
+async fn writes_are_refused_without_a_configured_token() {
+    let (mut state, _writer) = state(Limits::default()).await;
+    state.admin_token = None;
+    let r = call(
+        &app(state),
+        "PUT",
+        "/v1/layouts/x",
+        Some(&format!("Bearer {TOKEN}")),
+        Body::from(ISLAND_MAP),
+    )
+    .await;
+    assert_problem(&r, 401, "unauthorized", "layout writes are disabled", "no token");
+}
+
+#[tokio::test]
+async fn decisions_are_logged_and_flushed_at_shutdown() {
+    let (state, writer) = state(Limits::default()).await;
+    let db = state.registry.db().clone();
+    let app = app(state.clone());
+    let mut ids = Vec::new();
+    for _ in 0..5 {
+        ids.push(
+            post(&app, "/v1/allocate", &direct_body()).await.body["decision_id"]
+                .as_str()
+                .unwrap()
+                .to_owned(),
+        );
+    }
+    writer.shutdown().await;
+    let rows = db.decisions(100).await.unwrap();
+    assert_eq!(rows.len(), 5);
+    let mut logged: Vec<String> = rows.iter().map(|r| r.id.clone()).collect();
+    logged.sort();
+    ids.sort();
+    assert_eq!(logged, ids);
+    let r = &rows[0];
+    assert_eq!(
+        (r.layout.as_str(), r.policy.as_str(), r.free_robot, r.task_id, r.candidates),
+        ("direct:10x10", "mpdm", 1, 8, 2)
+    );
+    assert_eq!(state.log.stats().written, 5);
+}
+
+#[tokio::test]
+async fn a_full_log_drops_and_counts_and_never_blocks() {
+    let db = Db::connect("sqlite::memory:", 1).await.unwrap();
+    // A closed pool fails every insert, as an unreachable database does.
+    db.close().await;
+    let (log, writer) = DecisionLog::start(db, 1);
+    let row = |i: usize| DecisionRow {
+        id: format!("d{i}"),
+        decided_at_ms: 0,
+        layout: "A".into(),
+        policy: "mpdm".into(),
+        version: "0".into(),
+        free_robot: 1,
+        task_id: 1,
+        candidates: 1,
+        latency_us: 1,
+    };
+    let accepted = (0..5).filter(|&i| log.record(row(i))).count();
+    let stats = log.stats();
+    assert_eq!(accepted, 1, "the channel holds one record");
+    assert_eq!(stats.dropped, 4);
+    writer.shutdown().await;
+    let stats = log.stats();
+    assert_eq!((stats.written, stats.lost), (0, 1), "{stats:?}");
+    assert!(stats.failed_attempts >= 3, "{stats:?}");
+}
+
+/// Regression for issue 5's "retrying while the database is unavailable": inserts fail while
+/// the table is gone and succeed, without losing a record, once it is back.
+#[tokio::test]
+async fn the_log_retries_until_the_database_is_back() {
+    let db = Db::connect("sqlite::memory:", 1).await.unwrap();
+    let (log, writer) = DecisionLog::start(db.clone(), 100);
+    let rename = |from: &'static str, to: &'static str| {
+        let db = db.clone();
+        async move { db.execute_for_tests(&format!("ALTER TABLE {from} RENAME TO {to}")).await }
+    };
+    rename("decisions", "decisions_away").await;
+    let row = |i: usize| DecisionRow {
+        id: format!("d{i}"),
+        decided_at_ms: i as i64,
+        layout: "A".into(),
+        policy: "mpdm".into(),
+        version: "0".into(),
+        free_robot: 1,
+        task_id: 1,
+        candidates: 1,
+        latency_us: 1,
+    };
+    for i in 0..3 {
+        assert!(log.record(row(i)));
+    }
+    let mut failed = false;
+    for _ in 0..100 {
+        if log.stats().failed_attempts >= 2 {
+            failed = true;
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    assert!(failed, "inserts fail while the table is missing: {:?}", log.stats());
+    assert_eq!(log.stats().written, 0);
+    rename("decisions_away", "decisions").await;
+    let mut written = false;
+    for _ in 0..200 {
+        if log.stats().written == 3 {
+            written = true;
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(25)).await;
+    }
+    assert!(written, "the batch is written once the table is back: {:?}", log.stats());
+    writer.shutdown().await;
+    let ids: Vec<String> = db.decisions(10).await.unwrap().into_iter().map(|r| r.id).collect();
+    assert_eq!(ids, vec!["d0", "d1", "d2"]);
+    assert_eq!((log.stats().dropped, log.stats().lost), (0, 0));
+}
+
+/// With the database gone, built-in layouts still allocate, registered ones are a 503, and
+/// `/healthz` says so (quickly).
+#[tokio::test]
+async fn a_database_outage_is_a_503_for_registered_layouts_only() {
+    let (state, _writer) = state(Limits::default()).await;
+    state.registry.db().close().await;
+    let app = app(state);
+    let r = post(&app, "/v1/allocate", &direct_body()).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    let on_registered = with(
+        with(with(direct_body(), "layout", json!("mine")), "width", Value::Null),
+        "height",
+        Value::Null,
+    );
+    let r = post(&app, "/v1/allocate", &on_registered).await;
+    assert_problem(
+        &r,
+        503,
+        "unavailable",
+        "the layout database is unavailable; try again",
+        "outage",
+    );
+    let r = call(&app, "GET", "/healthz", None, Body::empty()).await;
+    assert_eq!((r.status, r.body["database"].clone()), (StatusCode::OK, json!("unavailable")));
+}
+
+/// Drives a WebSocket session over channels.
+async fn ws_run(state: AppState, messages: Vec<Frame>, window: usize) -> Vec<Frame> {
+    let (in_tx, in_rx) = tokio::sync::mpsc::channel::<Result<Frame, ()>>(16);
+    let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<Frame>(64);
+    let stream =
+        futures_util::stream::unfold(in_rx, |mut rx| async { rx.recv().await.map(|f| (f, rx)) });
+    let sink = futures_util::sink::unfold(out_tx, |tx, frame: Frame| async move {
+        tx.send(frame).await.map_err(|_| ())?;
+        Ok::<_, ()>(tx)
+    });
+    let task = tokio::spawn(session(
+        state,
+        Box::pin(sink),
+        Box::pin(stream),
+        window,
+        Duration::from_secs(60),
+    ));
+    for m in messages {
+        in_tx.send(Ok(m)).await.unwrap();
+    }
+    in_tx.send(Ok(Frame::Close)).await.unwrap();
+    task.await.unwrap();
+    let mut out = Vec::new();
+    while let Ok(f) = out_rx.try_recv() {
+        out.push(f);
+    }
+    out
+}
+
+#[tokio::test]
+async fn websocket_session_answers_every_message_and_survives_errors() {
+    let (state, _writer) = state(Limits::default()).await;
+    let mut good = direct_body();
+    good["seq"] = json!(1);
+    good["type"] = json!("allocate");
+    let unknown_policy = with(with(good.clone(), "seq", json!(3)), "policy", json!("nope"));
+    let messages = vec![
+        Frame::Text(good.to_string()),
+        Frame::Text("{not json".into()),
+        Frame::Text(unknown_policy.to_string()),
+        Frame::Text(json!({"seq": 4, "type": "subscribe"}).to_string()),
+        Frame::Binary(vec![1, 2]),
+        Frame::Text(with(good.clone(), "seq", json!(6)).to_string()),
+    ];
+    for window in [1, 4] {
+        let out = ws_run(state.clone(), messages.clone(), window).await;
+        assert_eq!(out.last(), Some(&Frame::Close), "window {window}");
+        let mut replies: Vec<Value> = out
+            .iter()
+            .filter_map(|f| match f {
+                Frame::Text(t) => Some(serde_json::from_str(t).unwrap()),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(replies.len(), 6, "window {window}: {replies:?}");
+        replies.sort_by_key(|r| r["seq"].as_u64().unwrap_or(0));
+        let summary: Vec<(Value, Value, Value)> = replies
+            .iter()
+            .map(|r| {
+                (
+                    r["seq"].clone(),
+                    r["type"].clone(),
+                    r["task_id"]
+                        .clone()
+                        .as_u64()
+                        .map_or(r["problem"]["status"].clone(), Value::from),
+                )
+            })
+            .collect();
+        assert_eq!(
+            summary,
+            vec![
+                (Value::Null, json!("error"), json!(400)),
+                (Value::Null, json!("error"), json!(422)),
+                (json!(1), json!("decision"), json!(8)),
+                (json!(3), json!("error"), json!(422)),
+                (json!(4), json!("error"), json!(422)),
+                (json!(6), json!("decision"), json!(8)),
+            ],
+            "window {window}"
+        );
+        let problem = &replies[3]["problem"];
+        assert_eq!(problem["type"], "https://dcmrta.invalid/problems/unknown-policy");
+        assert!(
+            replies[4]["problem"]["detail"]
+                .as_str()
+                .unwrap()
+                .contains("unknown message type \"subscribe\"")
+        );
+    }
+}
+
+#[tokio::test]
+async fn websocket_session_pings_and_closes_a_silent_peer() {
+    let (state, _writer) = state(Limits::default()).await;
+    let (_in_tx, in_rx) = tokio::sync::mpsc::channel::<Result<Frame, ()>>(1);
+    let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<Frame>(8);
+    let stream =
+        futures_util::stream::unfold(in_rx, |mut rx| async { rx.recv().await.map(|f| (f, rx)) });
+    let sink = futures_util::sink::unfold(out_tx, |tx, frame: Frame| async move {
+        tx.send(frame).await.map_err(|_| ())?;
+        Ok::<_, ()>(tx)
+    });
+    session(state, Box::pin(sink), Box::pin(stream), 4, Duration::from_millis(20)).await;
+    assert_eq!(out_rx.recv().await, Some(Frame::Ping(b"dcmrta".to_vec())));
+    assert_eq!(out_rx.recv().await, Some(Frame::Close));
+}
+
+/// `openapi/openapi.json` is what the code describes; regenerate it with
+/// `cargo run -- serve --print-openapi > openapi/openapi.json`.
+#[test]
+fn committed_openapi_matches_the_code() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/openapi/openapi.json");
+    let committed = std::fs::read_to_string(path).unwrap_or_default();
+    assert!(
+        committed == super::openapi::json(),
+        "{path} is out of date: run `cargo run -- serve --print-openapi > openapi/openapi.json`"
+    );
+    let doc: Value = serde_json::from_str(&committed).unwrap();
+    assert!(doc["openapi"].as_str().unwrap().starts_with("3.1"));
+    for path in
+        ["/v1/allocate", "/v1/allocate/batch", "/v1/layouts", "/v1/layouts/{name}", "/healthz"]
+    {
+        assert!(doc["paths"].get(path).is_some(), "{path} is documented");
+    }
+}
