@@ -225,6 +225,10 @@ pub struct SimArgs {
     /// Write every decision as a JSON line to this file.
     #[arg(long)]
     pub decisions: Option<PathBuf>,
+    /// Ask a running `dcmrta serve` for every decision over its WebSocket (e.g.
+    /// `ws://127.0.0.1:8080/v1/ws`) instead of deciding in-process.
+    #[arg(long, value_name = "URL")]
+    pub server: Option<String>,
     /// Write a replay of the run to this file: one self-contained HTML page (canvas and
     /// script, no network) with play/pause, speed and a timeline; `FILE#t=42.5&paused` opens
     /// it at a time.

@@ -12,6 +12,7 @@ mod orca_cmd;
 mod output;
 mod parallel;
 mod plot_cmd;
+mod remote;
 mod resolve;
 mod serve_cmd;
 mod service;

@@ -141,7 +141,14 @@ pub fn run(a: &SimArgs) -> Result<(), CliError> {
         motion.threads = a.threads.max(1);
         motion.max_time = a.max_time;
     }
-    let policy = resolve::policy(&a.policy)?;
+    let policy: Box<dyn dcmrta_alloc::Policy> = match &a.server {
+        // Check the name here too, so a typo fails before connecting.
+        Some(url) => {
+            resolve::policy(&a.policy)?;
+            Box::new(crate::remote::RemotePolicy::connect(url, &a.policy, &layout, &a.nav)?)
+        }
+        None => resolve::policy(&a.policy)?,
+    };
     let tasks =
         resolve::tasks(&layout, a.task_file.as_deref(), a.run.task_mode, a.run.tasks, a.seed)?;
     let config = SimConfig {

@@ -345,3 +345,44 @@ fn serve_print_openapi_is_the_committed_file() {
         "regenerate: cargo run -- serve --print-openapi > openapi/openapi.json"
     );
 }
+
+/// Issue 5: `dcmrta sim --server` drives the service over WebSocket, and for the same seed the
+/// report equals the in-process run exactly (every deterministic policy, a grid layout with
+/// A*, a direct layout, and continuous ORCA motion).
+#[test]
+fn sim_over_websocket_equals_in_process() {
+    let dir = temp_dir("sim-parity");
+    let server = Server::start(&sqlite_url(&dir), &[]);
+    let url = format!("ws://{}/v1/ws", server.addr);
+    let report = |args: &[&str]| -> Value {
+        let o = Command::new(env!("CARGO_BIN_EXE_dcmrta")).args(args).output().unwrap();
+        assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+        let mut v: Value = serde_json::from_slice(&o.stdout).unwrap();
+        v.as_object_mut().unwrap().remove("wall_time_s");
+        v
+    };
+    let cases: [&[&str]; 5] = [
+        &["--layout", "A", "--nav", "astar", "--policy", "mpdm"],
+        &["--layout", "D", "--nav", "astar", "--policy", "rbts"],
+        &["--layout", "B", "--nav", "astar", "--policy", "lookahead"],
+        &["--layout", "direct:40x30", "--nav", "direct", "--policy", "rbts"],
+        &["--layout", "C", "--nav", "orca", "--policy", "rbts"],
+    ];
+    for case in cases {
+        let mut local = vec!["sim", "--json", "--robots", "12", "--tasks", "80", "--seed", "5"];
+        local.extend_from_slice(case);
+        let mut remote = local.clone();
+        remote.extend(["--server", url.as_str()]);
+        let (a, b) = (report(&local), report(&remote));
+        assert_eq!(a, b, "{case:?}");
+        assert_eq!(a["decisions"], 80);
+    }
+    // Combinations the service cannot answer are refused before the run.
+    let o = Command::new(env!("CARGO_BIN_EXE_dcmrta"))
+        .args(["sim", "--layout", "A", "--nav", "astar8", "--server", &url])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("cannot be served"));
+    server.stop();
+}
