@@ -62,6 +62,13 @@ pub struct ServeArgs {
     /// Most queued tasks in one request.
     #[arg(long, env = "DCMRTA_MAX_TASKS", default_value_t = 1000)]
     pub max_tasks: usize,
+    /// Decisions computed at once, over all connections; beyond that requests are answered
+    /// with 503 (`overloaded`) at once instead of queueing.
+    #[arg(long, env = "DCMRTA_MAX_IN_FLIGHT", default_value_t = 64)]
+    pub max_in_flight: usize,
+    /// Longest a decision may take, in milliseconds, before the request gets 503 (`timeout`).
+    #[arg(long, env = "DCMRTA_DECISION_TIMEOUT_MS", default_value_t = 5000)]
+    pub decision_timeout_ms: u64,
     /// Requests worked on at once per WebSocket connection.
     #[arg(long, env = "DCMRTA_WS_WINDOW", default_value_t = 16)]
     pub ws_window: usize,

@@ -36,17 +36,19 @@ async fn serve(args: &ServeArgs) -> Result<(), CliError> {
         max_tasks: args.max_tasks,
         ws_window: args.ws_window.max(1),
         ws_ping_interval: Duration::from_secs(args.ws_ping_secs.max(1)),
+        max_in_flight: args.max_in_flight.max(1),
+        decision_timeout: Duration::from_millis(args.decision_timeout_ms.max(1)),
     };
-    let state = AppState {
-        registry: Arc::new(Registry::new(
+    let state = AppState::new(
+        Arc::new(Registry::new(
             db.clone(),
             Duration::from_secs(args.layout_ttl_secs),
             args.nav_cache_mib.saturating_mul(1 << 20),
         )),
         log,
-        admin_token: args.admin_token.as_deref().filter(|t| !t.is_empty()).map(Arc::from),
-        limits: Arc::new(limits),
-    };
+        args.admin_token.as_deref().filter(|t| !t.is_empty()).map(Arc::from),
+        limits,
+    );
     let listener = tokio::net::TcpListener::bind(&args.listen)
         .await
         .map_err(|e| CliError::Usage(format!("cannot listen on {}: {e}", args.listen)))?;

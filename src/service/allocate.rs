@@ -430,13 +430,35 @@ async fn decide_blocking(
     mut scene: Scene,
     order: Vec<usize>,
 ) -> Result<Vec<Decision>, ApiError> {
+    // Shed rather than queue: with every permit taken the answer is an immediate 503. The
+    // permit moves into the blocking task, so a decision that outlives its timeout still counts
+    // until it really ends.
+    let permit = Arc::clone(&state.in_flight).try_acquire_owned().map_err(|_| {
+        ApiError::Overloaded(format!(
+            "{} decisions are already in flight; retry shortly",
+            state.limits.max_in_flight
+        ))
+    })?;
+    let timeout = state.limits.decision_timeout;
     let state = state.clone();
-    tokio::task::spawn_blocking(move || {
+    let task = tokio::task::spawn_blocking(move || {
+        let _permit = permit;
         let mut rng = ChaCha8Rng::seed_from_u64(scene.seed.unwrap_or(0));
         order.into_iter().map(|free| scene.decide(&state, free, &mut rng)).collect()
+    });
+    within(timeout, task)
+        .await?
+        .map_err(|e| ApiError::Internal(format!("the decision task failed: {e}")))?
+}
+
+/// `work`'s output, or a 503 timeout problem after `timeout`.
+pub(crate) async fn within<T>(
+    timeout: std::time::Duration,
+    work: impl std::future::Future<Output = T>,
+) -> Result<T, ApiError> {
+    tokio::time::timeout(timeout, work).await.map_err(|_| {
+        ApiError::Timeout(format!("the decision took longer than {} ms", timeout.as_millis()))
     })
-    .await
-    .map_err(|e| ApiError::Internal(format!("the decision task failed: {e}")))?
 }
 
 /// Decisions for every free robot of `body`, in order.
@@ -492,7 +514,7 @@ pub async fn allocate_batch(state: &AppState, body: &BatchBody) -> Result<BatchD
         (status = 413, description = "Body, robots or tasks over the limit", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not application/json", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Unusable request: unknown layout, policy or robot, empty queue, duplicate ids, invalid numbers, off-grid, blocked or unreachable cells", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "The layout database is unavailable", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The layout database is unavailable, too many decisions are in flight (overloaded), or the decision timed out", body = Problem, content_type = "application/problem+json"),
     )
 )]
 pub async fn allocate(
@@ -512,7 +534,7 @@ pub async fn allocate(
         (status = 413, description = "Body, robots or tasks over the limit", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not application/json", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Unusable request (as for /v1/allocate, and more free robots than tasks or repeated free robots)", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "The layout database is unavailable", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The layout database is unavailable, too many decisions are in flight (overloaded), or the decision timed out", body = Problem, content_type = "application/problem+json"),
     )
 )]
 pub async fn batch(

@@ -48,6 +48,11 @@ pub struct Limits {
     pub ws_window: usize,
     /// Interval between the server's WebSocket pings.
     pub ws_ping_interval: Duration,
+    /// Decisions computed at once; a request beyond that is shed with 503 at once instead of
+    /// waiting in an unbounded queue.
+    pub max_in_flight: usize,
+    /// Longest a decision may take before the request is answered with 503.
+    pub decision_timeout: Duration,
 }
 
 impl Default for Limits {
@@ -59,6 +64,8 @@ impl Default for Limits {
             max_tasks: 1000,
             ws_window: 16,
             ws_ping_interval: Duration::from_secs(30),
+            max_in_flight: 64,
+            decision_timeout: Duration::from_secs(5),
         }
     }
 }
@@ -74,6 +81,21 @@ pub struct AppState {
     pub admin_token: Option<Arc<str>>,
     /// Limits.
     pub limits: Arc<Limits>,
+    /// Permits for decisions in flight (`limits.max_in_flight` of them).
+    pub in_flight: Arc<tokio::sync::Semaphore>,
+}
+
+impl AppState {
+    /// The state for `registry`, `log`, `admin_token` and `limits`.
+    pub fn new(
+        registry: Arc<Registry>,
+        log: DecisionLog,
+        admin_token: Option<Arc<str>>,
+        limits: Limits,
+    ) -> Self {
+        let in_flight = Arc::new(tokio::sync::Semaphore::new(limits.max_in_flight));
+        AppState { registry, log, admin_token, limits: Arc::new(limits), in_flight }
+    }
 }
 
 /// `GET /healthz`.

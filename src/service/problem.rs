@@ -60,6 +60,10 @@ pub enum ApiError {
     Conflict(String),
     /// The database cannot be reached right now (503).
     Unavailable(String),
+    /// Too many decisions in flight; the request was shed (503).
+    Overloaded(String),
+    /// The decision took longer than the configured timeout (503).
+    Timeout(String),
     /// A bug or an unexpected server-side failure (500); the detail is logged, not sent.
     Internal(String),
 }
@@ -83,7 +87,9 @@ impl ApiError {
             ApiError::Unauthorized(_) => StatusCode::UNAUTHORIZED,
             ApiError::Conflict(_) => StatusCode::CONFLICT,
             ApiError::MethodNotAllowed(_) => StatusCode::METHOD_NOT_ALLOWED,
-            ApiError::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
+            ApiError::Unavailable(_) | ApiError::Overloaded(_) | ApiError::Timeout(_) => {
+                StatusCode::SERVICE_UNAVAILABLE
+            }
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -103,6 +109,8 @@ impl ApiError {
             ApiError::Conflict(_) => ("conflict", "Conflict"),
             ApiError::MethodNotAllowed(_) => ("method-not-allowed", "Method not allowed"),
             ApiError::Unavailable(_) => ("unavailable", "Service unavailable"),
+            ApiError::Overloaded(_) => ("overloaded", "Service overloaded"),
+            ApiError::Timeout(_) => ("timeout", "Decision timed out"),
             ApiError::Internal(_) => ("internal", "Internal server error"),
         }
     }
@@ -122,7 +130,9 @@ impl ApiError {
             | ApiError::Unauthorized(d)
             | ApiError::Conflict(d)
             | ApiError::MethodNotAllowed(d)
-            | ApiError::Unavailable(d) => d.clone(),
+            | ApiError::Unavailable(d)
+            | ApiError::Overloaded(d)
+            | ApiError::Timeout(d) => d.clone(),
         };
         Problem {
             kind: format!("https://dcmrta.invalid/problems/{slug}"),

@@ -28,12 +28,12 @@ const ISLAND_MAP: &str = "type octile\nheight 3\nwidth 5\nmap\n...@.\n...@.\n...
 async fn state(limits: Limits) -> (AppState, LogWriter) {
     let db = Db::connect("sqlite::memory:", 1).await.unwrap();
     let (log, writer) = DecisionLog::start(db.clone(), 1000);
-    let state = AppState {
-        registry: Arc::new(Registry::new(db, Duration::from_secs(5), 8 << 20)),
+    let state = AppState::new(
+        Arc::new(Registry::new(db, Duration::from_secs(5), 8 << 20)),
         log,
-        admin_token: Some(Arc::from(TOKEN)),
-        limits: Arc::new(limits),
-    };
+        Some(Arc::from(TOKEN)),
+        limits,
+    );
     (state, writer)
 }
 
@@ -870,4 +870,36 @@ fn committed_openapi_matches_the_code() {
     {
         assert!(doc["paths"].get(path).is_some(), "{path} is documented");
     }
+}
+
+/// Issue 5: with every decision permit taken a request is shed with 503 `overloaded` at once
+/// (no queueing), and a permit comes back when its decision ends.
+#[tokio::test]
+async fn overload_is_shed_with_503_and_permits_return() {
+    let (state, _writer) = state(Limits { max_in_flight: 1, ..Limits::default() }).await;
+    let held = Arc::clone(&state.in_flight).try_acquire_owned().unwrap();
+    let app = app(state.clone());
+    let r = post(&app, "/v1/allocate", &direct_body()).await;
+    assert_problem(&r, 503, "overloaded", "1 decisions are already in flight", "shed");
+    let mut batch = direct_body();
+    batch.as_object_mut().unwrap().remove("free_robot");
+    batch["free_robots"] = json!([1]);
+    let r = post(&app, "/v1/allocate/batch", &batch).await;
+    assert_problem(&r, 503, "overloaded", "already in flight", "shed batch");
+    drop(held);
+    let r = post(&app, "/v1/allocate", &direct_body()).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    assert_eq!(state.in_flight.available_permits(), 1, "the decision's permit came back");
+}
+
+/// A decision slower than the timeout is answered with 503 `timeout`.
+#[tokio::test]
+async fn slow_work_times_out_with_503() {
+    let err = super::allocate::within(Duration::from_millis(20), std::future::pending::<()>())
+        .await
+        .unwrap_err();
+    let p = err.problem();
+    assert_eq!((p.status, p.kind.as_str()), (503, "https://dcmrta.invalid/problems/timeout"));
+    assert_eq!(p.detail, "the decision took longer than 20 ms");
+    assert_eq!(super::allocate::within(Duration::from_secs(1), async { 7 }).await.unwrap(), 7);
 }
