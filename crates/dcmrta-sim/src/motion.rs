@@ -32,8 +32,9 @@ use rand::Rng;
 use serde::Serialize;
 
 use crate::rng::{Stream, stream};
-use crate::sim::{Assignment, Dispatcher, Report, SimConfig, SimError, initial_states, prepare};
-use crate::stats::percentile;
+use crate::sim::{
+    Assignment, Dispatcher, Report, SimConfig, SimError, Totals, initial_states, prepare, report,
+};
 use crate::trace::{Frame, Observer, RobotFrame, RobotPhase};
 use crate::walls::wall_polygons;
 
@@ -510,28 +511,17 @@ pub fn simulate_motion(
     }
     stats.steps = step;
 
-    let picked = waits.len().max(1) as f64;
-    Ok(Report {
-        layout: layout.name().to_string(),
-        nav: motion.mode.nav_name().to_string(),
-        policy: policy.name().to_string(),
-        robots: config.robots,
-        tasks: tasks.len(),
-        queue: config.queue,
-        seed: config.seed,
+    // On a complete run the loop ends at the last delivery, so `now` is the makespan; on an
+    // incomplete one it is the time cap.
+    debug_assert!(stats.incomplete || now == makespan);
+    let totals = Totals {
         ttd,
-        mean_ttd: ttd / picked,
-        makespan: if stats.incomplete { now } else { makespan },
-        mean_wait: waits.iter().sum::<f64>() / picked,
-        p95_wait: percentile(&waits, 95.0).unwrap_or(0.0),
-        utilisation: if now > 0.0 {
-            busy_steps as f64 * dt / (config.robots as f64 * now)
-        } else {
-            0.0
-        },
+        waits,
+        end: now,
+        busy: busy_steps as f64 * dt,
         decisions: dispatcher.decisions(),
-        motion: Some(stats),
-    })
+    };
+    Ok(report(layout, motion.mode.nav_name(), policy, tasks, config, totals, Some(stats)))
 }
 
 /// An idle robot's preferred velocity: it stands still, but steps out of the way of busy

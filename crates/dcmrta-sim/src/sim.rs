@@ -276,23 +276,61 @@ pub fn simulate(
         }
     }
 
-    Ok(Report {
+    Ok(report(
+        layout,
+        nav.metric_name(),
+        policy,
+        tasks,
+        config,
+        Totals { ttd, waits, end: makespan, busy, decisions: dispatcher.decisions() },
+        None,
+    ))
+}
+
+/// What a run adds up to, for [`report`].
+pub(crate) struct Totals {
+    /// Sum of the travel delays of the tasks picked up.
+    pub ttd: f64,
+    /// Wait (queue entry to pickup) of every task picked up.
+    pub waits: Vec<f64>,
+    /// When the run ended: the last delivery, or the time cap.
+    pub end: f64,
+    /// Robot-seconds spent busy.
+    pub busy: f64,
+    /// Decisions made.
+    pub decisions: usize,
+}
+
+/// The report of a run; means are over the tasks picked up (all of them unless a continuous
+/// run hit its time cap).
+pub(crate) fn report(
+    layout: &Layout,
+    nav: &str,
+    policy: &dyn Policy,
+    tasks: &[Task],
+    config: &SimConfig,
+    totals: Totals,
+    motion: Option<crate::motion::MotionStats>,
+) -> Report {
+    let Totals { ttd, waits, end, busy, decisions } = totals;
+    let picked = waits.len().max(1) as f64;
+    Report {
         layout: layout.name().to_string(),
-        nav: nav.metric_name().to_string(),
+        nav: nav.to_string(),
         policy: policy.name().to_string(),
         robots: config.robots,
         tasks: tasks.len(),
         queue: config.queue,
         seed: config.seed,
         ttd,
-        mean_ttd: ttd / tasks.len() as f64,
-        makespan,
-        mean_wait: waits.iter().sum::<f64>() / tasks.len() as f64,
+        mean_ttd: ttd / picked,
+        makespan: end,
+        mean_wait: waits.iter().sum::<f64>() / picked,
         p95_wait: percentile(&waits, 95.0).unwrap_or(0.0),
-        utilisation: if makespan > 0.0 { busy / (config.robots as f64 * makespan) } else { 0.0 },
-        decisions: dispatcher.decisions(),
-        motion: None,
-    })
+        utilisation: if end > 0.0 { busy / (config.robots as f64 * end) } else { 0.0 },
+        decisions,
+        motion,
+    }
 }
 
 /// An event-driven robot's current task, for placing it along its path in frames.
