@@ -27,12 +27,17 @@ COPY --from=builder /usr/local/bin/dcmrta /usr/local/bin/dcmrta
 # The migrations are compiled into the binary and applied at start; the SQL ships alongside
 # for operators who want to read or apply it themselves.
 COPY migrations /usr/share/dcmrta/migrations
+# The shipped learned policies (`NAME.onnx` with `NAME.card.json`), loaded at start as
+# `dcmrta/NAME`. Only the models and cards: the golden files and learning curves are for the
+# tests and for people, and the trainer's scripts do not belong in the runtime image.
+COPY policies/*.onnx policies/*.card.json /usr/share/dcmrta/policies/
 USER dcmrta
 WORKDIR /var/lib/dcmrta
 # Inside the container the service must listen on all interfaces; the SQLite default lives on
 # the volume. Set DATABASE_URL to a postgres:// URL to share layouts between replicas.
 ENV DCMRTA_LISTEN=0.0.0.0:8080 \
-    DATABASE_URL=sqlite:///var/lib/dcmrta/dcmrta.db?mode=rwc
+    DATABASE_URL=sqlite:///var/lib/dcmrta/dcmrta.db?mode=rwc \
+    DCMRTA_POLICIES_DIR=/usr/share/dcmrta/policies
 VOLUME ["/var/lib/dcmrta"]
 EXPOSE 8080
 # SIGTERM stops the server gracefully: in-flight requests finish, the decision log is flushed.

@@ -15,7 +15,7 @@ connections="${2:-16}"
 policy="${3:-mpdm}"
 fleet="${4:-100}"
 command -v wrk > /dev/null || { echo "wrk not found: apt-get install wrk" >&2; exit 2; }
-cargo build --release --quiet
+cargo build --release --quiet -p dcmrta
 work="$(mktemp -d)"
 trap 'kill "$server" 2> /dev/null || true; rm -rf "$work"' EXIT
 
@@ -49,6 +49,8 @@ done = function(summary, latency, requests)
 end
 LUA
 wrk -t1 -c"$connections" -d"${duration}s" --latency -s "$work/post.lua" "$url/v1/allocate" | tail -1
+# Status codes by route and the decision log's drop counter, from the service's own metrics.
+curl -sS "$url/metrics" | grep -E '^dcmrta_(http_requests_total\{route="/v1/allocate"|decision_log_dropped_total)'
 kill -TERM "$server"
 wait "$server" || true
 server=

@@ -33,6 +33,42 @@ pub enum Command {
     Plot(PlotArgs),
     /// Run the allocation service (HTTP and WebSocket; see the README).
     Serve(ServeArgs),
+    /// Run a simulation under an A/B experiment of a running service, report every
+    /// decision's outcome, and print the experiment's report.
+    Ab(AbArgs),
+}
+
+/// `dcmrta ab`.
+#[derive(Debug, Args)]
+pub struct AbArgs {
+    /// The service's WebSocket, e.g. `ws://127.0.0.1:8080/v1/ws` (the report is fetched from
+    /// the same host over HTTP).
+    #[arg(long, value_name = "URL")]
+    pub server: String,
+    /// The experiment every decision is routed by (create it first: POST /v1/experiments).
+    #[arg(long)]
+    pub experiment: String,
+    /// The fleet id sent with every request (needed by experiments whose unit is `fleet`:
+    /// the whole run then goes to one arm).
+    #[arg(long)]
+    pub fleet: Option<String>,
+    /// Built-in layout name or a layout file, as for `sim`.
+    #[arg(long, default_value = "A")]
+    pub layout: String,
+    /// Navigation: direct, astar, orca or astar-continuous (what the service can serve).
+    #[arg(long, default_value = "astar")]
+    pub nav: String,
+    /// Number of robots.
+    #[arg(long, default_value_t = 10)]
+    pub robots: usize,
+    /// Run seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    #[command(flatten)]
+    pub run: RunArgs,
+    /// Print the run's summary and the report as one JSON object.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// `dcmrta serve`. Every flag can also be set through the environment variable named.
@@ -56,6 +92,13 @@ pub struct ServeArgs {
     /// Largest layout upload, in bytes.
     #[arg(long, env = "DCMRTA_MAX_LAYOUT_BYTES", default_value_t = 8 << 20)]
     pub max_layout_bytes: usize,
+    /// Largest policy (ONNX model) upload, in bytes.
+    #[arg(long, env = "DCMRTA_MAX_POLICY_BYTES", default_value_t = 16 << 20)]
+    pub max_policy_bytes: usize,
+    /// Directory of the shipped learned policies: every `NAME.onnx` in it (with its
+    /// `NAME.card.json`) is loaded at start as `dcmrta/NAME`; a missing directory is none.
+    #[arg(long, env = "DCMRTA_POLICIES_DIR", default_value = "policies")]
+    pub policies_dir: PathBuf,
     /// Most robots in one request.
     #[arg(long, env = "DCMRTA_MAX_ROBOTS", default_value_t = 1000)]
     pub max_robots: usize,
@@ -85,6 +128,14 @@ pub struct ServeArgs {
     /// Decision log channel capacity; decisions beyond it are dropped and counted.
     #[arg(long, env = "DCMRTA_LOG_CAPACITY", default_value_t = 10_000)]
     pub log_capacity: usize,
+    /// Longest an outcome waits, in milliseconds, for its decision to reach the database
+    /// (decisions are logged asynchronously) before it is answered 404.
+    #[arg(long, env = "DCMRTA_OUTCOME_WAIT_MS", default_value_t = 2000)]
+    pub outcome_wait_ms: u64,
+    /// Log format on standard error: `text` or `json` (one object per line); the level is
+    /// set by `RUST_LOG` (default `info`).
+    #[arg(long, env = "DCMRTA_LOG_FORMAT", default_value = "text", value_parser = ["text", "json"])]
+    pub log_format: String,
     /// Print the OpenAPI description and exit.
     #[arg(long)]
     pub print_openapi: bool,
@@ -99,7 +150,8 @@ pub struct CollisionArgs {
     /// Number of robots.
     #[arg(long, default_value_t = 10)]
     pub robots: usize,
-    /// Policy.
+    /// Policy: random, mpdm, rbts, lookahead, dcmrta/<name> (a shipped learned policy,
+    /// `policies/<name>.onnx` or under $DCMRTA_POLICIES_DIR) or an ONNX file `*.onnx`.
     #[arg(long, default_value = "mpdm")]
     pub policy: String,
     /// Seeds: `A..B` (inclusive) or a comma list.
@@ -214,7 +266,8 @@ pub struct SimArgs {
     /// Number of robots.
     #[arg(long, default_value_t = 10)]
     pub robots: usize,
-    /// Policy: random, mpdm, rbts or lookahead.
+    /// Policy: random, mpdm, rbts, lookahead, dcmrta/<name> (a shipped learned policy,
+    /// `policies/<name>.onnx` or under $DCMRTA_POLICIES_DIR) or an ONNX file `*.onnx`.
     #[arg(long, default_value = "mpdm")]
     pub policy: String,
     /// Run seed (tasks, robot starts, policy randomness, noise).
@@ -270,7 +323,9 @@ pub struct TableArgs {
     /// Seeds: a range `A..B` (inclusive, so `1..10` is ten seeds) or a comma list.
     #[arg(long, default_value = "1..10")]
     pub seeds: String,
-    /// Policies, comma-separated; one column each.
+    /// Policies, comma-separated; one column each: random, mpdm, rbts, lookahead,
+    /// dcmrta/<name> (`policies/<name>.onnx` or under $DCMRTA_POLICIES_DIR), `*.onnx` files,
+    /// or `dcmrta`: each row's own shipped policy (`dcmrta/Direct`, `dcmrta/A`, ...).
     #[arg(long, default_value = "mpdm,rbts", value_delimiter = ',')]
     pub policies: Vec<String>,
     /// The policy whose % improvement over the others is reported (default: the last).

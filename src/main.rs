@@ -4,6 +4,7 @@
 //! draws progress; every decision about layouts, navigation, allocation and simulation is made
 //! by the pure crates under `crates/`.
 
+mod ab_cmd;
 mod args;
 mod collisions_cmd;
 mod error;
@@ -35,6 +36,7 @@ fn main() -> ExitCode {
         Command::Orca(a) => orca_cmd::run(&a),
         Command::Plot(a) => plot_cmd::run(&a),
         Command::Serve(a) => serve_cmd::run(&a),
+        Command::Ab(a) => ab_cmd::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

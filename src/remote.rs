@@ -33,6 +33,23 @@ pub struct RemotePolicy {
     /// The connection and the next sequence number. Decisions are sequential; the lock only
     /// satisfies `Policy: Sync`.
     socket: Mutex<(Socket, u64)>,
+    /// With `dcmrta ab`: the experiment every request names instead of a policy.
+    experiment: Option<String>,
+    /// With `dcmrta ab`: the fleet id every request carries (the unit of `fleet` experiments).
+    fleet: Option<String>,
+    /// Every decision so far: (decision id, arm or policy, chosen task id).
+    decisions: Mutex<Vec<RemoteDecision>>,
+}
+
+/// One decision the service made, as `dcmrta ab` needs it to report the outcome.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RemoteDecision {
+    /// The service's decision id.
+    pub id: String,
+    /// The arm (with an experiment) or the policy that chose.
+    pub arm: String,
+    /// The chosen task.
+    pub task_id: u64,
 }
 
 impl RemotePolicy {
@@ -69,6 +86,76 @@ impl RemotePolicy {
             layout: layout_field,
             runtime,
             socket: Mutex::new((socket, 1)),
+            experiment: None,
+            fleet: None,
+            decisions: Mutex::new(Vec::new()),
+        })
+    }
+
+    /// Connects for `dcmrta ab`: every request names `experiment`, and the service picks the
+    /// arm. Requests always carry a seed from the run's policy stream, so `random` arms are
+    /// reproducible.
+    pub fn connect_experiment(
+        url: &str,
+        experiment: &str,
+        fleet: Option<&str>,
+        layout: &Layout,
+        nav: &str,
+    ) -> Result<Self, CliError> {
+        let mut policy = Self::connect(url, &format!("experiment:{experiment}"), layout, nav)?;
+        policy.experiment = Some(experiment.to_owned());
+        policy.fleet = fleet.map(str::to_owned);
+        Ok(policy)
+    }
+
+    /// The decisions made so far, in order.
+    pub fn decisions(&self) -> Vec<RemoteDecision> {
+        self.decisions.lock().unwrap_or_else(|p| p.into_inner()).clone()
+    }
+
+    /// Reports `(decision id, ttd)` outcomes over the WebSocket, pipelined up to `window`
+    /// messages ahead. Returns how many were new and how many repeated an earlier report;
+    /// any refused outcome is an error.
+    pub fn report_outcomes(
+        &self,
+        outcomes: &[(String, f64)],
+        window: usize,
+    ) -> Result<(usize, usize), String> {
+        let mut guard = self.socket.lock().unwrap_or_else(|p| p.into_inner());
+        let (socket, next_seq) = &mut *guard;
+        let first_seq = *next_seq;
+        *next_seq += outcomes.len() as u64;
+        self.runtime.block_on(async {
+            let (mut created, mut repeated, mut sent, mut answered) = (0, 0, 0, 0);
+            while answered < outcomes.len() {
+                if sent < outcomes.len() && sent - answered < window.max(1) {
+                    let (id, ttd) = &outcomes[sent];
+                    let message = json!({"seq": first_seq + sent as u64, "type": "outcome",
+                                         "decision_id": id, "ttd": ttd});
+                    socket
+                        .send(Message::text(message.to_string()))
+                        .await
+                        .map_err(|e| format!("send failed: {e}"))?;
+                    sent += 1;
+                    continue;
+                }
+                let frame = socket.next().await.ok_or("the service closed the connection")?;
+                let Message::Text(text) = frame.map_err(|e| format!("receive failed: {e}"))? else {
+                    continue;
+                };
+                let reply: Value = serde_json::from_str(text.as_str())
+                    .map_err(|e| format!("the service sent invalid JSON: {e}"))?;
+                match reply["type"].as_str() {
+                    Some("outcome") if reply["created"] == true => created += 1,
+                    Some("outcome") => repeated += 1,
+                    _ => {
+                        let detail = reply["problem"]["detail"].as_str().unwrap_or("unknown");
+                        return Err(format!("the service refused an outcome: {detail}"));
+                    }
+                }
+                answered += 1;
+            }
+            Ok((created, repeated))
         })
     }
 
@@ -138,15 +225,21 @@ impl Policy for RemotePolicy {
         let mut message = json!({
             "seq": seq,
             "type": "allocate",
-            "policy": self.name,
             "free_robot": free.id,
             "robots": robots,
             "queue": queue,
         });
+        match &self.experiment {
+            Some(e) => message["experiment"] = json!(e),
+            None => message["policy"] = json!(self.name),
+        }
+        if let Some(f) = &self.fleet {
+            message["fleet"] = json!(f);
+        }
         for (k, v) in self.layout.as_object().expect("layout fields are an object") {
             message[k] = v.clone();
         }
-        if self.name == "random" {
+        if self.name == "random" || self.experiment.is_some() {
             // JSON numbers above 2^53 lose precision; keep the seed exact.
             message["seed"] = json!(rng.next_u64() >> 11);
         }
@@ -161,6 +254,14 @@ impl Policy for RemotePolicy {
         let index = request.queue.iter().position(|t| t.id == task_id).ok_or_else(|| {
             PolicyError::Failed(format!("the service chose task {task_id}, which is not queued"))
         })?;
+        if let Some(id) = reply["decision_id"].as_str() {
+            let arm = reply["arm"].as_str().or(reply["policy"].as_str()).unwrap_or("").to_owned();
+            self.decisions.lock().unwrap_or_else(|p| p.into_inner()).push(RemoteDecision {
+                id: id.to_owned(),
+                arm,
+                task_id,
+            });
+        }
         let scores = request
             .queue
             .iter()

@@ -1,11 +1,12 @@
 //! Turning argument strings into domain values: layouts, metrics, policies, seeds, tasks.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use dcmrta_alloc::{BASELINE_NAMES, Policy, Task, baseline};
 use dcmrta_layout::Layout;
 use dcmrta_nav::{Connectivity, Direct, DistanceOracle, GridNav};
+use dcmrta_policy::OnnxPolicy;
 use dcmrta_sim::{
     MotionConfig, MotionMode, Observer, Report, SimConfig, TaskMode, generate_tasks, parse_tasks,
     simulate, simulate_motion,
@@ -87,14 +88,52 @@ impl Navigation {
     }
 }
 
-/// The policy `name`.
+/// The environment variable that overrides [`POLICIES_DIR`].
+pub const POLICIES_DIR_VAR: &str = "DCMRTA_POLICIES_DIR";
+/// Where `dcmrta/<name>` policies are looked up, relative to the current directory.
+pub const POLICIES_DIR: &str = "policies";
+
+/// The directory of the shipped policies: `$DCMRTA_POLICIES_DIR`, else `policies`.
+pub fn policies_dir() -> PathBuf {
+    std::env::var_os(POLICIES_DIR_VAR)
+        .filter(|d| !d.is_empty())
+        .map_or_else(|| PathBuf::from(POLICIES_DIR), PathBuf::from)
+}
+
+/// The policy `name`: a baseline, a shipped learned policy `dcmrta/<name>` (the file
+/// `<policies dir>/<name>.onnx`, see [`policies_dir`]) or an ONNX model file `*.onnx`.
+///
+/// The policy's name, and so its table column, is `name` as given.
 pub fn policy(name: &str) -> Result<Box<dyn Policy>, CliError> {
-    baseline(name).ok_or_else(|| {
-        CliError::Usage(format!(
-            "unknown policy '{name}', expected one of {}",
-            BASELINE_NAMES.join(", ")
-        ))
-    })
+    if let Some(policy) = baseline(name) {
+        return Ok(policy);
+    }
+    if let Some(stem) = name.strip_prefix("dcmrta/") {
+        // A plain file name only: `dcmrta/../x` must not reach outside the policies directory.
+        if stem.is_empty() || stem.contains(['/', '\\']) || stem.starts_with('.') {
+            return Err(CliError::Usage(format!(
+                "bad policy '{name}': expected dcmrta/<name> with a plain name"
+            )));
+        }
+        return onnx_policy(name, &policies_dir().join(format!("{stem}.onnx")));
+    }
+    if name.ends_with(".onnx") {
+        return onnx_policy(name, Path::new(name));
+    }
+    Err(CliError::Usage(format!(
+        "unknown policy '{name}', expected one of {}, dcmrta/<name> or a .onnx file",
+        BASELINE_NAMES.join(", ")
+    )))
+}
+
+/// Loads the ONNX policy at `path`; every failure is one line naming the path and the reason.
+fn onnx_policy(name: &str, path: &Path) -> Result<Box<dyn Policy>, CliError> {
+    let fail = |reason: String| {
+        CliError::Usage(format!("cannot load policy '{name}' from {}: {reason}", path.display()))
+    };
+    let bytes = std::fs::read(path).map_err(|e| fail(e.to_string()))?;
+    let policy = OnnxPolicy::from_bytes(name, &bytes).map_err(|e| fail(e.to_string()))?;
+    Ok(Box::new(policy))
 }
 
 /// Seeds from `A..B` (inclusive), `A..=B`, or a comma-separated list.
@@ -155,5 +194,43 @@ mod tests {
         for bad in ["", "5..1", "a..b", "1,,2", "0..1000000"] {
             assert!(seeds(bad).is_err(), "{bad}");
         }
+    }
+
+    fn policy_error(name: &str) -> String {
+        match policy(name) {
+            Ok(_) => panic!("{name} resolved"),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    #[test]
+    fn learned_policy_names() {
+        assert_eq!(
+            policy_error("dcmrta/../x"),
+            "bad policy 'dcmrta/../x': expected dcmrta/<name> with a plain name"
+        );
+        let e = policy_error("missing-policy.onnx");
+        assert!(
+            e.starts_with("cannot load policy 'missing-policy.onnx' from missing-policy.onnx: "),
+            "{e}"
+        );
+        assert!(policy_error("nope").ends_with("lookahead, dcmrta/<name> or a .onnx file"));
+
+        // A file path ending in `.onnx` loads; the policy keeps the name as given.
+        let dir = std::env::temp_dir().join(format!("dcmrta-resolve-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let good = dir.join("p.onnx");
+        let net = dcmrta_policy::Network::init(4, dcmrta_policy::Init::Random, 1);
+        std::fs::write(&good, dcmrta_policy::export(&net, None).unwrap()).unwrap();
+        let name = good.to_str().unwrap();
+        assert_eq!(policy(name).unwrap().name(), name);
+        let bad = dir.join("bad.onnx");
+        std::fs::write(&bad, b"").unwrap();
+        let name = bad.to_str().unwrap();
+        assert_eq!(
+            policy_error(name),
+            format!("cannot load policy '{name}' from {name}: not an ONNX model: no bytes")
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -8,6 +8,7 @@ use crate::args::ServeArgs;
 use crate::error::CliError;
 use crate::service::db::Db;
 use crate::service::decision_log::DecisionLog;
+use crate::service::policies::{PolicyRegistry, Shipped};
 use crate::service::registry::Registry;
 use crate::service::{AppState, Limits, app, openapi};
 
@@ -17,14 +18,30 @@ pub fn run(args: &ServeArgs) -> Result<(), CliError> {
         print!("{}", openapi::json());
         return Ok(());
     }
+    init_logging(&args.log_format);
+    // Before the runtime starts: loading validates and optimises every model, and an unusable
+    // file must stop the start, naming it, before anything listens.
+    let shipped = Shipped::load_dir(&args.policies_dir).map_err(CliError::Usage)?;
+    if shipped.is_empty() {
+        tracing::info!(
+            dir = %args.policies_dir.display(),
+            "no learned policy in the policies directory; serving the baselines"
+        );
+    } else {
+        tracing::info!(
+            dir = %args.policies_dir.display(),
+            policies = %shipped.describe().join(", "),
+            "loaded the shipped policies"
+        );
+    }
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()
         .map_err(|e| CliError::Usage(format!("cannot start the async runtime: {e}")))?;
-    runtime.block_on(serve(args))
+    runtime.block_on(serve(args, shipped))
 }
 
-async fn serve(args: &ServeArgs) -> Result<(), CliError> {
+async fn serve(args: &ServeArgs, shipped: Shipped) -> Result<(), CliError> {
     let db = Db::connect(&args.database_url, args.db_connections.max(1))
         .await
         .map_err(|e| CliError::Usage(format!("database {}: {e}", redact(&args.database_url))))?;
@@ -32,12 +49,14 @@ async fn serve(args: &ServeArgs) -> Result<(), CliError> {
     let limits = Limits {
         max_body_bytes: args.max_body_bytes,
         max_layout_bytes: args.max_layout_bytes,
+        max_policy_bytes: args.max_policy_bytes,
         max_robots: args.max_robots,
         max_tasks: args.max_tasks,
         ws_window: args.ws_window.max(1),
         ws_ping_interval: Duration::from_secs(args.ws_ping_secs.max(1)),
         max_in_flight: args.max_in_flight.max(1),
         decision_timeout: Duration::from_millis(args.decision_timeout_ms.max(1)),
+        outcome_wait: Duration::from_millis(args.outcome_wait_ms),
     };
     let state = AppState::new(
         Arc::new(Registry::new(
@@ -48,7 +67,12 @@ async fn serve(args: &ServeArgs) -> Result<(), CliError> {
         log,
         args.admin_token.as_deref().filter(|t| !t.is_empty()).map(Arc::from),
         limits,
-    );
+    )
+    .with_policies(PolicyRegistry::new(
+        db.clone(),
+        Duration::from_secs(args.layout_ttl_secs),
+        shipped,
+    ));
     let listener = tokio::net::TcpListener::bind(&args.listen)
         .await
         .map_err(|e| CliError::Usage(format!("cannot listen on {}: {e}", args.listen)))?;
@@ -58,10 +82,28 @@ async fn serve(args: &ServeArgs) -> Result<(), CliError> {
     // Tests and scripts read this line to find a port chosen with `:0`.
     println!("dcmrta serve: listening on http://{address}");
     let served = axum::serve(listener, app(state)).with_graceful_shutdown(stop_signal()).await;
-    eprintln!("dcmrta serve: stopping; flushing the decision log");
+    tracing::info!("stopping; flushing the decision log");
     writer.shutdown().await;
     db.close().await;
     served.map_err(|e| CliError::Usage(format!("server failed: {e}")))
+}
+
+/// Structured logs on standard error: `RUST_LOG` filters (default `info`), `format` is `text`
+/// or `json`. Secrets never reach the logs: the admin token is only compared, and database
+/// URLs are logged through [`redact`].
+fn init_logging(format: &str) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false);
+    // A second initialisation (never in the binary) is harmless.
+    let _ = if format == "json" {
+        builder.json().flatten_event(true).try_init()
+    } else {
+        builder.with_ansi(false).try_init()
+    };
 }
 
 /// Resolves on SIGTERM or Ctrl-C.

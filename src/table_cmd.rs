@@ -42,6 +42,9 @@ impl Row {
     }
 }
 
+/// The `--policies` name that stands for each row's own shipped policy, `dcmrta/<row label>`.
+pub const PER_ROW_POLICY: &str = "dcmrta";
+
 /// The picture format of `--plot FILE`, by extension.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum PlotFormat {
@@ -85,10 +88,11 @@ fn run_table(a: &TableArgs, plot: Option<(&PathBuf, PlotFormat)>) -> Result<(), 
     if a.robots.is_empty() || a.robots.contains(&0) {
         return Err(CliError::Usage("--robots needs positive counts".into()));
     }
-    let policies: Vec<Box<dyn Policy>> =
-        a.policies.iter().map(|p| resolve::policy(p)).collect::<Result<_, _>>()?;
+    if a.policies.is_empty() {
+        return Err(CliError::Usage("--policies needs at least one policy".into()));
+    }
     let candidate = match &a.candidate {
-        None => policies.len() - 1,
+        None => a.policies.len() - 1,
         Some(c) => a.policies.iter().position(|p| p == c).ok_or_else(|| {
             CliError::Usage(format!(
                 "--candidate '{c}' is not one of --policies {}",
@@ -119,6 +123,26 @@ fn run_table(a: &TableArgs, plot: Option<(&PathBuf, PlotFormat)>) -> Result<(), 
         .collect();
     let rows: Vec<Row> =
         spec.rows.iter().map(|r| Row::new(&r.layout, &r.nav)).collect::<Result<_, _>>()?;
+    // Policies per row: `dcmrta` is each row's own shipped policy (`dcmrta/<row label>`); any
+    // other name is one policy shared by every row (loaded once).
+    let shared: Vec<Option<Arc<dyn Policy>>> = a
+        .policies
+        .iter()
+        .map(|p| (p != PER_ROW_POLICY).then(|| resolve::policy(p).map(Arc::from)).transpose())
+        .collect::<Result<_, _>>()?;
+    let policies: Vec<Vec<Arc<dyn Policy>>> = spec
+        .rows
+        .iter()
+        .map(|row| {
+            shared
+                .iter()
+                .map(|p| match p {
+                    Some(p) => Ok(Arc::clone(p)),
+                    None => resolve::policy(&format!("dcmrta/{}", row.label)).map(Arc::from),
+                })
+                .collect::<Result<Vec<_>, _>>()
+        })
+        .collect::<Result<_, _>>()?;
     // Check the task streams up front so that a layout the generator cannot use fails before
     // any work is done.
     for row in &rows {
@@ -129,7 +153,7 @@ fn run_table(a: &TableArgs, plot: Option<(&PathBuf, PlotFormat)>) -> Result<(), 
     let threads = parallel::threads(a.jobs);
     let start = Instant::now();
     let reports = parallel::run(&jobs, threads, |job: &Job| {
-        rows[job.row].run(policies[job.policy].as_ref(), job.robots, job.seed, &a.run)
+        rows[job.row].run(policies[job.row][job.policy].as_ref(), job.robots, job.seed, &a.run)
     })?;
     let wall = start.elapsed().as_secs_f64();
     let incomplete =

@@ -18,6 +18,8 @@ use utoipa::ToSchema;
 
 use super::AppState;
 use super::db::DecisionRow;
+use super::experiments::{Experiment, Unit};
+use super::policies::Resolved;
 use super::problem::{ApiError, ApiJson, Problem};
 use super::registry::{Entry, now_ms};
 
@@ -79,8 +81,18 @@ pub struct AllocateBody {
     pub queue: Vec<TaskBody>,
     /// Id of the free robot.
     pub free_robot: u64,
-    /// `mpdm`, `rbts` or `random`.
-    pub policy: String,
+    /// `mpdm`, `rbts`, `random`, `lookahead`, a learned policy `dcmrta/<name>` (its latest
+    /// version) or `dcmrta/<name>@<version>` (see `GET /v1/policies`); exactly one of `policy`
+    /// and `experiment`.
+    #[serde(default)]
+    pub policy: Option<String>,
+    /// A running experiment: the request is routed to one of its arms by the hash of the
+    /// experiment name and the unit id (see `POST /v1/experiments`).
+    #[serde(default)]
+    pub experiment: Option<String>,
+    /// The fleet (warehouse) this request comes from: the unit id of `fleet` experiments.
+    #[serde(default)]
+    pub fleet: Option<String>,
     /// Seed of the `random` policy; without it a fresh seed is drawn and returned.
     #[serde(default)]
     pub seed: Option<u64>,
@@ -104,8 +116,15 @@ pub struct BatchBody {
     pub queue: Vec<TaskBody>,
     /// Ids of the free robots, in the order they are served; no repeats.
     pub free_robots: Vec<u64>,
-    /// `mpdm`, `rbts` or `random`.
-    pub policy: String,
+    /// As in [`AllocateBody`].
+    #[serde(default)]
+    pub policy: Option<String>,
+    /// As in [`AllocateBody`]; with unit `robot` each free robot is routed on its own.
+    #[serde(default)]
+    pub experiment: Option<String>,
+    /// As in [`AllocateBody`].
+    #[serde(default)]
+    pub fleet: Option<String>,
     /// Seed of the `random` policy (one generator for the whole batch).
     #[serde(default)]
     pub seed: Option<u64>,
@@ -143,11 +162,18 @@ pub struct Decision {
     pub task_id: u64,
     /// The policy that chose.
     pub policy: String,
-    /// Version of the policy implementation (the service's version for the baselines).
+    /// Version of the policy that chose: the service's version for the baselines, the
+    /// registry version for a learned policy (`1` for `dcmrta/A@1`).
     pub version: String,
     /// The seed used by the `random` policy.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub seed: Option<u64>,
+    /// The experiment the request named, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub experiment: Option<String>,
+    /// The experiment's arm that decided (its policy, the same as `policy`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub arm: Option<String>,
     /// One score per queued task, in queue order.
     pub scores: Vec<Score>,
     /// `k` and `l` per queued task, in queue order.
@@ -174,10 +200,24 @@ pub struct Scene {
     pub robots: Vec<RobotState>,
     /// Queue in request order.
     pub queue: Vec<Task>,
-    /// The policy.
-    pub policy: Box<dyn Policy>,
+    /// The policy, or with an experiment one policy per arm in the experiment's order.
+    pub policies: Vec<Resolved>,
+    /// The experiment the request is routed by.
+    pub experiment: Option<Arc<Experiment>>,
+    /// The request's fleet id.
+    pub fleet: Option<String>,
     /// Seed of the random policy (drawn if the request had none).
     pub seed: Option<u64>,
+}
+
+/// The policy called `name`, or the unknown-policy problem.
+pub fn policy(name: &str) -> Result<Box<dyn Policy>, ApiError> {
+    baseline(name).ok_or_else(|| {
+        ApiError::unprocessable(
+            "unknown-policy",
+            format!("unknown policy '{name}', expected one of {}", BASELINE_NAMES.join(", ")),
+        )
+    })
 }
 
 /// A seed from the operating system's randomness (through a v4 UUID).
@@ -215,7 +255,11 @@ pub struct SceneInput<'a> {
     /// Queue.
     pub queue: &'a [TaskBody],
     /// Policy name.
-    pub policy: &'a str,
+    pub policy: Option<&'a str>,
+    /// Experiment name.
+    pub experiment: Option<&'a str>,
+    /// Fleet id.
+    pub fleet: Option<&'a str>,
     /// Seed.
     pub seed: Option<u64>,
 }
@@ -239,16 +283,22 @@ impl Scene {
                 limits.max_tasks
             )));
         }
-        let policy = baseline(input.policy).ok_or_else(|| {
-            ApiError::unprocessable(
-                "unknown-policy",
-                format!(
-                    "unknown policy '{}', expected one of {}",
-                    input.policy,
-                    BASELINE_NAMES.join(", ")
-                ),
-            )
-        })?;
+        let named = match (input.policy, input.experiment) {
+            (Some(p), None) => Some(state.policies.resolve(p).await?),
+            (None, Some(_)) => None,
+            (Some(_), Some(_)) => {
+                return Err(ApiError::unprocessable(
+                    "policy-or-experiment",
+                    "name either a policy or an experiment, not both",
+                ));
+            }
+            (None, None) => {
+                return Err(ApiError::unprocessable(
+                    "policy-or-experiment",
+                    "missing field `policy` (or `experiment`)",
+                ));
+            }
+        };
         if input.queue.is_empty() {
             return Err(ApiError::unprocessable("empty-queue", "the task queue is empty"));
         }
@@ -287,6 +337,28 @@ impl Scene {
             }
         }
         let entry = state.registry.resolve(input.layout, input.width, input.height).await?;
+        let (policies, experiment) = match (named, input.experiment) {
+            (Some(p), _) => (vec![p], None),
+            (None, Some(name)) => {
+                let e = state.experiments.get(state.registry.db(), name).await?;
+                e.check_running()?;
+                if e.unit == Unit::Fleet && input.fleet.is_none() {
+                    return Err(ApiError::unprocessable(
+                        "missing-fleet",
+                        format!(
+                            "experiment '{name}' assigns fleets to arms; the request needs a \
+                             `fleet` id"
+                        ),
+                    ));
+                }
+                let mut policies = Vec::with_capacity(e.arms.len());
+                for a in &e.arms {
+                    policies.push(state.policies.resolve(&a.policy).await?);
+                }
+                (policies, Some(e))
+            }
+            (None, None) => unreachable_input()?,
+        };
         for r in input.robots {
             entry.check_cell(cell(r.position), &format!("robot {} position", r.id))?;
             if let Some(d) = r.destination {
@@ -313,8 +385,19 @@ impl Scene {
             .iter()
             .map(|t| Task { id: t.id, origin: cell(t.origin), destination: cell(t.destination) })
             .collect();
-        let seed = (policy.name() == "random").then(|| input.seed.unwrap_or_else(fresh_seed));
-        Ok(Scene { entry, robots, queue, policy, seed })
+        let seed = policies
+            .iter()
+            .any(|p| p.policy.name() == "random")
+            .then(|| input.seed.unwrap_or_else(fresh_seed));
+        Ok(Scene {
+            entry,
+            robots,
+            queue,
+            policies,
+            experiment,
+            fleet: input.fleet.map(str::to_owned),
+            seed,
+        })
     }
 
     /// Index of robot `id`, or the "not in the fleet" error.
@@ -336,6 +419,18 @@ impl Scene {
         rng: &mut ChaCha8Rng,
     ) -> Result<Decision, ApiError> {
         let start = Instant::now();
+        let decision_id = uuid::Uuid::new_v4().to_string();
+        let robot = self.robots[free];
+        let arm = self.experiment.as_ref().map(|e| {
+            let unit = match e.unit {
+                Unit::Robot => robot.id.to_string(),
+                Unit::Fleet => self.fleet.clone().unwrap_or_default(),
+                Unit::Request => decision_id.clone(),
+            };
+            e.arm_for(&unit)
+        });
+        let resolved = &self.policies[arm.unwrap_or(0)];
+        let policy = resolved.policy.as_ref();
         let oracle = self.entry.oracle();
         let request = AllocationRequest {
             time: 0.0,
@@ -343,11 +438,9 @@ impl Scene {
             robots: &self.robots,
             queue: &self.queue,
             nav: oracle,
+            extent: self.entry.extent(),
         };
-        let choice = self.policy.choose(&request, rng).map_err(|e| {
-            ApiError::Internal(format!("policy {} failed: {e}", self.policy.name()))
-        })?;
-        let robot = self.robots[free];
+        let choice = request_choice(policy, &request, rng)?;
         let mut distances = Vec::with_capacity(self.queue.len());
         for t in &self.queue {
             // Every cell was checked to lie in the main area, so both are finite.
@@ -377,12 +470,18 @@ impl Scene {
         };
         self.queue.remove(choice.index);
         let decision = Decision {
-            decision_id: uuid::Uuid::new_v4().to_string(),
+            decision_id,
             robot_id: u64::from(robot.id),
             task_id: task.id,
-            policy: self.policy.name().to_owned(),
-            version: POLICY_VERSION.to_owned(),
-            seed: self.seed,
+            policy: policy.name().to_owned(),
+            version: resolved.version.clone(),
+            seed: self.seed.filter(|_| policy.name() == "random"),
+            experiment: self.experiment.as_ref().map(|e| e.name.clone()),
+            // The arm as the experiment names it: for `dcmrta/A@2` the policy's own name
+            // lacks the version, and reports match decisions to arms by this text.
+            arm: arm.and_then(|i| {
+                self.experiment.as_ref().and_then(|e| e.arms.get(i)).map(|a| a.policy.clone())
+            }),
             scores,
             distances,
             latency_us,
@@ -397,9 +496,26 @@ impl Scene {
             task_id: i64::try_from(task.id).unwrap_or(i64::MAX),
             candidates: i64::try_from(choice.scores.len()).unwrap_or(i64::MAX),
             latency_us: i64::try_from(latency_us).unwrap_or(i64::MAX),
+            experiment: decision.experiment.clone(),
+            arm: decision.arm.clone(),
         });
+        state.metrics.decision(&decision.policy, start.elapsed());
         Ok(decision)
     }
+}
+
+fn request_choice(
+    policy: &dyn Policy,
+    request: &AllocationRequest<'_>,
+    rng: &mut ChaCha8Rng,
+) -> Result<dcmrta_alloc::Choice, ApiError> {
+    policy
+        .choose(request, rng)
+        .map_err(|e| ApiError::Internal(format!("policy {} failed: {e}", policy.name())))
+}
+
+fn unreachable_input<T>() -> Result<T, ApiError> {
+    Err(ApiError::Internal("neither a policy nor an experiment after parsing".to_owned()))
 }
 
 /// One decision for `body`.
@@ -412,7 +528,9 @@ pub async fn allocate_one(state: &AppState, body: &AllocateBody) -> Result<Decis
             height: body.height,
             robots: &body.robots,
             queue: &body.queue,
-            policy: &body.policy,
+            policy: body.policy.as_deref(),
+            experiment: body.experiment.as_deref(),
+            fleet: body.fleet.as_deref(),
             seed: body.seed,
         },
     )
@@ -471,7 +589,9 @@ pub async fn allocate_batch(state: &AppState, body: &BatchBody) -> Result<BatchD
             height: body.height,
             robots: &body.robots,
             queue: &body.queue,
-            policy: &body.policy,
+            policy: body.policy.as_deref(),
+            experiment: body.experiment.as_deref(),
+            fleet: body.fleet.as_deref(),
             seed: body.seed,
         },
     )

@@ -56,21 +56,108 @@ pub struct DecisionRow {
     pub candidates: i64,
     /// Time to decide, in microseconds.
     pub latency_us: i64,
+    /// The experiment the request named, if any.
+    pub experiment: Option<String>,
+    /// The experiment's arm that decided (its policy name), if any.
+    pub arm: Option<String>,
+}
+
+/// An experiment as stored.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoredExperiment {
+    /// Name (the experiment's id).
+    pub name: String,
+    /// The arms as JSON text.
+    pub arms: String,
+    /// `robot`, `fleet` or `request`.
+    pub unit: String,
+    /// Outcomes per arm before the report calls a winner.
+    pub min_outcomes: i64,
+    /// Unix milliseconds of creation.
+    pub created_at_ms: i64,
+    /// Requests are routed from this time on (always, if `None`).
+    pub starts_at_ms: Option<i64>,
+    /// Requests are refused from this time on (never, if `None`).
+    pub stops_at_ms: Option<i64>,
+    /// When it was stopped through the API.
+    pub stopped_at_ms: Option<i64>,
+}
+
+/// An outcome as stored.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoredOutcome {
+    /// The decision it belongs to.
+    pub decision_id: String,
+    /// The decision's experiment.
+    pub experiment: Option<String>,
+    /// The decision's arm.
+    pub arm: Option<String>,
+    /// Observed travel delay to the pickup, seconds.
+    pub ttd: f64,
+    /// Observed completion time, seconds.
+    pub completion_s: Option<f64>,
+    /// Unix milliseconds it was reported.
+    pub reported_at_ms: i64,
+}
+
+/// Per-arm aggregates of an experiment's outcomes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArmOutcomes {
+    /// Arm (policy name).
+    pub arm: String,
+    /// Number of outcomes.
+    pub n: i64,
+    /// Mean TTD.
+    pub mean: f64,
+    /// Sum of squared deviations from `mean` (a second pass, so no cancellation).
+    pub sum_sq_dev: f64,
+}
+
+const EXPERIMENT_COLUMNS: &str =
+    "name, arms, unit, min_outcomes, created_at_ms, starts_at_ms, stops_at_ms, stopped_at_ms";
+
+fn experiment_row(r: &sqlx::any::AnyRow) -> Result<StoredExperiment, sqlx::Error> {
+    Ok(StoredExperiment {
+        name: r.try_get(0)?,
+        arms: r.try_get(1)?,
+        unit: r.try_get(2)?,
+        min_outcomes: r.try_get(3)?,
+        created_at_ms: r.try_get(4)?,
+        starts_at_ms: r.try_get(5)?,
+        stops_at_ms: r.try_get(6)?,
+        stopped_at_ms: r.try_get(7)?,
+    })
 }
 
 fn migrator(url: &str) -> Migrator {
-    let (sql, description): (&'static str, &'static str) = if url.starts_with("postgres") {
-        (include_str!("../../migrations/postgres/0001_init.sql"), "init (postgres)")
+    let migrations: [(&'static str, &'static str); 3] = if url.starts_with("postgres") {
+        [
+            (include_str!("../../migrations/postgres/0001_init.sql"), "init (postgres)"),
+            (include_str!("../../migrations/postgres/0002_experiments.sql"), "experiments"),
+            (include_str!("../../migrations/postgres/0003_policies.sql"), "policies"),
+        ]
     } else {
-        (include_str!("../../migrations/sqlite/0001_init.sql"), "init (sqlite)")
+        [
+            (include_str!("../../migrations/sqlite/0001_init.sql"), "init (sqlite)"),
+            (include_str!("../../migrations/sqlite/0002_experiments.sql"), "experiments"),
+            (include_str!("../../migrations/sqlite/0003_policies.sql"), "policies"),
+        ]
     };
-    Migrator::with_migrations(vec![Migration::new(
-        1,
-        Cow::Borrowed(description),
-        MigrationType::Simple,
-        SqlStr::from_static(sql),
-        false,
-    )])
+    Migrator::with_migrations(
+        migrations
+            .into_iter()
+            .zip(1..)
+            .map(|((sql, description), version)| {
+                Migration::new(
+                    version,
+                    Cow::Borrowed(description),
+                    MigrationType::Simple,
+                    SqlStr::from_static(sql),
+                    false,
+                )
+            })
+            .collect(),
+    )
 }
 
 impl Db {
@@ -90,6 +177,11 @@ impl Db {
             sqlx::query("PRAGMA journal_mode = WAL").execute(&pool).await?;
         }
         Ok(Db { pool })
+    }
+
+    /// The pool, for modules that own their tables' queries (`policies`).
+    pub(crate) fn pool(&self) -> &AnyPool {
+        &self.pool
     }
 
     /// Whether the database answers within a second (health checks must not hang on it).
@@ -188,13 +280,13 @@ impl Db {
 
     /// Inserts decisions in one transaction (statements of up to 100 rows): all or none.
     pub async fn insert_decisions(&self, rows: &[DecisionRow]) -> Result<(), sqlx::Error> {
-        const COLUMNS: usize = 9;
+        const COLUMNS: usize = 11;
         let mut tx = self.pool.begin().await?;
         // Full chunks reuse one prepared statement; 900 parameters is far below the limits.
         for chunk in rows.chunks(100) {
             let mut sql = String::from(
                 "INSERT INTO decisions (id, decided_at_ms, layout, policy, version, free_robot, \
-                 task_id, candidates, latency_us) VALUES ",
+                 task_id, candidates, latency_us, experiment, arm) VALUES ",
             );
             for i in 0..chunk.len() {
                 if i > 0 {
@@ -220,7 +312,9 @@ impl Db {
                     .bind(r.free_robot)
                     .bind(r.task_id)
                     .bind(r.candidates)
-                    .bind(r.latency_us);
+                    .bind(r.latency_us)
+                    .bind(r.experiment.clone())
+                    .bind(r.arm.clone());
             }
             query.execute(&mut *tx).await?;
         }
@@ -232,7 +326,7 @@ impl Db {
     pub async fn decisions(&self, limit: i64) -> Result<Vec<DecisionRow>, sqlx::Error> {
         let rows = sqlx::query(
             "SELECT id, decided_at_ms, layout, policy, version, free_robot, task_id, candidates, \
-             latency_us FROM decisions ORDER BY decided_at_ms, id LIMIT $1",
+             latency_us, experiment, arm FROM decisions ORDER BY decided_at_ms, id LIMIT $1",
         )
         .bind(limit)
         .fetch_all(&self.pool)
@@ -249,9 +343,161 @@ impl Db {
                     task_id: r.try_get(6)?,
                     candidates: r.try_get(7)?,
                     latency_us: r.try_get(8)?,
+                    experiment: r.try_get(9)?,
+                    arm: r.try_get(10)?,
                 })
             })
             .collect()
+    }
+
+    /// Inserts a new experiment; `false` if one of that name exists.
+    pub async fn insert_experiment(&self, e: &StoredExperiment) -> Result<bool, sqlx::Error> {
+        let sql = format!(
+            "INSERT INTO experiments ({EXPERIMENT_COLUMNS}) VALUES ($1, $2, $3, $4, $5, $6, $7, \
+             $8) ON CONFLICT (name) DO NOTHING"
+        );
+        let done = sqlx::query(sqlx::AssertSqlSafe(sql))
+            .bind(e.name.clone())
+            .bind(e.arms.clone())
+            .bind(e.unit.clone())
+            .bind(e.min_outcomes)
+            .bind(e.created_at_ms)
+            .bind(e.starts_at_ms)
+            .bind(e.stops_at_ms)
+            .bind(e.stopped_at_ms)
+            .execute(&self.pool)
+            .await?;
+        Ok(done.rows_affected() > 0)
+    }
+
+    /// The experiment `name`, if any.
+    pub async fn experiment(&self, name: &str) -> Result<Option<StoredExperiment>, sqlx::Error> {
+        let sql = format!("SELECT {EXPERIMENT_COLUMNS} FROM experiments WHERE name = $1");
+        let row = sqlx::query(sqlx::AssertSqlSafe(sql))
+            .bind(name.to_owned())
+            .fetch_optional(&self.pool)
+            .await?;
+        row.as_ref().map(experiment_row).transpose()
+    }
+
+    /// All experiments, newest first.
+    pub async fn experiments(&self) -> Result<Vec<StoredExperiment>, sqlx::Error> {
+        let sql = format!(
+            "SELECT {EXPERIMENT_COLUMNS} FROM experiments ORDER BY created_at_ms DESC, name"
+        );
+        let rows = sqlx::query(sqlx::AssertSqlSafe(sql)).fetch_all(&self.pool).await?;
+        rows.iter().map(experiment_row).collect()
+    }
+
+    /// Marks an experiment stopped at `at_ms` (keeping an earlier stop); `false` if unknown.
+    pub async fn stop_experiment(&self, name: &str, at_ms: i64) -> Result<bool, sqlx::Error> {
+        let done = sqlx::query(
+            "UPDATE experiments SET stopped_at_ms = COALESCE(stopped_at_ms, $2) WHERE name = $1",
+        )
+        .bind(name.to_owned())
+        .bind(at_ms)
+        .execute(&self.pool)
+        .await?;
+        Ok(done.rows_affected() > 0)
+    }
+
+    /// The experiment and arm of a logged decision: `None` if it is not (yet) in the database.
+    #[allow(clippy::type_complexity)]
+    pub async fn decision_arm(
+        &self,
+        id: &str,
+    ) -> Result<Option<(Option<String>, Option<String>)>, sqlx::Error> {
+        let row = sqlx::query("SELECT experiment, arm FROM decisions WHERE id = $1")
+            .bind(id.to_owned())
+            .fetch_optional(&self.pool)
+            .await?;
+        row.map(|r| Ok((r.try_get(0)?, r.try_get(1)?))).transpose()
+    }
+
+    /// Stores an outcome unless one exists for the decision; returns the stored one when
+    /// there was one already (the new one is then not written).
+    pub async fn insert_outcome(
+        &self,
+        o: &StoredOutcome,
+    ) -> Result<Option<StoredOutcome>, sqlx::Error> {
+        let done = sqlx::query(
+            "INSERT INTO outcomes (decision_id, experiment, arm, ttd, completion_s, \
+             reported_at_ms) VALUES ($1, $2, $3, $4, $5, $6) ON CONFLICT (decision_id) DO NOTHING",
+        )
+        .bind(o.decision_id.clone())
+        .bind(o.experiment.clone())
+        .bind(o.arm.clone())
+        .bind(o.ttd)
+        .bind(o.completion_s)
+        .bind(o.reported_at_ms)
+        .execute(&self.pool)
+        .await?;
+        if done.rows_affected() > 0 {
+            return Ok(None);
+        }
+        let row = sqlx::query(
+            "SELECT decision_id, experiment, arm, ttd, completion_s, reported_at_ms FROM \
+             outcomes WHERE decision_id = $1",
+        )
+        .bind(o.decision_id.clone())
+        .fetch_one(&self.pool)
+        .await?;
+        Ok(Some(StoredOutcome {
+            decision_id: row.try_get(0)?,
+            experiment: row.try_get(1)?,
+            arm: row.try_get(2)?,
+            ttd: row.try_get(3)?,
+            completion_s: row.try_get(4)?,
+            reported_at_ms: row.try_get(5)?,
+        }))
+    }
+
+    /// Decisions logged per arm of an experiment.
+    pub async fn decisions_per_arm(
+        &self,
+        experiment: &str,
+    ) -> Result<Vec<(String, i64)>, sqlx::Error> {
+        let rows = sqlx::query(
+            "SELECT arm, COUNT(*) FROM decisions WHERE experiment = $1 AND arm IS NOT NULL \
+             GROUP BY arm ORDER BY arm",
+        )
+        .bind(experiment.to_owned())
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter().map(|r| Ok((r.try_get(0)?, r.try_get(1)?))).collect()
+    }
+
+    /// Outcome count, mean TTD and sum of squared deviations per arm of an experiment (two
+    /// passes: the means, then the deviations from them).
+    pub async fn outcomes_per_arm(
+        &self,
+        experiment: &str,
+    ) -> Result<Vec<ArmOutcomes>, sqlx::Error> {
+        let rows = sqlx::query(
+            "SELECT arm, COUNT(*), AVG(ttd) FROM outcomes WHERE experiment = $1 AND arm IS NOT \
+             NULL GROUP BY arm ORDER BY arm",
+        )
+        .bind(experiment.to_owned())
+        .fetch_all(&self.pool)
+        .await?;
+        let mut out = Vec::with_capacity(rows.len());
+        for r in &rows {
+            let arm: String = r.try_get(0)?;
+            let n: i64 = r.try_get(1)?;
+            let mean: f64 = r.try_get(2)?;
+            let row = sqlx::query(
+                "SELECT SUM((ttd - $3) * (ttd - $3)) FROM outcomes WHERE experiment = $1 AND \
+                 arm = $2",
+            )
+            .bind(experiment.to_owned())
+            .bind(arm.clone())
+            .bind(mean)
+            .fetch_one(&self.pool)
+            .await?;
+            let sum_sq_dev: Option<f64> = row.try_get(0)?;
+            out.push(ArmOutcomes { arm, n, mean, sum_sq_dev: sum_sq_dev.unwrap_or(0.0) });
+        }
+        Ok(out)
     }
 
     /// Runs one statement (tests simulate outages with it).

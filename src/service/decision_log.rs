@@ -100,7 +100,7 @@ impl LogWriter {
     pub async fn shutdown(self) {
         let _ = self.stop.send(true);
         if let Err(e) = self.handle.await {
-            eprintln!("dcmrta serve: decision log writer failed: {e}");
+            tracing::error!(error = %e, "decision log writer failed");
         }
     }
 }
@@ -160,11 +160,11 @@ async fn write_batch(
             Err(e) => {
                 counters.failed_attempts.fetch_add(1, Ordering::Relaxed);
                 if tried == 1 {
-                    eprintln!("dcmrta serve: decision log insert failed, retrying: {e}");
+                    tracing::warn!(error = %e, "decision log insert failed, retrying");
                 }
                 if final_tries >= FINAL_ATTEMPTS {
                     counters.lost.fetch_add(rows.len() as u64, Ordering::Relaxed);
-                    eprintln!("dcmrta serve: {} decisions not logged: {e}", rows.len());
+                    tracing::error!(error = %e, lost = rows.len(), "decisions not logged");
                     return;
                 }
             }

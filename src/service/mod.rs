@@ -10,12 +10,19 @@
 pub mod allocate;
 pub mod db;
 pub mod decision_log;
+pub mod experiments;
 pub mod layouts;
+pub mod metrics;
 pub mod openapi;
+pub mod outcomes;
+pub mod policies;
 pub mod problem;
 pub mod registry;
+pub mod stats;
 pub mod ws;
 
+#[cfg(test)]
+mod policies_tests;
 #[cfg(test)]
 mod tests;
 
@@ -30,7 +37,10 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use self::decision_log::{DecisionLog, LogStats};
-use self::problem::ApiJson;
+use self::experiments::ExperimentCache;
+use self::metrics::Metrics;
+use self::policies::{PolicyRegistry, Shipped};
+use self::problem::{ApiError, ApiJson, Problem};
 use self::registry::Registry;
 
 /// Configurable limits.
@@ -40,6 +50,8 @@ pub struct Limits {
     pub max_body_bytes: usize,
     /// Largest layout upload, in bytes.
     pub max_layout_bytes: usize,
+    /// Largest policy (ONNX model) upload, in bytes.
+    pub max_policy_bytes: usize,
     /// Most robots in one request.
     pub max_robots: usize,
     /// Most queued tasks in one request.
@@ -53,6 +65,9 @@ pub struct Limits {
     pub max_in_flight: usize,
     /// Longest a decision may take before the request is answered with 503.
     pub decision_timeout: Duration,
+    /// Longest an outcome waits for its decision to reach the database before it is answered
+    /// 404 (decisions are logged asynchronously, by this replica or another).
+    pub outcome_wait: Duration,
 }
 
 impl Default for Limits {
@@ -60,12 +75,14 @@ impl Default for Limits {
         Limits {
             max_body_bytes: 1 << 20,
             max_layout_bytes: 8 << 20,
+            max_policy_bytes: 16 << 20,
             max_robots: 1000,
             max_tasks: 1000,
             ws_window: 16,
             ws_ping_interval: Duration::from_secs(30),
             max_in_flight: 64,
             decision_timeout: Duration::from_secs(5),
+            outcome_wait: Duration::from_secs(2),
         }
     }
 }
@@ -83,6 +100,12 @@ pub struct AppState {
     pub limits: Arc<Limits>,
     /// Permits for decisions in flight (`limits.max_in_flight` of them).
     pub in_flight: Arc<tokio::sync::Semaphore>,
+    /// Experiments looked up for routing requests.
+    pub experiments: Arc<ExperimentCache>,
+    /// Counters for `/metrics`.
+    pub metrics: Arc<Metrics>,
+    /// The policies requests may name (baselines, shipped and uploaded learned policies).
+    pub policies: Arc<PolicyRegistry>,
 }
 
 impl AppState {
@@ -94,7 +117,28 @@ impl AppState {
         limits: Limits,
     ) -> Self {
         let in_flight = Arc::new(tokio::sync::Semaphore::new(limits.max_in_flight));
-        AppState { registry, log, admin_token, limits: Arc::new(limits), in_flight }
+        let experiments = Arc::new(ExperimentCache::new(registry.ttl()));
+        let policies = Arc::new(PolicyRegistry::new(
+            registry.db().clone(),
+            registry.ttl(),
+            Shipped::default(),
+        ));
+        AppState {
+            registry,
+            log,
+            admin_token,
+            limits: Arc::new(limits),
+            in_flight,
+            experiments,
+            metrics: Arc::new(Metrics::default()),
+            policies,
+        }
+    }
+
+    /// This state with `policies` instead of the baselines and uploads only.
+    pub fn with_policies(mut self, policies: PolicyRegistry) -> Self {
+        self.policies = Arc::new(policies);
+        self
     }
 }
 
@@ -153,10 +197,48 @@ pub async fn healthz(State(state): State<AppState>) -> ApiJson<Health> {
     })
 }
 
+/// `GET /readyz`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(example = json!({"status": "ready", "database": "ok", "policies": ["random", "mpdm", "rbts", "lookahead"]}))]
+pub struct Ready {
+    /// `ready`.
+    pub status: String,
+    /// `ok`.
+    pub database: String,
+    /// The policies requests may name.
+    pub policies: Vec<String>,
+}
+
+/// Readiness: the database answers and the policies are loaded; 503 otherwise, so a load
+/// balancer sends no traffic to a replica that could not log or look up layouts.
+#[utoipa::path(
+    get, path = "/readyz", tag = "service",
+    responses(
+        (status = 200, description = "Ready to serve", body = Ready),
+        (status = 503, description = "The database is unreachable or no policy is loaded", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub async fn readyz(State(state): State<AppState>) -> Result<ApiJson<Ready>, ApiError> {
+    if !state.registry.db().ping().await {
+        metrics::count_db_error();
+        return Err(ApiError::Unavailable("not ready: the database does not answer".to_owned()));
+    }
+    let policies: Vec<String> = dcmrta_alloc::BASELINE_NAMES
+        .iter()
+        .filter(|n| allocate::policy(n).is_ok())
+        .map(|n| (*n).to_owned())
+        .collect();
+    if policies.is_empty() {
+        return Err(ApiError::Unavailable("not ready: no policy is loaded".to_owned()));
+    }
+    Ok(ApiJson(Ready { status: "ready".to_owned(), database: "ok".to_owned(), policies }))
+}
+
 /// The service's routes.
 pub fn app(state: AppState) -> Router {
     let body_limit = DefaultBodyLimit::max(state.limits.max_body_bytes);
     let layout_limit = DefaultBodyLimit::max(state.limits.max_layout_bytes);
+    let policy_limit = DefaultBodyLimit::max(state.limits.max_policy_bytes);
     Router::new()
         .route("/v1/allocate", post(allocate::allocate).layer(body_limit))
         .route("/v1/allocate/batch", post(allocate::batch).layer(body_limit))
@@ -165,14 +247,33 @@ pub fn app(state: AppState) -> Router {
             "/v1/layouts/{name}",
             get(layouts::get).put(layouts::put).delete(layouts::delete).layer(layout_limit),
         )
+        .route("/v1/policies", get(policies::list))
+        .route(
+            "/v1/policies/{name}",
+            get(policies::get).put(policies::put).delete(policies::delete).layer(policy_limit),
+        )
         .route("/v1/ws", get(ws::handler))
+        .route(
+            "/v1/experiments",
+            post(experiments::create).get(experiments::list).layer(body_limit),
+        )
+        .route("/v1/experiments/{name}", get(experiments::get))
+        .route("/v1/experiments/{name}/stop", post(experiments::stop))
+        .route("/v1/experiments/{name}/report", get(experiments::report))
+        .route("/v1/decisions/{id}/outcome", post(outcomes::post).layer(body_limit))
         .route("/healthz", get(healthz))
+        .route("/readyz", get(readyz))
+        .route("/metrics", get(metrics::serve))
         .route("/openapi.json", get(openapi::serve))
         .fallback(problem::not_found)
         .method_not_allowed_fallback(problem::method_not_allowed)
-        .with_state(state)
+        .route_layer(axum::middleware::from_fn_with_state(state.clone(), metrics::mark_route))
+        .with_state(state.clone())
         // A panic is a bug; answer it as a 500 problem rather than dropping the connection.
         .layer(tower_http::catch_panic::CatchPanicLayer::custom(|_| {
             problem::ApiError::Internal("a handler panicked".to_owned()).into_response()
         }))
+        // Outermost, so that every answer (unknown paths and caught panics included) is counted
+        // and carries a request id.
+        .layer(axum::middleware::from_fn_with_state(state, metrics::track))
 }

@@ -9,16 +9,21 @@ use utoipa::{Modify, OpenApi};
 use super::allocate::{
     AllocateBody, BatchBody, BatchDecision, Decision, Distance, Point, RobotBody, Score, TaskBody,
 };
+use super::experiments::{
+    Arm, ArmReport, Comparison, Experiment, ExperimentList, NewExperiment, Report, Unit,
+};
 use super::layouts::{LayoutDetail, LayoutInfo, LayoutList};
+use super::outcomes::{Outcome, OutcomeBody};
+use super::policies::{OnnxModel, PolicyInfo, PolicyList, PolicyUpload, PolicyVersion};
 use super::problem::Problem;
-use super::{Health, LogStatsBody};
+use super::{Health, LogStatsBody, Ready};
 
 /// The API description.
 #[derive(OpenApi)]
 #[openapi(
     info(
         title = "dcmrta allocation service",
-        description = "Warehouse multi-robot task allocation (DC-MRTA): which queued task a free robot takes next. Errors are RFC 9457 problem details. WebSocket: GET /v1/ws with messages {seq, type: \"allocate\", ...AllocateBody} answered by {seq, type: \"decision\", ...Decision} or {seq, type: \"error\", problem}.",
+        description = "Warehouse multi-robot task allocation (DC-MRTA): which queued task a free robot takes next. Errors are RFC 9457 problem details. WebSocket: GET /v1/ws with messages {seq, type: \"allocate\", ...AllocateBody} answered by {seq, type: \"decision\", ...Decision} or {seq, type: \"error\", problem}; {seq, type: \"outcome\", decision_id, ttd} reports an outcome. A/B experiments: POST /v1/experiments, then name the experiment instead of a policy in allocation requests; report outcomes; GET /v1/experiments/{name}/report.",
         license(name = "MIT")
     ),
     paths(
@@ -28,13 +33,27 @@ use super::{Health, LogStatsBody};
         super::layouts::get,
         super::layouts::put,
         super::layouts::delete,
+        super::policies::list,
+        super::policies::get,
+        super::policies::put,
+        super::policies::delete,
         super::ws::handler,
+        super::experiments::create,
+        super::experiments::list,
+        super::experiments::get,
+        super::experiments::stop,
+        super::experiments::report,
+        super::outcomes::post,
         super::healthz,
+        super::readyz,
+        super::metrics::serve,
         serve,
     ),
     components(schemas(
         AllocateBody, BatchBody, Decision, BatchDecision, Score, Distance, Point, RobotBody,
-        TaskBody, Problem, LayoutInfo, LayoutDetail, LayoutList, Health, LogStatsBody
+        TaskBody, Problem, LayoutInfo, LayoutDetail, LayoutList, Health, LogStatsBody, Ready,
+        NewExperiment, Arm, Unit, Experiment, ExperimentList, Report, ArmReport, Comparison,
+        OutcomeBody, Outcome, PolicyList, PolicyInfo, PolicyVersion, PolicyUpload, OnnxModel
     )),
     modifiers(&AdminToken)
 )]

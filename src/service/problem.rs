@@ -162,7 +162,7 @@ impl From<JsonRejection> for ApiError {
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         if let ApiError::Internal(cause) = &self {
-            eprintln!("dcmrta serve: internal error: {cause}");
+            tracing::error!(cause = %cause, "internal error");
         }
         problem_response(&self.problem())
     }

@@ -50,13 +50,18 @@ impl Entry {
         }
     }
 
+    /// Width and height of the grid.
+    pub fn extent(&self) -> (u32, u32) {
+        match &self.map {
+            Map::Direct { width, height } => (*width, *height),
+            Map::Grid(nav) => (nav.layout().width(), nav.layout().height()),
+        }
+    }
+
     /// Checks that `cell` can be used as a robot position or task end: on the grid and in the
     /// main area (so every distance between two usable cells is finite).
     pub fn check_cell(&self, cell: Cell, what: &str) -> Result<(), ApiError> {
-        let (width, height) = match &self.map {
-            Map::Direct { width, height } => (*width, *height),
-            Map::Grid(nav) => (nav.layout().width(), nav.layout().height()),
-        };
+        let (width, height) = self.extent();
         if cell.x >= width || cell.y >= height {
             return Err(ApiError::unprocessable(
                 "off-grid",
@@ -149,6 +154,11 @@ impl Registry {
             builtins: Mutex::new(HashMap::new()),
             registered: Mutex::new(HashMap::new()),
         }
+    }
+
+    /// How long a cached registered layout (or experiment) is used before it is re-checked.
+    pub fn ttl(&self) -> Duration {
+        self.ttl
     }
 
     /// The database the registry stores layouts in.
@@ -319,8 +329,9 @@ fn unknown_layout(name: &str) -> ApiError {
 
 /// The database error as a 503 (logged with its cause).
 pub fn unavailable(e: sqlx::Error) -> ApiError {
-    eprintln!("dcmrta serve: database error: {e}");
-    ApiError::Unavailable("the layout database is unavailable; try again".to_owned())
+    super::metrics::count_db_error();
+    tracing::warn!(error = %e, "database error");
+    ApiError::Unavailable("the database is unavailable; try again".to_owned())
 }
 
 /// Unix milliseconds now.

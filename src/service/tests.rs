@@ -144,8 +144,14 @@ async fn rbts_on_layout_a_matches_the_policy_in_process() {
         .map(|i| Task { id: 100 + i as u64, origin: pick(10 + i), destination: pick(30 + i) })
         .collect();
     let nav = GridNav::new(Arc::clone(&layout), Connectivity::Four);
-    let request =
-        AllocationRequest { time: 0.0, free_robot: 0, robots: &robots, queue: &queue, nav: &nav };
+    let request = AllocationRequest {
+        time: 0.0,
+        free_robot: 0,
+        robots: &robots,
+        queue: &queue,
+        nav: &nav,
+        extent: (64, 64),
+    };
     let expected = Rbts
         .choose(&request, &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0))
         .unwrap();
@@ -657,6 +663,8 @@ async fn a_full_log_drops_and_counts_and_never_blocks() {
         task_id: 1,
         candidates: 1,
         latency_us: 1,
+        experiment: None,
+        arm: None,
     };
     let accepted = (0..5).filter(|&i| log.record(row(i))).count();
     let stats = log.stats();
@@ -689,6 +697,8 @@ async fn the_log_retries_until_the_database_is_back() {
         task_id: 1,
         candidates: 1,
         latency_us: 1,
+        experiment: None,
+        arm: None,
     };
     for i in 0..3 {
         assert!(log.record(row(i)));
@@ -734,13 +744,7 @@ async fn a_database_outage_is_a_503_for_registered_layouts_only() {
         Value::Null,
     );
     let r = post(&app, "/v1/allocate", &on_registered).await;
-    assert_problem(
-        &r,
-        503,
-        "unavailable",
-        "the layout database is unavailable; try again",
-        "outage",
-    );
+    assert_problem(&r, 503, "unavailable", "the database is unavailable; try again", "outage");
     let r = call(&app, "GET", "/healthz", None, Body::empty()).await;
     assert_eq!((r.status, r.body["database"].clone()), (StatusCode::OK, json!("unavailable")));
 }
@@ -854,14 +858,14 @@ async fn websocket_session_pings_and_closes_a_silent_peer() {
 }
 
 /// `openapi/openapi.json` is what the code describes; regenerate it with
-/// `cargo run -- serve --print-openapi > openapi/openapi.json`.
+/// `cargo run -p dcmrta -- serve --print-openapi > openapi/openapi.json`.
 #[test]
 fn committed_openapi_matches_the_code() {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/openapi/openapi.json");
     let committed = std::fs::read_to_string(path).unwrap_or_default();
     assert!(
         committed == super::openapi::json(),
-        "{path} is out of date: run `cargo run -- serve --print-openapi > openapi/openapi.json`"
+        "{path} is out of date: run `cargo run -p dcmrta -- serve --print-openapi > openapi/openapi.json`"
     );
     let doc: Value = serde_json::from_str(&committed).unwrap();
     assert!(doc["openapi"].as_str().unwrap().starts_with("3.1"));
@@ -902,4 +906,560 @@ async fn slow_work_times_out_with_503() {
     assert_eq!((p.status, p.kind.as_str()), (503, "https://dcmrta.invalid/problems/timeout"));
     assert_eq!(p.detail, "the decision took longer than 20 ms");
     assert_eq!(super::allocate::within(Duration::from_secs(1), async { 7 }).await.unwrap(), 7);
+}
+
+// ---- Issue 6: experiments, outcomes, reports, readiness, metrics, request ids. ----
+
+async fn admin(app: &Router, method: &str, uri: &str, auth: Option<&str>, body: &Value) -> Reply {
+    let mut request =
+        Request::builder().method(method).uri(uri).header(header::CONTENT_TYPE, "application/json");
+    if let Some(a) = auth {
+        request = request.header(header::AUTHORIZATION, a);
+    }
+    let body = if body.is_null() { Body::empty() } else { Body::from(body.to_string()) };
+    let response = app.clone().oneshot(request.body(body).unwrap()).await.unwrap();
+    let status = response.status();
+    let content_type = response
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .map(|v| v.to_str().unwrap().to_owned())
+        .unwrap_or_default();
+    let bytes = axum::body::to_bytes(response.into_body(), usize::MAX).await.unwrap();
+    let body = if bytes.is_empty() { Value::Null } else { serde_json::from_slice(&bytes).unwrap() };
+    Reply { status, content_type, body }
+}
+
+fn bearer() -> String {
+    format!("Bearer {TOKEN}")
+}
+
+fn two_arms(name: &str, unit: &str) -> Value {
+    json!({"name": name, "unit": unit,
+           "arms": [{"policy": "mpdm", "weight": 1}, {"policy": "rbts", "weight": 1}]})
+}
+
+/// An experiment request for robot `robot` among ten free-to-busy robots on `direct`.
+fn experiment_body(experiment: &str, free: u64) -> Value {
+    let robots: Vec<Value> = (1..=10).map(|i| robot(i, (i as u32) % 10, 0, 0.0)).collect();
+    json!({
+        "layout": "direct", "width": 10, "height": 10, "robots": robots,
+        "queue": [task(7, (3, 4), (3, 0)), task(8, (1, 0), (1, 3))],
+        "free_robot": free, "experiment": experiment
+    })
+}
+
+#[tokio::test]
+async fn experiments_are_created_listed_and_stopped_by_the_admin_only() {
+    let (state, _writer) = state(Limits::default()).await;
+    let app = app(state);
+    let body = two_arms("ab1", "robot");
+    let wrong = "Bearer nope".to_owned();
+    for (auth, detail) in [
+        (None, "missing Authorization"),
+        (Some("Basic abc"), "malformed Authorization"),
+        (Some("Bearer"), "malformed Authorization"),
+        (Some(wrong.as_str()), "wrong admin token"),
+    ] {
+        let r = admin(&app, "POST", "/v1/experiments", auth, &body).await;
+        assert_problem(&r, 401, "unauthorized", detail, &format!("create {auth:?}"));
+        let r = admin(&app, "POST", "/v1/experiments/ab1/stop", auth, &Value::Null).await;
+        assert_problem(&r, 401, "unauthorized", detail, &format!("stop {auth:?}"));
+    }
+    // Unauthorised callers learn nothing about the body either.
+    let r = admin(&app, "POST", "/v1/experiments", None, &json!({"bad": 1})).await;
+    assert_eq!(r.status, StatusCode::UNAUTHORIZED);
+    let r = admin(&app, "POST", "/v1/experiments", Some(&bearer()), &body).await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.body);
+    assert_eq!(r.body["status"], "running");
+    assert_eq!(r.body["min_outcomes"], 30);
+    assert_eq!(r.body["arms"], body["arms"]);
+    let r = admin(&app, "POST", "/v1/experiments", Some(&bearer()), &body).await;
+    assert_problem(&r, 409, "conflict", "an experiment named 'ab1' exists already", "again");
+    let cases = [
+        (json!({"name": "x y", "unit": "robot", "arms": body["arms"]}), "invalid-experiment-name"),
+        (json!({"name": "x", "unit": "robot", "arms": [{"policy": "mpdm"}]}), "invalid-arms"),
+        (
+            json!({"name": "x", "unit": "robot", "arms": [{"policy": "mpdm"}, {"policy": "mpdm"}]}),
+            "invalid-arms",
+        ),
+        (
+            json!({"name": "x", "unit": "robot", "arms": [{"policy": "mpdm"}, {"policy": "nope"}]}),
+            "unknown-policy",
+        ),
+        (
+            json!({"name": "x", "unit": "robot", "arms": [{"policy": "mpdm", "weight": 0}, {"policy": "rbts"}]}),
+            "invalid-arms",
+        ),
+        (
+            json!({"name": "x", "unit": "robot", "arms": body["arms"], "starts_at_ms": 10, "stops_at_ms": 5}),
+            "invalid-time",
+        ),
+        (
+            json!({"name": "x", "unit": "robot", "arms": body["arms"], "min_outcomes": 1}),
+            "invalid-min-outcomes",
+        ),
+    ];
+    for (bad, slug) in cases {
+        let r = admin(&app, "POST", "/v1/experiments", Some(&bearer()), &bad).await;
+        assert_problem(&r, 422, slug, "", &bad.to_string());
+    }
+    let r = admin(
+        &app,
+        "POST",
+        "/v1/experiments",
+        Some(&bearer()),
+        &json!({"name": "x", "unit": "team", "arms": []}),
+    )
+    .await;
+    assert_problem(&r, 422, "invalid-body", "unknown variant `team`", "unit");
+    let r = admin(&app, "GET", "/v1/experiments", None, &Value::Null).await;
+    assert_eq!(r.body["experiments"].as_array().unwrap().len(), 1, "{}", r.body);
+    let r = admin(&app, "GET", "/v1/experiments/ab1", None, &Value::Null).await;
+    assert_eq!((r.status, r.body["unit"].clone()), (StatusCode::OK, json!("robot")));
+    let r = admin(&app, "GET", "/v1/experiments/nope", None, &Value::Null).await;
+    assert_problem(&r, 404, "not-found", "no experiment named 'nope'", "get unknown");
+    let r = admin(&app, "POST", "/v1/experiments/nope/stop", Some(&bearer()), &Value::Null).await;
+    assert_problem(&r, 404, "not-found", "no experiment named 'nope'", "stop unknown");
+    let r = post(&app, "/v1/allocate", &experiment_body("ab1", 3)).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    let r = admin(&app, "POST", "/v1/experiments/ab1/stop", Some(&bearer()), &Value::Null).await;
+    assert_eq!((r.status, r.body["status"].clone()), (StatusCode::OK, json!("stopped")));
+    let stopped_at = r.body["stopped_at_ms"].clone();
+    let r = admin(&app, "POST", "/v1/experiments/ab1/stop", Some(&bearer()), &Value::Null).await;
+    assert_eq!(r.body["stopped_at_ms"], stopped_at, "stopping twice keeps the first time");
+    let r = post(&app, "/v1/allocate", &experiment_body("ab1", 3)).await;
+    assert_problem(&r, 422, "experiment-not-running", "experiment 'ab1' is stopped", "stopped");
+    // A scheduled experiment does not take requests yet.
+    let later = json!(i64::MAX / 2);
+    let scheduled = with(two_arms("later", "robot"), "starts_at_ms", later);
+    let r = admin(&app, "POST", "/v1/experiments", Some(&bearer()), &scheduled).await;
+    assert_eq!(r.body["status"], "scheduled", "{}", r.body);
+    let r = post(&app, "/v1/allocate", &experiment_body("later", 3)).await;
+    assert_problem(&r, 422, "experiment-not-running", "is scheduled", "scheduled");
+}
+
+#[tokio::test]
+async fn requests_are_routed_to_arms_by_a_sticky_hash() {
+    let (state, writer) = state(Limits::default()).await;
+    let db = state.registry.db().clone();
+    let app = app(state);
+    for (name, unit) in [("by-robot", "robot"), ("by-fleet", "fleet"), ("by-request", "request")] {
+        let r =
+            admin(&app, "POST", "/v1/experiments", Some(&bearer()), &two_arms(name, unit)).await;
+        assert_eq!(r.status, StatusCode::CREATED, "{}", r.body);
+    }
+    let mut arms_seen = std::collections::HashSet::new();
+    for robot in 1..=10u64 {
+        let expected = ["mpdm", "rbts"][super::experiments::arm_index(
+            &[
+                super::experiments::Arm { policy: "mpdm".into(), weight: 1 },
+                super::experiments::Arm { policy: "rbts".into(), weight: 1 },
+            ],
+            super::experiments::unit_hash("by-robot", &robot.to_string()),
+        )];
+        for _ in 0..2 {
+            let r = post(&app, "/v1/allocate", &experiment_body("by-robot", robot)).await;
+            assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+            assert_eq!(r.body["experiment"], "by-robot");
+            assert_eq!(r.body["arm"], expected, "robot {robot}");
+            assert_eq!(r.body["policy"], expected);
+        }
+        arms_seen.insert(expected);
+    }
+    assert_eq!(arms_seen.len(), 2, "ten robots reach both arms");
+    // Fleet: the fleet id decides, whatever the robot.
+    let r = post(&app, "/v1/allocate", &experiment_body("by-fleet", 1)).await;
+    assert_problem(&r, 422, "missing-fleet", "needs a `fleet` id", "no fleet");
+    let fleet_arm = |fleet: &str| {
+        let app = app.clone();
+        let fleet = fleet.to_owned();
+        async move {
+            let mut arms = std::collections::HashSet::new();
+            for robot in 1..=10 {
+                let body = with(experiment_body("by-fleet", robot), "fleet", json!(fleet));
+                arms.insert(post(&app, "/v1/allocate", &body).await.body["arm"].clone());
+            }
+            arms
+        }
+    };
+    assert_eq!(fleet_arm("warehouse-7").await.len(), 1);
+    // Request: independent draws, both arms over 40 requests.
+    let mut arms = std::collections::HashSet::new();
+    for _ in 0..40 {
+        arms.insert(
+            post(&app, "/v1/allocate", &experiment_body("by-request", 1)).await.body["arm"].clone(),
+        );
+    }
+    assert_eq!(arms.len(), 2);
+    // Both, neither, unknown.
+    let both = with(experiment_body("by-robot", 1), "policy", json!("mpdm"));
+    assert_problem(
+        &post(&app, "/v1/allocate", &both).await,
+        422,
+        "policy-or-experiment",
+        "not both",
+        "both",
+    );
+    let mut neither = experiment_body("by-robot", 1);
+    neither.as_object_mut().unwrap().remove("experiment");
+    assert_problem(
+        &post(&app, "/v1/allocate", &neither).await,
+        422,
+        "policy-or-experiment",
+        "missing field `policy`",
+        "neither",
+    );
+    let r = post(&app, "/v1/allocate", &experiment_body("nope", 1)).await;
+    assert_problem(&r, 422, "unknown-experiment", "no experiment named 'nope'", "unknown");
+    // Batch: each free robot on its own arm.
+    let mut batch = experiment_body("by-robot", 1);
+    batch.as_object_mut().unwrap().remove("free_robot");
+    batch["free_robots"] = json!([1, 2]);
+    let r = post(&app, "/v1/allocate/batch", &batch).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    assert!(r.body["decisions"].as_array().unwrap().iter().all(|d| d["experiment"] == "by-robot"));
+    writer.shutdown().await;
+    let rows = db.decisions(1000).await.unwrap();
+    assert!(
+        rows.iter().all(|r| r.experiment.is_some() && r.arm.as_deref() == Some(r.policy.as_str()))
+    );
+}
+
+#[tokio::test]
+async fn outcomes_are_idempotent_and_reports_compare_the_arms() {
+    let limits = Limits { outcome_wait: Duration::from_millis(300), ..Limits::default() };
+    let (state, _writer) = state(limits).await;
+    let app = app(state);
+    let create = with(two_arms("rep", "request"), "min_outcomes", json!(5));
+    let r = admin(&app, "POST", "/v1/experiments", Some(&bearer()), &create).await;
+    assert_eq!(r.status, StatusCode::CREATED);
+    let report = |app: Router| async move {
+        admin(&app, "GET", "/v1/experiments/rep/report", None, &Value::Null).await
+    };
+    let r = report(app.clone()).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    assert!(r.body["verdict"].as_str().unwrap().starts_with("Not enough data"), "{}", r.body);
+    // mpdm outcomes around 10 s, rbts around 5 s: a clear winner once both have 5.
+    let mut counts = std::collections::HashMap::new();
+    let mut first = None;
+    for i in 0..60 {
+        let d = post(&app, "/v1/allocate", &experiment_body("rep", 1)).await.body;
+        let arm = d["arm"].as_str().unwrap().to_owned();
+        let n = counts.entry(arm.clone()).or_insert(0);
+        *n += 1;
+        let ttd = if arm == "mpdm" { 10.0 } else { 5.0 } + f64::from(i % 3);
+        let uri = format!("/v1/decisions/{}/outcome", d["decision_id"].as_str().unwrap());
+        let r = post(&app, &uri, &json!({"ttd": ttd, "completion_s": 30.0})).await;
+        assert_eq!(r.status, StatusCode::CREATED, "{}", r.body);
+        assert_eq!(
+            (r.body["arm"].clone(), r.body["experiment"].clone()),
+            (json!(arm), json!("rep"))
+        );
+        first.get_or_insert((uri, ttd));
+    }
+    let (uri, ttd) = first.unwrap();
+    let r = post(&app, &uri, &json!({"ttd": ttd, "completion_s": 30.0})).await;
+    assert_eq!(r.status, StatusCode::OK, "the same outcome again: {}", r.body);
+    let r = post(&app, &uri, &json!({"ttd": ttd + 1.0})).await;
+    assert_problem(&r, 409, "conflict", "already has a different outcome", "conflict");
+    for (body, slug) in [
+        (json!({"ttd": -1.0}), "invalid-number"),
+        (json!({"ttd": "NaN"}), "invalid-body"),
+        (json!({"ttd": 1.0, "extra": 1}), "invalid-body"),
+        (json!({"ttd": 1.0, "completion_s": -3}), "invalid-number"),
+    ] {
+        assert_problem(&post(&app, &uri, &body).await, 422, slug, "", &body.to_string());
+    }
+    let unknown = format!("/v1/decisions/{}/outcome", uuid::Uuid::new_v4());
+    let r = post(&app, &unknown, &json!({"ttd": 1.0})).await;
+    assert_problem(&r, 404, "not-found", "no decision with id", "unknown id");
+    let r = post(&app, "/v1/decisions/not-a-uuid/outcome", &json!({"ttd": 1.0})).await;
+    assert_problem(&r, 404, "not-found", "no decision with id 'not-a-uuid'", "malformed id");
+    let r = report(app.clone()).await;
+    let b = &r.body;
+    assert_eq!(b["arms"][0]["policy"], "mpdm");
+    for (i, arm) in ["mpdm", "rbts"].iter().enumerate() {
+        assert_eq!(b["arms"][i]["outcomes"], counts[*arm], "{b}");
+        assert_eq!(b["arms"][i]["decisions"], counts[*arm], "{b}");
+    }
+    let c = &b["comparisons"][0];
+    assert_eq!((c["control"].clone(), c["treatment"].clone()), (json!("mpdm"), json!("rbts")));
+    let diff = c["difference"].as_f64().unwrap();
+    assert!((diff + 5.0).abs() < 0.6, "{b}");
+    assert!(c["p_value"].as_f64().unwrap() < 1e-6, "{b}");
+    assert!(
+        b["verdict"].as_str().unwrap().starts_with("rbts has a lower (better) mean TTD than mpdm"),
+        "{b}"
+    );
+}
+
+#[tokio::test]
+async fn readiness_metrics_and_request_ids() {
+    let (state, _writer) = state(Limits::default()).await;
+    let app = app(state.clone());
+    let r = call(&app, "GET", "/readyz", None, Body::empty()).await;
+    assert_eq!((r.status, r.body["status"].clone()), (StatusCode::OK, json!("ready")));
+    post(&app, "/v1/allocate", &direct_body()).await;
+    post(&app, "/v1/allocate", &json!({})).await;
+    call(&app, "GET", "/nowhere", None, Body::empty()).await;
+    let response = app
+        .clone()
+        .oneshot(
+            Request::builder()
+                .uri("/metrics")
+                .header("x-request-id", "abc-123")
+                .body(Body::empty())
+                .unwrap(),
+        )
+        .await
+        .unwrap();
+    assert_eq!(response.headers()["x-request-id"], "abc-123", "echoed");
+    let bytes = axum::body::to_bytes(response.into_body(), usize::MAX).await.unwrap();
+    let text = String::from_utf8(bytes.to_vec()).unwrap();
+    for line in [
+        "dcmrta_http_requests_total{route=\"/v1/allocate\",status=\"200\"} 1",
+        "dcmrta_http_requests_total{route=\"/v1/allocate\",status=\"422\"} 1",
+        "dcmrta_http_requests_total{route=\"unmatched\",status=\"404\"} 1",
+        "dcmrta_decision_seconds_count{policy=\"mpdm\"} 1",
+        "dcmrta_decision_seconds_bucket{policy=\"mpdm\",le=\"+Inf\"} 1",
+        "dcmrta_ws_sessions 0",
+        "dcmrta_decision_log_dropped_total 0",
+        "# TYPE dcmrta_db_errors_total counter",
+    ] {
+        assert!(text.lines().any(|l| l == line), "missing {line:?} in\n{text}");
+    }
+    // Without a usable id one is generated (a UUID).
+    let response = app
+        .clone()
+        .oneshot(
+            Request::builder()
+                .uri("/healthz")
+                .header("x-request-id", "")
+                .body(Body::empty())
+                .unwrap(),
+        )
+        .await
+        .unwrap();
+    let id = response.headers()["x-request-id"].to_str().unwrap();
+    assert!(uuid::Uuid::parse_str(id).is_ok(), "{id}");
+    state.registry.db().close().await;
+    let r = call(&app, "GET", "/readyz", None, Body::empty()).await;
+    assert_problem(&r, 503, "unavailable", "not ready: the database does not answer", "down");
+}
+
+#[tokio::test]
+async fn websocket_reports_outcomes() {
+    let (state, _writer) = state(Limits::default()).await;
+    let decision =
+        super::allocate::allocate_one(&state, &serde_json::from_value(direct_body()).unwrap())
+            .await
+            .unwrap();
+    let id = decision.decision_id.clone();
+    let msg = |seq: u64, v: Value| {
+        let mut v = v;
+        v["seq"] = json!(seq);
+        v["type"] = json!("outcome");
+        Frame::Text(v.to_string())
+    };
+    let replies = ws_run(
+        state,
+        vec![
+            msg(1, json!({"decision_id": id, "ttd": 2.5})),
+            msg(2, json!({"decision_id": id, "ttd": 2.5})),
+            msg(3, json!({"decision_id": id, "ttd": 3.5})),
+            msg(4, json!({"decision_id": 5, "ttd": 3.5})),
+        ],
+        1,
+    )
+    .await;
+    let texts: Vec<Value> = replies
+        .iter()
+        .filter_map(|f| match f {
+            Frame::Text(t) => Some(serde_json::from_str(t).unwrap()),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(texts.len(), 4, "{texts:?}");
+    assert_eq!(
+        (texts[0]["type"].clone(), texts[0]["created"].clone()),
+        (json!("outcome"), json!(true))
+    );
+    assert_eq!(texts[1]["created"], false);
+    assert_eq!(texts[2]["problem"]["status"], 409);
+    assert_eq!(texts[3]["problem"]["status"], 422);
+}
+
+/// Mutations for the property test: values that are wrong in every way a client can be wrong.
+fn nasty_values(rng: &mut rand_chacha::ChaCha8Rng) -> Value {
+    use rand::Rng;
+    let deep = |n: usize| {
+        let mut v = json!(1);
+        for _ in 0..n {
+            v = json!([v]);
+        }
+        v
+    };
+    match rng.random_range(0..16) {
+        0 => json!("NaN"),
+        1 => json!("Infinity"),
+        2 => json!(-1),
+        3 => json!(u64::MAX),
+        4 => json!(i64::MIN),
+        5 => json!(1e300),
+        6 => json!("ロボット🤖\u{0}\u{202e}"),
+        7 => Value::Null,
+        8 => json!([]),
+        9 => json!({}),
+        10 => deep(rng.random_range(1..200)),
+        11 => json!(true),
+        12 => json!("x".repeat(rng.random_range(0..5000))),
+        13 => json!(-0.0),
+        14 => json!(4_294_967_296_u64),
+        _ => json!(rng.random::<u32>()),
+    }
+}
+
+/// Replaces a random node of `v` (an object field or array element, at any depth) with a
+/// nasty value, or deletes it.
+fn mutate(v: &mut Value, rng: &mut rand_chacha::ChaCha8Rng) {
+    use rand::Rng;
+    match v {
+        Value::Object(map) if !map.is_empty() => {
+            let keys: Vec<String> = map.keys().cloned().collect();
+            let key = &keys[rng.random_range(0..keys.len())];
+            match rng.random_range(0..4) {
+                0 => {
+                    map.remove(key);
+                }
+                1 => {
+                    map.insert(format!("{key}_extra"), nasty_values(rng));
+                }
+                2 => mutate(map.get_mut(key).unwrap(), rng),
+                _ => {
+                    map.insert(key.clone(), nasty_values(rng));
+                }
+            }
+        }
+        Value::Array(items) if !items.is_empty() => {
+            let i = rng.random_range(0..items.len());
+            if rng.random_bool(0.5) {
+                mutate(&mut items[i], rng)
+            } else {
+                items[i] = nasty_values(rng)
+            }
+        }
+        other => *other = nasty_values(rng),
+    }
+}
+
+/// Issue 6: random and mutated bodies on every JSON endpoint never produce a 5xx or a panic;
+/// every refusal is a problem-details object.
+#[tokio::test]
+async fn fuzzed_json_bodies_are_never_a_server_error() {
+    use rand::{Rng, SeedableRng};
+    let limits = Limits { outcome_wait: Duration::ZERO, ..Limits::default() };
+    let (state, _writer) = state(limits).await;
+    let app = app(state);
+    let r = admin(&app, "POST", "/v1/experiments", Some(&bearer()), &two_arms("fz", "fleet")).await;
+    assert_eq!(r.status, StatusCode::CREATED);
+    let decision = post(&app, "/v1/allocate", &direct_body()).await.body;
+    let outcome_uri =
+        format!("/v1/decisions/{}/outcome", decision["decision_id"].as_str().unwrap());
+    let mut batch = with(direct_body(), "free_robots", json!([1]));
+    batch.as_object_mut().unwrap().remove("free_robot");
+    let seeds: [(&str, Value); 5] = [
+        ("/v1/allocate", direct_body()),
+        (
+            "/v1/allocate",
+            with(with(experiment_body("fz", 1), "fleet", json!("f")), "layout", json!("A")),
+        ),
+        ("/v1/allocate/batch", batch),
+        ("/v1/experiments", two_arms("fz2", "robot")),
+        (outcome_uri.as_str(), json!({"ttd": 1.0, "completion_s": 2.0})),
+    ];
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+    let mut statuses = std::collections::BTreeMap::new();
+    for i in 0..600 {
+        let (uri, seed) = &seeds[i % seeds.len()];
+        let mut body = seed.clone();
+        for _ in 0..rng.random_range(1..4) {
+            mutate(&mut body, &mut rng);
+        }
+        let text = match rng.random_range(0..10) {
+            // Truncated, or raw garbage.
+            0 => {
+                let t = body.to_string().into_bytes();
+                String::from_utf8_lossy(&t[..rng.random_range(0..t.len())]).into_owned()
+            }
+            1 => String::from_utf8_lossy(&(0..64).map(|_| rng.random::<u8>()).collect::<Vec<_>>())
+                .into_owned(),
+            2 => format!("{}{}", "[".repeat(100_000), "]".repeat(100_000)),
+            3 => body.to_string().replace("1.0", "1e999"),
+            _ => body.to_string(),
+        };
+        let request = Request::builder()
+            .method("POST")
+            .uri(*uri)
+            .header(header::CONTENT_TYPE, "application/json")
+            .header(header::AUTHORIZATION, bearer())
+            .body(Body::from(text.clone()))
+            .unwrap();
+        let response = app.clone().oneshot(request).await.unwrap();
+        let status = response.status();
+        let bytes = axum::body::to_bytes(response.into_body(), usize::MAX).await.unwrap();
+        assert!(
+            status.as_u16() < 500,
+            "{uri} {text:.300}: {status} {}",
+            String::from_utf8_lossy(&bytes)
+        );
+        if status.as_u16() >= 400 {
+            let p: Value = serde_json::from_slice(&bytes).unwrap();
+            assert_eq!(p["status"], status.as_u16(), "{text:.300}");
+        }
+        *statuses.entry(status.as_u16()).or_insert(0) += 1;
+    }
+    // The mutations reach deep enough to be refused for many reasons, and some still pass.
+    assert!(statuses.len() >= 4, "{statuses:?}");
+}
+
+/// Issue 6: garbage WebSocket frames are answered with errors and never end the session
+/// early or panic; the last good request is still answered.
+#[tokio::test]
+async fn fuzzed_websocket_frames_are_answered_with_errors() {
+    use rand::{Rng, SeedableRng};
+    let (state, _writer) = state(Limits::default()).await;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let mut good = direct_body();
+    good["type"] = json!("allocate");
+    let mut frames = Vec::new();
+    for seq in 0..50u64 {
+        let frame = match rng.random_range(0..6) {
+            0 => Frame::Binary((0..rng.random_range(0..2000)).map(|_| rng.random()).collect()),
+            1 => Frame::Text("\u{feff}garbage ✗".repeat(rng.random_range(1..100))),
+            2 => Frame::Text(format!("{}1{}", "{\"a\":[".repeat(5000), "]}".repeat(5000))),
+            3 => Frame::Ping(vec![1, 2, 3]),
+            _ => {
+                let mut m = with(good.clone(), "seq", json!(seq));
+                mutate(&mut m, &mut rng);
+                Frame::Text(m.to_string())
+            }
+        };
+        frames.push(frame);
+    }
+    frames.push(Frame::Text(with(good.clone(), "seq", json!(999)).to_string()));
+    let out = ws_run(state, frames, 4).await;
+    assert_eq!(out.last(), Some(&Frame::Close));
+    let replies: Vec<Value> = out
+        .iter()
+        .filter_map(|f| match f {
+            Frame::Text(t) => Some(serde_json::from_str(t).unwrap()),
+            _ => None,
+        })
+        .collect();
+    for r in &replies {
+        if r["type"] == "error" {
+            assert!(r["problem"]["status"].as_u64().unwrap() < 500, "{r}");
+        }
+    }
+    assert!(replies.iter().any(|r| r["seq"] == 999 && r["type"] == "decision"), "{replies:?}");
 }

@@ -2,7 +2,11 @@
 //!
 //! Each text message is `{"seq": n, "type": "allocate", ...the /v1/allocate body}`; the answer
 //! is `{"seq": n, "type": "decision", ...the decision}` or `{"seq": n, "type": "error",
-//! "problem": {...}}`. A bad message gets an error answer and the connection stays open.
+//! "problem": {...}}`. `{"seq": n, "type": "outcome", "decision_id": "...", "ttd": 7.5}` (and
+//! optionally `completion_s`) reports an outcome as `POST /v1/decisions/{id}/outcome` does and
+//! is answered `{"seq": n, "type": "outcome", ...the outcome, "created": bool}`, so a simulator
+//! reports outcomes over the socket it already holds. A bad message gets an error answer and
+//! the connection stays open.
 //! Up to `window` requests are worked on at once (answers may come out of order; `seq` pairs
 //! them); beyond that the session stops reading, so a fast client is slowed down rather than
 //! buffered without bound. The server pings every `ping_interval` and closes a connection that
@@ -22,7 +26,14 @@ use serde_json::{Map, Value};
 
 use super::AppState;
 use super::allocate::{AllocateBody, allocate_one};
+use super::outcomes::{self, OutcomeBody};
 use super::problem::ApiError;
+
+/// A parsed message.
+enum Request {
+    Allocate(Box<AllocateBody>),
+    Outcome(String, OutcomeBody),
+}
 
 /// A WebSocket frame, as far as the session cares.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -42,15 +53,28 @@ pub enum Frame {
 /// Answers one text message.
 pub async fn answer(state: &AppState, text: &str) -> String {
     let (seq, result) = match parse_message(text) {
-        Ok((seq, body)) => (seq, allocate_one(state, &body).await),
+        Ok((seq, Request::Allocate(body))) => (
+            seq,
+            allocate_one(state, &body)
+                .await
+                .map(|d| ("decision", serde_json::to_value(&d).unwrap_or(Value::Null))),
+        ),
+        Ok((seq, Request::Outcome(id, body))) => (
+            seq,
+            outcomes::record(state, &id, &body).await.map(|(created, o)| {
+                let mut v = serde_json::to_value(&o).unwrap_or(Value::Null);
+                v["created"] = Value::from(created);
+                ("outcome", v)
+            }),
+        ),
         Err((seq, e)) => (seq, Err(e)),
     };
     let mut out = Map::new();
     out.insert("seq".to_owned(), seq.map_or(Value::Null, Value::from));
     match result {
-        Ok(decision) => {
-            out.insert("type".to_owned(), Value::from("decision"));
-            if let Ok(Value::Object(fields)) = serde_json::to_value(&decision) {
+        Ok((kind, value)) => {
+            out.insert("type".to_owned(), Value::from(kind));
+            if let Value::Object(fields) = value {
                 out.extend(fields);
             }
         }
@@ -67,7 +91,7 @@ pub async fn answer(state: &AppState, text: &str) -> String {
 
 type MessageError = (Option<u64>, ApiError);
 
-fn parse_message(text: &str) -> Result<(Option<u64>, AllocateBody), MessageError> {
+fn parse_message(text: &str) -> Result<(Option<u64>, Request), MessageError> {
     let value: Value = serde_json::from_str(text)
         .map_err(|e| (None, ApiError::MalformedJson(format!("message is not JSON: {e}"))))?;
     let Value::Object(mut fields) = value else {
@@ -82,21 +106,39 @@ fn parse_message(text: &str) -> Result<(Option<u64>, AllocateBody), MessageError
     let Some(seq) = seq else {
         return Err((None, ApiError::InvalidBody("missing field `seq`".to_owned())));
     };
+    let invalid = |e: serde_json::Error| (Some(seq), ApiError::InvalidBody(e.to_string()));
     match fields.remove("type") {
-        Some(Value::String(t)) if t == "allocate" => {}
-        Some(other) => {
-            return Err((
-                Some(seq),
-                ApiError::InvalidBody(format!(
-                    "unknown message type {other}, expected \"allocate\""
-                )),
-            ));
+        Some(Value::String(t)) if t == "allocate" => {
+            let body = serde_json::from_value(Value::Object(fields)).map_err(invalid)?;
+            Ok((Some(seq), Request::Allocate(Box::new(body))))
         }
-        None => return Err((Some(seq), ApiError::InvalidBody("missing field `type`".to_owned()))),
+        Some(Value::String(t)) if t == "outcome" => {
+            let id = match fields.remove("decision_id") {
+                Some(Value::String(id)) => id,
+                Some(other) => {
+                    return Err((
+                        Some(seq),
+                        ApiError::InvalidBody(format!("decision_id must be a string, got {other}")),
+                    ));
+                }
+                None => {
+                    return Err((
+                        Some(seq),
+                        ApiError::InvalidBody("missing field `decision_id`".to_owned()),
+                    ));
+                }
+            };
+            let body = serde_json::from_value(Value::Object(fields)).map_err(invalid)?;
+            Ok((Some(seq), Request::Outcome(id, body)))
+        }
+        Some(other) => Err((
+            Some(seq),
+            ApiError::InvalidBody(format!(
+                "unknown message type {other}, expected \"allocate\" or \"outcome\""
+            )),
+        )),
+        None => Err((Some(seq), ApiError::InvalidBody("missing field `type`".to_owned()))),
     }
-    let body = serde_json::from_value(Value::Object(fields))
-        .map_err(|e| (Some(seq), ApiError::InvalidBody(e.to_string())))?;
-    Ok((Some(seq), body))
 }
 
 /// Runs one session until the peer closes, the stream ends, or a ping goes unanswered.
@@ -161,7 +203,7 @@ pub async fn session<S, R, E>(
 /// Allocation over a WebSocket (see the module documentation for the messages).
 #[utoipa::path(
     get, path = "/v1/ws", tag = "allocation",
-    description = "Upgrade to a WebSocket. Send text messages {\"seq\": n, \"type\": \"allocate\", ...AllocateBody}; each is answered by {\"seq\": n, \"type\": \"decision\", ...Decision} or {\"seq\": n, \"type\": \"error\", \"problem\": Problem}. Bad messages do not close the connection; up to the server's window of messages are worked on at once and answers may arrive out of order.",
+    description = "Upgrade to a WebSocket. Send text messages {\"seq\": n, \"type\": \"allocate\", ...AllocateBody}; each is answered by {\"seq\": n, \"type\": \"decision\", ...Decision} or {\"seq\": n, \"type\": \"error\", \"problem\": Problem}. {\"seq\": n, \"type\": \"outcome\", \"decision_id\": id, \"ttd\": s, \"completion_s\"?: s} reports an outcome (as POST /v1/decisions/{id}/outcome) and is answered {\"seq\": n, \"type\": \"outcome\", ...Outcome, \"created\": bool}. Bad messages do not close the connection; up to the server's window of messages are worked on at once and answers may arrive out of order.",
     responses(
         (status = 101, description = "Switching to the WebSocket protocol"),
         (status = 400, description = "Not a WebSocket upgrade request"),
@@ -176,6 +218,8 @@ pub async fn handler(State(state): State<AppState>, upgrade: WebSocketUpgrade) -
 }
 
 async fn run(state: AppState, socket: WebSocket, window: usize, ping: Duration) {
+    let metrics = std::sync::Arc::clone(&state.metrics);
+    let _open = metrics.ws_session();
     let (sink, stream) = socket.split();
     let sink = sink.with(|frame: Frame| async move {
         Ok::<_, axum::Error>(match frame {

@@ -198,20 +198,26 @@ fn sqlite_replicas_share_layouts() {
     layouts_are_shared_between_replicas(&sqlite_url(&dir));
 }
 
+/// A fresh PostgreSQL database on the server `DCMRTA_TEST_POSTGRES_URL` names, dropped with
+/// the guard; `None` (and a SKIPPED line) without the variable.
+fn fresh_postgres() -> Option<(String, DropDatabase)> {
+    let Ok(base) = std::env::var("DCMRTA_TEST_POSTGRES_URL") else {
+        println!("SKIPPED: DCMRTA_TEST_POSTGRES_URL not set");
+        return None;
+    };
+    let name = format!("dcmrta_test_{}", uuid::Uuid::new_v4().simple());
+    runtime().block_on(admin_sql(&base, &format!("CREATE DATABASE {name}")));
+    let (prefix, _) = base.rsplit_once('/').expect("the URL names a database");
+    let url = format!("{prefix}/{name}");
+    Some((url, DropDatabase { base, name }))
+}
+
 /// The same against PostgreSQL, in a fresh database per run.
 #[test]
 fn postgres_replicas_share_layouts_and_log_decisions() {
-    let Ok(base) = std::env::var("DCMRTA_TEST_POSTGRES_URL") else {
-        println!("SKIPPED: DCMRTA_TEST_POSTGRES_URL not set");
-        return;
-    };
-    let name = format!("dcmrta_test_{}", uuid::Uuid::new_v4().simple());
-    let rt = runtime();
-    rt.block_on(admin_sql(&base, &format!("CREATE DATABASE {name}")));
     // Dropped on every exit, a failed assertion included.
-    let _guard = DropDatabase { base: base.clone(), name: name.clone() };
-    let (prefix, _) = base.rsplit_once('/').expect("the URL names a database");
-    let url = format!("{prefix}/{name}");
+    let Some((url, _guard)) = fresh_postgres() else { return };
+    let rt = runtime();
     layouts_are_shared_between_replicas(&url);
     let server = Server::start(&url, &[]);
     for layout in ["B", "direct"] {
@@ -342,7 +348,7 @@ fn serve_print_openapi_is_the_committed_file() {
     assert_eq!(
         String::from_utf8(o.stdout).unwrap(),
         committed,
-        "regenerate: cargo run -- serve --print-openapi > openapi/openapi.json"
+        "regenerate: cargo run -p dcmrta -- serve --print-openapi > openapi/openapi.json"
     );
 }
 
@@ -385,4 +391,415 @@ fn sim_over_websocket_equals_in_process() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("cannot be served"));
     server.stop();
+}
+
+// ---- Issue 6: experiments across replicas, `dcmrta ab`, faults. ----
+
+fn create_experiment(server: &Server, name: &str, unit: &str, min_outcomes: u64) {
+    let body = json!({"name": name, "unit": unit, "min_outcomes": min_outcomes,
+                      "arms": [{"policy": "mpdm", "weight": 1}, {"policy": "rbts", "weight": 1}]});
+    let (status, reply) = server.json("POST", "/v1/experiments", true, &body.to_string());
+    assert_eq!(status, 201, "{reply}");
+}
+
+/// `allocate_body` routed by `experiment` instead of a policy, for robot `free`.
+fn experiment_request(experiment: &str, free: u64) -> String {
+    let mut body: Value = serde_json::from_str(&allocate_body("direct")).unwrap();
+    body.as_object_mut().unwrap().remove("policy");
+    body["experiment"] = json!(experiment);
+    body["free_robot"] = json!(free);
+    body.to_string()
+}
+
+/// Issue 6: two replicas on one PostgreSQL database serve one experiment; outcomes are posted
+/// to the other replica than the one that decided, at once (so the decision may still be in
+/// the deciding replica's log buffer); both replicas report the same, complete numbers.
+#[test]
+fn postgres_replicas_report_one_experiment() {
+    let Some((url, _guard)) = fresh_postgres() else { return };
+    let a = Server::start(&url, &[]);
+    let b = Server::start(&url, &[]);
+    create_experiment(&a, "shared", "request", 5);
+    let mut per_arm = std::collections::HashMap::new();
+    for i in 0..40u64 {
+        let (decider, reporter) = if i % 2 == 0 { (&a, &b) } else { (&b, &a) };
+        let (status, d) =
+            decider.json("POST", "/v1/allocate", false, &experiment_request("shared", 1));
+        assert_eq!(status, 200, "{d}");
+        let arm = d["arm"].as_str().unwrap().to_owned();
+        let ttd = if arm == "mpdm" { 4.0 } else { 2.0 } + (i % 3) as f64;
+        let path = format!("/v1/decisions/{}/outcome", d["decision_id"].as_str().unwrap());
+        let (status, o) = reporter.json("POST", &path, false, &json!({"ttd": ttd}).to_string());
+        assert_eq!(status, 201, "{o}");
+        assert_eq!(o["arm"], arm.as_str());
+        *per_arm.entry(arm).or_insert(0u64) += 1;
+    }
+    let (_, from_a) = a.json("GET", "/v1/experiments/shared/report", false, "");
+    let (_, from_b) = b.json("GET", "/v1/experiments/shared/report", false, "");
+    assert_eq!(from_a, from_b, "every replica reports from the one database");
+    for arm in from_a["arms"].as_array().unwrap() {
+        let n = per_arm[arm["policy"].as_str().unwrap()];
+        assert_eq!(
+            (arm["decisions"].as_u64(), arm["outcomes"].as_u64()),
+            (Some(n), Some(n)),
+            "{from_a}"
+        );
+    }
+    assert!(
+        from_a["verdict"].as_str().unwrap().starts_with("rbts has a lower (better) mean TTD"),
+        "{from_a}"
+    );
+    assert!(a.stop().success());
+    assert!(b.stop().success());
+}
+
+/// Issue 6: `dcmrta ab` runs the simulator under an experiment, reports one outcome per
+/// decision and prints the report; a second run adds to the same experiment.
+#[test]
+fn ab_runs_an_experiment_end_to_end() {
+    let dir = temp_dir("ab");
+    let server = Server::start(&sqlite_url(&dir), &[]);
+    create_experiment(&server, "e2e", "robot", 30);
+    let ws = format!("ws://{}/v1/ws", server.addr);
+    let ab = |extra: &[&str]| {
+        let mut args = vec![
+            "ab",
+            "--server",
+            ws.as_str(),
+            "--experiment",
+            "e2e",
+            "--layout",
+            "B",
+            "--robots",
+            "8",
+            "--tasks",
+            "120",
+            "--seed",
+            "2",
+        ];
+        args.extend_from_slice(extra);
+        Command::new(env!("CARGO_BIN_EXE_dcmrta")).args(&args).output().unwrap()
+    };
+    let o = ab(&["--json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        (v["run"]["decisions"].clone(), v["run"]["outcomes_reported"].clone()),
+        (json!(120), json!(120))
+    );
+    let arms = v["report"]["arms"].as_array().unwrap();
+    let total: u64 = arms.iter().map(|a| a["outcomes"].as_u64().unwrap()).sum();
+    assert_eq!(total, 120, "{v}");
+    for arm in arms {
+        let run = v["run"]["arms"].as_array().unwrap().iter().find(|r| r["arm"] == arm["policy"]);
+        let n = run.map_or(0, |r| r["decisions"].as_u64().unwrap());
+        assert_eq!(arm["outcomes"].as_u64(), Some(n), "{v}");
+        assert_eq!(arm["decisions"].as_u64(), Some(n), "{v}");
+        if let Some(r) = run {
+            let (a, b) = (arm["mean_ttd"].as_f64().unwrap(), r["mean_ttd"].as_f64().unwrap());
+            assert!((a - b).abs() < 1e-9, "the report's mean is the run's: {a} vs {b}");
+        }
+    }
+    let o = ab(&[]);
+    let text = String::from_utf8(o.stdout).unwrap();
+    assert!(o.status.success(), "{text}");
+    assert!(text.contains("outcomes     120 reported"), "{text}");
+    assert!(text.contains("verdict      "), "{text}");
+    let (_, report) = server.json("GET", "/v1/experiments/e2e/report", false, "");
+    let total: u64 =
+        report["arms"].as_array().unwrap().iter().map(|a| a["outcomes"].as_u64().unwrap()).sum();
+    assert_eq!(total, 240);
+    let o = Command::new(env!("CARGO_BIN_EXE_dcmrta"))
+        .args(["ab", "--server", &ws, "--experiment", "nope", "--tasks", "5"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no experiment named 'nope'"));
+    assert!(server.stop().success());
+}
+
+/// A TCP proxy the test can cut: while down it closes every connection, open or new.
+struct Proxy {
+    addr: String,
+    up: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    open: std::sync::Arc<std::sync::Mutex<Vec<TcpStream>>>,
+}
+
+impl Proxy {
+    fn start(target: String) -> Proxy {
+        use std::sync::atomic::Ordering;
+        let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let addr = listener.local_addr().unwrap().to_string();
+        let up = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
+        let open = std::sync::Arc::new(std::sync::Mutex::new(Vec::<TcpStream>::new()));
+        let (up2, open2) = (up.clone(), open.clone());
+        std::thread::spawn(move || {
+            for client in listener.incoming() {
+                let Ok(client) = client else { continue };
+                if !up2.load(Ordering::SeqCst) {
+                    drop(client);
+                    continue;
+                }
+                let Ok(server) = TcpStream::connect(&target) else { continue };
+                let mut guard = open2.lock().unwrap();
+                guard.push(client.try_clone().unwrap());
+                guard.push(server.try_clone().unwrap());
+                for (mut from, mut to) in
+                    [(client.try_clone().unwrap(), server.try_clone().unwrap()), (server, client)]
+                {
+                    std::thread::spawn(move || {
+                        let _ = std::io::copy(&mut from, &mut to);
+                        let _ = to.shutdown(std::net::Shutdown::Both);
+                    });
+                }
+            }
+        });
+        Proxy { addr, up, open }
+    }
+
+    fn cut(&self) {
+        self.up.store(false, std::sync::atomic::Ordering::SeqCst);
+        for s in self.open.lock().unwrap().drain(..) {
+            let _ = s.shutdown(std::net::Shutdown::Both);
+        }
+    }
+
+    fn restore(&self) {
+        self.up.store(true, std::sync::atomic::Ordering::SeqCst);
+    }
+}
+
+/// Issue 6: PostgreSQL goes away mid-run (a proxy between the service and the server is cut):
+/// allocations keep answering, readiness says 503, the records wait in the buffer, and after
+/// recovery every decision made during the outage is in the database.
+#[test]
+fn postgres_outage_buffers_decisions_until_recovery() {
+    let Some((url, _guard)) = fresh_postgres() else { return };
+    let rest = url.split_once("://").unwrap().1;
+    let (userinfo, hostpath) = rest.split_once('@').unwrap();
+    let (host, db) = hostpath.split_once('/').unwrap();
+    let proxy = Proxy::start(host.to_owned());
+    let proxied = format!("postgres://{userinfo}@{}/{db}", proxy.addr);
+    let server = Server::start(&proxied, &[]);
+    let mut ids = Vec::new();
+    let decide = |ids: &mut Vec<String>| {
+        let (status, d) = server.json("POST", "/v1/allocate", false, &allocate_body("direct"));
+        assert_eq!(status, 200, "{d}");
+        ids.push(d["decision_id"].as_str().unwrap().to_owned());
+    };
+    for _ in 0..5 {
+        decide(&mut ids);
+    }
+    proxy.cut();
+    for _ in 0..30 {
+        decide(&mut ids);
+    }
+    let (status, problem) = server.json("GET", "/readyz", false, "");
+    assert_eq!(status, 503, "{problem}");
+    let (_, health) = server.json("GET", "/healthz", false, "");
+    assert_eq!(health["database"], "unavailable");
+    assert_eq!(health["decision_log"]["dropped"], 0);
+    proxy.restore();
+    let mut health = Value::Null;
+    for _ in 0..150 {
+        health = server.json("GET", "/healthz", false, "").1;
+        if health["decision_log"]["written"] == 35 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert_eq!(health["decision_log"]["written"], 35, "{health}");
+    assert!(health["decision_log"]["failed_attempts"].as_u64().unwrap() >= 1, "{health}");
+    let (status, _) = server.json("GET", "/readyz", false, "");
+    assert_eq!(status, 200);
+    let (_, _, metrics) = server.http("GET", "/metrics", false, "");
+    let errors = metrics.lines().find_map(|l| l.strip_prefix("dcmrta_db_errors_total ")).unwrap();
+    assert!(errors.parse::<u64>().unwrap() >= 1, "{metrics}");
+    assert!(server.stop().success());
+    let mut logged: Vec<String> =
+        runtime().block_on(logged_decisions(&url)).into_iter().map(|r| r.0).collect();
+    logged.sort();
+    ids.sort();
+    assert_eq!(logged, ids);
+}
+
+/// Issue 6: SIGTERM while clients allocate and report outcomes: every acknowledged outcome is
+/// in the database, and so is every decision that was answered.
+#[test]
+fn sigterm_under_load_loses_no_acknowledged_outcome() {
+    let dir = temp_dir("sigterm-load");
+    let url = sqlite_url(&dir);
+    let server = Server::start(&url, &[]);
+    create_experiment(&server, "load", "request", 30);
+    let addr = server.addr.clone();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let workers: Vec<_> = (0..4)
+        .map(|w| {
+            let (addr, stop) = (addr.clone(), stop.clone());
+            std::thread::spawn(move || {
+                let (mut decided, mut acknowledged) = (Vec::new(), Vec::new());
+                let mut i = 0u64;
+                while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    let Some((200, d)) = try_json(
+                        &addr,
+                        "POST",
+                        "/v1/allocate",
+                        &experiment_request("load", 1 + (i + w) % 2),
+                    ) else {
+                        break;
+                    };
+                    let id = d["decision_id"].as_str().unwrap().to_owned();
+                    decided.push(id.clone());
+                    let path = format!("/v1/decisions/{id}/outcome");
+                    match try_json(&addr, "POST", &path, &json!({"ttd": i as f64}).to_string()) {
+                        Some((201, _)) => acknowledged.push(id),
+                        Some((status, body)) => panic!("outcome refused: {status} {body}"),
+                        None => break,
+                    }
+                    i += 1;
+                }
+                (decided, acknowledged)
+            })
+        })
+        .collect();
+    std::thread::sleep(Duration::from_millis(700));
+    assert!(server.stop().success());
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let (mut decided, mut acknowledged) = (Vec::new(), Vec::new());
+    for w in workers {
+        let (d, a) = w.join().unwrap();
+        decided.extend(d);
+        acknowledged.extend(a);
+    }
+    assert!(acknowledged.len() >= 10, "the load ran: {}", acknowledged.len());
+    let rt = runtime();
+    let mut logged: Vec<String> =
+        rt.block_on(logged_decisions(&url)).into_iter().map(|r| r.0).collect();
+    logged.sort();
+    decided.sort();
+    let missing: Vec<&String> =
+        decided.iter().filter(|d| logged.binary_search(d).is_err()).collect();
+    assert!(missing.is_empty(), "answered decisions not logged: {missing:?}");
+    let outcomes: Vec<String> = rt.block_on(async {
+        let pool = sqlx::AnyPool::connect(&url).await.unwrap();
+        let rows = sqlx::query("SELECT decision_id FROM outcomes").fetch_all(&pool).await.unwrap();
+        rows.iter().map(|r| r.get::<String, _>(0)).collect()
+    });
+    let missing: Vec<&String> = acknowledged.iter().filter(|a| !outcomes.contains(a)).collect();
+    assert!(missing.is_empty(), "acknowledged outcomes lost: {missing:?}");
+}
+
+/// One request, or `None` when the server is gone (refused, reset or closed early).
+fn try_json(addr: &str, method: &str, path: &str, body: &str) -> Option<(u16, Value)> {
+    let mut stream = TcpStream::connect(addr).ok()?;
+    stream.set_read_timeout(Some(Duration::from_secs(30))).ok()?;
+    write!(
+        stream,
+        "{method} {path} HTTP/1.1\r\nHost: {}\r\nConnection: close\r\n\
+         Content-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
+        addr,
+        body.len()
+    )
+    .ok()?;
+    let mut raw = String::new();
+    stream.read_to_string(&mut raw).ok()?;
+    let (head, body) = raw.split_once("\r\n\r\n")?;
+    let status = head.split(' ').nth(1)?.parse().ok()?;
+    Some((status, serde_json::from_str(body).unwrap_or(Value::Null)))
+}
+
+/// Issue 6: every admin endpoint refuses missing, malformed and wrong tokens over the wire,
+/// and the token never appears in the service's logs.
+#[test]
+fn admin_endpoints_refuse_bad_tokens() {
+    let dir = temp_dir("auth");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_dcmrta"))
+        .args(["serve", "--listen", "127.0.0.1:0", "--database-url", &sqlite_url(&dir)])
+        .env("DCMRTA_ADMIN_TOKEN", TOKEN)
+        .env("RUST_LOG", "debug")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
+    let addr = line.trim().strip_prefix("dcmrta serve: listening on http://").unwrap().to_owned();
+    let mut stderr = child.stderr.take().unwrap();
+    let server = Server { child, addr };
+    let experiment =
+        json!({"name": "x", "unit": "robot", "arms": [{"policy": "mpdm"}, {"policy": "rbts"}]})
+            .to_string();
+    let endpoints = [
+        ("POST", "/v1/experiments", experiment.as_str()),
+        ("POST", "/v1/experiments/x/stop", ""),
+        ("PUT", "/v1/layouts/x", SMALL_MAP),
+        ("DELETE", "/v1/layouts/x", ""),
+    ];
+    let headers = [
+        "",
+        "Authorization: integration-token\r\n",
+        "Authorization: Bearer\r\n",
+        "Authorization: bearer integration-token\r\n",
+        "Authorization: Bearer integration-tokem\r\n",
+        "Authorization: Bearer integration-token-and-more\r\n",
+    ];
+    for (method, path, body) in endpoints {
+        for h in headers {
+            let mut stream = TcpStream::connect(&server.addr).unwrap();
+            write!(
+                stream,
+                "{method} {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n{h}\
+                   Content-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
+                body.len()
+            )
+            .unwrap();
+            let mut raw = String::new();
+            stream.read_to_string(&mut raw).unwrap();
+            assert!(raw.starts_with("HTTP/1.1 401"), "{method} {path} with {h:?}: {raw}");
+            assert!(raw.contains("application/problem+json"), "{raw}");
+        }
+    }
+    let (status, _) = server.json("POST", "/v1/experiments", true, &experiment);
+    assert_eq!(status, 201);
+    assert!(server.stop().success());
+    let mut logs = String::new();
+    stderr.read_to_string(&mut logs).unwrap();
+    assert!(logs.contains("request"), "debug request logs are written: {logs}");
+    assert!(!logs.contains(TOKEN), "the admin token leaked into the logs: {logs}");
+}
+
+/// Issue 6: over a real socket, binary and garbage frames get error answers, an oversize
+/// message ends only its own connection, and the server keeps serving.
+#[test]
+fn websocket_garbage_and_oversize_frames_do_not_hurt_the_server() {
+    use tokio_tungstenite::tungstenite::Message;
+    let dir = temp_dir("ws-garbage");
+    let server = Server::start(&sqlite_url(&dir), &["--max-body-bytes", "65536"]);
+    let url = format!("ws://{}/v1/ws", server.addr);
+    runtime().block_on(async {
+        let (mut socket, _) = tokio_tungstenite::connect_async(&url).await.unwrap();
+        socket.send(Message::binary(vec![0xff, 0, 1])).await.unwrap();
+        socket.send(Message::text("\u{0}{{{{ ✗")).await.unwrap();
+        let mut errors = 0;
+        while errors < 2 {
+            if let Message::Text(t) = socket.next().await.unwrap().unwrap() {
+                let v: Value = serde_json::from_str(&t).unwrap();
+                assert_eq!(v["type"], "error", "{v}");
+                assert!(v["problem"]["status"].as_u64().unwrap() < 500, "{v}");
+                errors += 1;
+            }
+        }
+        // Over the 64 KiB limit: the server ends this connection (no answer, no crash).
+        let _ = socket.send(Message::text("x".repeat(200_000))).await;
+        let ended = loop {
+            match socket.next().await {
+                None | Some(Err(_)) | Some(Ok(Message::Close(_))) => break true,
+                Some(Ok(_)) => {}
+            }
+        };
+        assert!(ended);
+    });
+    let (status, d) = server.json("POST", "/v1/allocate", false, &allocate_body("direct"));
+    assert_eq!(status, 200, "{d}");
+    assert!(server.stop().success());
 }

@@ -140,7 +140,8 @@ mod tests {
         scores: &[f64],
     ) {
         let p = baseline(policy).unwrap();
-        let req = AllocationRequest { time: 0.0, free_robot: 0, robots, queue, nav };
+        let req =
+            AllocationRequest { time: 0.0, free_robot: 0, robots, queue, nav, extent: (64, 64) };
         let c = p.choose(&req, &mut ChaCha8Rng::seed_from_u64(1)).unwrap();
         assert_eq!(c.index, index, "{policy}: scores {:?}", c.scores);
         assert_eq!(c.scores.len(), scores.len());
@@ -200,6 +201,7 @@ mod tests {
                 robots: &robots,
                 queue: &[],
                 nav: &Direct,
+                extent: (64, 64),
             };
             assert_eq!(p.choose(&empty, &mut rng), Err(PolicyError::EmptyQueue));
             let q = [task(0, 1, 1)];
@@ -209,6 +211,7 @@ mod tests {
                 robots: &robots,
                 queue: &q,
                 nav: &Direct,
+                extent: (64, 64),
             };
             assert_eq!(
                 p.choose(&bad, &mut rng),
@@ -228,6 +231,7 @@ mod tests {
             robots: &robots,
             queue: &queue,
             nav: &Direct,
+            extent: (64, 64),
         };
         let draw = |seed| {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);

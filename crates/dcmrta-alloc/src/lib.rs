@@ -60,6 +60,9 @@ pub struct AllocationRequest<'a> {
     pub queue: &'a [Task],
     /// The navigation metric in use.
     pub nav: &'a dyn DistanceOracle,
+    /// Width and height of the grid in cells (for the direct metric, of its bounding grid).
+    /// Learned policies normalise positions and distances by it; the baselines ignore it.
+    pub extent: (u32, u32),
 }
 
 impl AllocationRequest<'_> {

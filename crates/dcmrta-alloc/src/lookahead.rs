@@ -31,6 +31,9 @@ pub struct Lookahead {
     /// Only robots free within this many seconds are matched besides the free one; `None`
     /// for no limit.
     pub horizon: Option<f64>,
+    /// At most this many other robots are matched (fewer if fewer exist); `None` for `N − 1`.
+    /// A cap keeps the cost bounded for long queues (N solves of `others × (N − 1)`).
+    pub others: Option<usize>,
 }
 
 impl Policy for Lookahead {
@@ -58,7 +61,7 @@ impl Policy for Lookahead {
                 .total_cmp(&request.robots[b].remaining_time)
                 .then(a.cmp(&b))
         });
-        others.truncate(n - 1);
+        others.truncate(self.others.map_or(n - 1, |cap| cap.min(n - 1)));
 
         let ms = |seconds: f64| (seconds * 1000.0).round() as i64;
         let row = |robot: usize| -> Vec<i64> {
@@ -131,7 +134,14 @@ mod tests {
     }
 
     fn choose(policy: Lookahead, robots: &[RobotState], queue: &[Task]) -> Choice {
-        let req = AllocationRequest { time: 0.0, free_robot: 0, robots, queue, nav: &Direct };
+        let req = AllocationRequest {
+            time: 0.0,
+            free_robot: 0,
+            robots,
+            queue,
+            nav: &Direct,
+            extent: (64, 64),
+        };
         policy.choose(&req, &mut ChaCha8Rng::seed_from_u64(0)).unwrap()
     }
 
@@ -161,7 +171,11 @@ mod tests {
     #[test]
     fn horizon_limits_the_candidates() {
         let robots = [robot(0, 2, 0.0, None), robot(1, 9, 0.5, Some(3))];
-        let c = choose(Lookahead { horizon: Some(0.1) }, &robots, &[task(0, 3), task(1, 0)]);
+        let c = choose(
+            Lookahead { horizon: Some(0.1), others: None },
+            &robots,
+            &[task(0, 3), task(1, 0)],
+        );
         assert_eq!((c.index, c.scores), (0, vec![-1.0, -2.0]));
     }
 

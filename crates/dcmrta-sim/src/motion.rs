@@ -320,7 +320,8 @@ pub fn simulate_motion(
             wander: Vector::zeros(),
         })
         .collect();
-    let mut dispatcher = Dispatcher::new(nav, policy, tasks, config)?;
+    let mut dispatcher =
+        Dispatcher::new(nav, policy, (layout.width(), layout.height()), tasks, config)?;
     let mut wander_rng = stream(config.seed, Stream::Noise);
 
     let mut stats = MotionStats {

@@ -212,7 +212,8 @@ pub fn simulate(
     let mut events: BinaryHeap<FreeEvent> =
         (0..robots.len()).map(|robot| FreeEvent { time: 0.0, robot }).collect();
     let mut noise_rng = stream(config.seed, Stream::Noise);
-    let mut dispatcher = Dispatcher::new(nav, policy, tasks, config)?;
+    let mut dispatcher =
+        Dispatcher::new(nav, policy, (layout.width(), layout.height()), tasks, config)?;
 
     let mut ttd = 0.0;
     let mut makespan = 0.0f64;
@@ -455,6 +456,7 @@ pub(crate) struct Assignment {
 pub(crate) struct Dispatcher<'a> {
     nav: &'a dyn DistanceOracle,
     policy: &'a dyn Policy,
+    extent: (u32, u32),
     capacity: usize,
     stream: std::slice::Iter<'a, Task>,
     queue: Vec<Queued>,
@@ -468,12 +470,14 @@ impl<'a> Dispatcher<'a> {
     pub fn new(
         nav: &'a dyn DistanceOracle,
         policy: &'a dyn Policy,
+        extent: (u32, u32),
         tasks: &'a [Task],
         config: &SimConfig,
     ) -> Result<Self, SimError> {
         let mut d = Dispatcher {
             nav,
             policy,
+            extent,
             capacity: config.queue,
             stream: tasks.iter(),
             queue: Vec::with_capacity(config.queue),
@@ -531,6 +535,7 @@ impl<'a> Dispatcher<'a> {
             robots,
             queue: &self.visible,
             nav: self.nav,
+            extent: self.extent,
         };
         let policy = self.policy;
         let policy_error =

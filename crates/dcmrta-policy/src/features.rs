@@ -1,0 +1,128 @@
+//! The network's inputs, computed from an allocation request.
+//!
+//! Everything is divided by the layout's scale `s = max(width, height)` so that one network
+//! can serve layouts of different sizes:
+//!
+//! - per task, [`TASK_FEATURES`] = 7 values: origin x, y; destination x, y (cell centres);
+//!   `k`, the navigation distance from the free robot to the origin; `l`, the task length
+//!   (origin to destination); and `c`, the earliest time any *other* robot could reach the
+//!   origin (its remaining time plus its navigation distance from where it becomes free).
+//!   The first six are the paper's (§IV-B); `c` is ours: it lets the network see what the
+//!   regret-based baseline sees (the fleet's alternative to the free robot), which the paper's
+//!   features only give through robot positions and straight lines. Last, `a` (also ours), the
+//!   look-ahead advantage: how much later, in total, the free robot and the robots free next
+//!   reach their pickups if the free robot takes this task than in their best assignment
+//!   (`dcmrta_alloc::Lookahead`'s scores, with at most [`LOOKAHEAD_OTHERS`] other robots),
+//!   negated: 0 for the task of the best assignment, negative for the others.
+//! - per robot (all robots, the free one included), [`ROBOT_FEATURES`] = 3: x, y, remaining
+//!   time (robots move one cell per second, so time and distance share the scale).
+//! - the free robot, [`FREE_FEATURES`] = 3: x, y, and `ln(M) / 10` (its remaining time, the
+//!   paper's third value, is always 0; the fleet size is what the pooled robot embedding
+//!   cannot tell, and which heuristic wins depends on it).
+//!
+//! A task whose origin the free robot cannot reach gets `k = c = 2` (twice the scale), `a = −2`,
+//! and is marked unreachable: the policy never picks it.
+
+use dcmrta_alloc::{AllocationRequest, Lookahead, Policy, PolicyError};
+use dcmrta_layout::Cell;
+use rand_chacha::ChaCha8Rng;
+use rand_chacha::rand_core::SeedableRng;
+
+/// Values per task.
+pub const TASK_FEATURES: usize = 8;
+/// Other robots the look-ahead feature matches at most (the 9 free soonest).
+pub const LOOKAHEAD_OTHERS: usize = 9;
+/// Values per robot.
+pub const ROBOT_FEATURES: usize = 3;
+/// Values for the free robot.
+pub const FREE_FEATURES: usize = 3;
+
+/// The network's inputs for one decision, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Inputs {
+    /// `[n, TASK_FEATURES]`.
+    pub tasks: Vec<f32>,
+    /// `[m, ROBOT_FEATURES]`.
+    pub robots: Vec<f32>,
+    /// `[FREE_FEATURES]`.
+    pub free: [f32; FREE_FEATURES],
+    /// Whether the free robot can reach each task's origin.
+    pub reachable: Vec<bool>,
+}
+
+impl Inputs {
+    /// Number of tasks `N`.
+    pub fn n(&self) -> usize {
+        self.reachable.len()
+    }
+
+    /// Number of robots `M`.
+    pub fn m(&self) -> usize {
+        self.robots.len() / ROBOT_FEATURES
+    }
+}
+
+/// The normalisation scale of a grid: `max(width, height)`, at least 1.
+pub fn scale(extent: (u32, u32)) -> f64 {
+    f64::from(extent.0.max(extent.1).max(1))
+}
+
+fn centre(c: Cell) -> (f64, f64) {
+    (f64::from(c.x) + 0.5, f64::from(c.y) + 0.5)
+}
+
+/// Computes the inputs for `request`. Fails on an empty queue, a free-robot index out of range,
+/// or a queue none of whose origins the free robot can reach.
+pub fn encode(request: &AllocationRequest<'_>) -> Result<Inputs, PolicyError> {
+    if request.queue.is_empty() {
+        return Err(PolicyError::EmptyQueue);
+    }
+    let free = *request.free()?;
+    let s = scale(request.extent);
+    let unreachable = 2.0 * s;
+    let others: Vec<usize> =
+        (0..request.robots.len()).filter(|&i| i != request.free_robot).collect();
+    let other_cells: Vec<Cell> = others.iter().map(|&i| request.robots[i].position).collect();
+    let mut d = Vec::with_capacity(others.len());
+
+    // The look-ahead is deterministic and ignores the generator it is handed.
+    let ahead = Lookahead { horizon: None, others: Some(LOOKAHEAD_OTHERS) }
+        .choose(request, &mut ChaCha8Rng::seed_from_u64(0))?
+        .scores;
+    let best = ahead.iter().copied().filter(|v| v.is_finite()).fold(f64::NEG_INFINITY, f64::max);
+    let mut tasks = Vec::with_capacity(request.queue.len() * TASK_FEATURES);
+    let mut reachable = Vec::with_capacity(request.queue.len());
+    for (task, &score) in request.queue.iter().zip(&ahead) {
+        let k = request.nav.distance(free.position, task.origin);
+        request.nav.distances_to(task.origin, &other_cells, &mut d);
+        let c = others
+            .iter()
+            .zip(&d)
+            .filter_map(|(&j, dist)| {
+                dist.map(|dist| request.robots[j].remaining_time.max(0.0) + dist)
+            })
+            .fold(f64::INFINITY, f64::min);
+        let l = request.nav.distance(task.destination, task.origin).unwrap_or(unreachable);
+        let (ox, oy) = centre(task.origin);
+        let (dx, dy) = centre(task.destination);
+        reachable.push(k.is_some());
+        let (k, c) = match k {
+            Some(k) => (k, if c.is_finite() { c } else { k }),
+            None => (unreachable, unreachable),
+        };
+        let a = if score.is_finite() { score - best } else { -unreachable };
+        tasks.extend([ox, oy, dx, dy, k, l, c, a].map(|v| (v / s) as f32));
+    }
+    if !reachable.iter().any(|&r| r) {
+        return Err(PolicyError::NoReachableTask { from: free.position });
+    }
+    let mut robots = Vec::with_capacity(request.robots.len() * ROBOT_FEATURES);
+    for r in request.robots {
+        let (x, y) = centre(r.position);
+        robots.extend([x, y, r.remaining_time.max(0.0)].map(|v| (v / s) as f32));
+    }
+    let (fx, fy) = centre(free.position);
+    let fleet = (request.robots.len() as f64).ln() / 10.0;
+    let free = [(fx / s) as f32, (fy / s) as f32, fleet as f32];
+    Ok(Inputs { tasks, robots, free, reachable })
+}

@@ -1,0 +1,330 @@
+//! The attention network (paper §IV-B, Fig. 1) as plain data and a plain-Rust forward pass.
+//!
+//! This is the reference forward: the trainer's rollouts use it, the ONNX export writes the same
+//! computation as a graph, and tests check that the two agree. With `H` the hidden width, the
+//! input feature matrices `T [N, 8]`, `R [M, 3]` and the free robot `F [1, 3]`:
+//!
+//! ```text
+//! E_t = relu(relu(T·W_t1 + b_t1)·W_t2 + b_t2)            [N, H]  task embeddings
+//! E_r = relu(relu(R·W_r1 + b_r1)·W_r2 + b_r2)            [M, H]  robot embeddings
+//! a_t = softmax over N of (E_t·q_t)                      [N, 1]  attention weights
+//! g_t = a_tᵀ·E_t                                         [1, H]  global task embedding
+//! g_r = softmax over M of (E_r·q_r), pooled likewise     [1, H]  global robot embedding
+//! f   = relu(F·W_f + b_f)                                [1, H]  free robot embedding
+//! ctx = [g_t, g_r, f]·W_c + b_c                          [1, H]
+//! z   = relu(E_t·W_s + b_s + ctx)·w_o + b_o + T·w_k      [N, 1]  one logit per task
+//! p   = softmax over N of z                              [N, 1]
+//! ```
+//!
+//! The last term, `T·w_k`, is a linear skip from the raw task features to the logit: a
+//! heuristic such as "nearest pickup" (`−k`) or "largest regret" (`c − k`) is then one
+//! weight vector, and training can start from one (see [`Network::init`]). `N` and `M` are
+//! free: nothing is padded.
+
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rand_chacha::rand_core::SeedableRng;
+use serde::{Deserialize, Serialize};
+
+use crate::features::{FREE_FEATURES, Inputs, ROBOT_FEATURES, TASK_FEATURES};
+
+/// A fully connected layer `y = x·W + b`, `W` stored row-major as `[inputs, outputs]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Dense {
+    /// Input width.
+    pub inputs: usize,
+    /// Output width.
+    pub outputs: usize,
+    /// `[inputs, outputs]`, row-major.
+    pub weight: Vec<f32>,
+    /// `[outputs]`; empty for a layer without bias.
+    pub bias: Vec<f32>,
+}
+
+impl Dense {
+    /// A layer with Glorot-uniform weights and zero bias.
+    pub fn glorot(inputs: usize, outputs: usize, bias: bool, rng: &mut ChaCha8Rng) -> Self {
+        let limit = (6.0 / (inputs + outputs) as f32).sqrt();
+        let weight = (0..inputs * outputs).map(|_| rng.random_range(-limit..limit)).collect();
+        let bias = if bias { vec![0.0; outputs] } else { Vec::new() };
+        Self { inputs, outputs, weight, bias }
+    }
+
+    /// A layer of zeros.
+    pub fn zeros(inputs: usize, outputs: usize, bias: bool) -> Self {
+        let bias = if bias { vec![0.0; outputs] } else { Vec::new() };
+        Self { inputs, outputs, weight: vec![0.0; inputs * outputs], bias }
+    }
+
+    /// `x·W + b` for the `rows` rows of `x` (`[rows, inputs]`), into `out` (`[rows, outputs]`).
+    pub fn apply(&self, x: &[f32], rows: usize, out: &mut Vec<f32>) {
+        out.clear();
+        out.resize(rows * self.outputs, 0.0);
+        for r in 0..rows {
+            let row = &x[r * self.inputs..(r + 1) * self.inputs];
+            let y = &mut out[r * self.outputs..(r + 1) * self.outputs];
+            if !self.bias.is_empty() {
+                y.copy_from_slice(&self.bias);
+            }
+            for (i, &xi) in row.iter().enumerate() {
+                if xi == 0.0 {
+                    continue;
+                }
+                let w = &self.weight[i * self.outputs..(i + 1) * self.outputs];
+                for (yj, &wj) in y.iter_mut().zip(w) {
+                    *yj += xi * wj;
+                }
+            }
+        }
+    }
+
+    /// Number of parameters.
+    pub fn parameters(&self) -> usize {
+        self.weight.len() + self.bias.len()
+    }
+}
+
+/// The network's parameters. Field names are the ONNX initializer prefixes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Network {
+    /// Hidden width `H`.
+    pub hidden: usize,
+    /// Task MLP, first layer `[8, H]`.
+    pub task1: Dense,
+    /// Task MLP, second layer `[H, H]`.
+    pub task2: Dense,
+    /// Robot MLP, first layer `[3, H]`.
+    pub robot1: Dense,
+    /// Robot MLP, second layer `[H, H]`.
+    pub robot2: Dense,
+    /// Task attention query `[H, 1]`, no bias.
+    pub task_query: Dense,
+    /// Robot attention query `[H, 1]`, no bias.
+    pub robot_query: Dense,
+    /// Free-robot embedding `[3, H]`.
+    pub free: Dense,
+    /// Context from `[g_t, g_r, f]`: `[3H, H]`.
+    pub context: Dense,
+    /// Per-task score hidden layer `[H, H]`.
+    pub score: Dense,
+    /// Per-task score output `[H, 1]`.
+    pub out: Dense,
+    /// Linear skip from the task features to the logit `[8, 1]`, no bias.
+    pub skip: Dense,
+}
+
+/// How to start a network before training.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Init {
+    /// Random (Glorot) weights everywhere.
+    Random,
+    /// Random weights with the output layer at zero, and the skip set so the initial logit of
+    /// a task is `gain · (c − k)`: the regret heuristic, as a softmax policy.
+    Regret {
+        /// Logit per unit of normalised regret.
+        gain: f32,
+    },
+    /// As `Regret`, but the skip is `−gain · k`: nearest pickup first.
+    Nearest {
+        /// Logit per unit of normalised distance.
+        gain: f32,
+    },
+    /// As `Regret`, but the skip is `gain · a`: the look-ahead assignment's task first.
+    Lookahead {
+        /// Logit per unit of normalised look-ahead advantage.
+        gain: f32,
+    },
+    /// `regret · (c − k) + lookahead · a`: a blend of the two.
+    Blend {
+        /// Logit per unit of normalised regret.
+        regret: f32,
+        /// Logit per unit of normalised look-ahead advantage.
+        lookahead: f32,
+    },
+}
+
+/// Index of `k`, `c` and `a` in the task features.
+const K: usize = 4;
+const C: usize = 6;
+const A: usize = 7;
+
+impl Network {
+    /// A seeded network of hidden width `hidden`.
+    pub fn init(hidden: usize, init: Init, seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let h = hidden;
+        let mut net = Self {
+            hidden,
+            task1: Dense::glorot(TASK_FEATURES, h, true, &mut rng),
+            task2: Dense::glorot(h, h, true, &mut rng),
+            robot1: Dense::glorot(ROBOT_FEATURES, h, true, &mut rng),
+            robot2: Dense::glorot(h, h, true, &mut rng),
+            task_query: Dense::glorot(h, 1, false, &mut rng),
+            robot_query: Dense::glorot(h, 1, false, &mut rng),
+            free: Dense::glorot(FREE_FEATURES, h, true, &mut rng),
+            context: Dense::glorot(3 * h, h, true, &mut rng),
+            score: Dense::glorot(h, h, true, &mut rng),
+            out: Dense::glorot(h, 1, true, &mut rng),
+            skip: Dense::zeros(TASK_FEATURES, 1, false),
+        };
+        match init {
+            Init::Random => {}
+            Init::Regret { gain } => {
+                net.out.weight.iter_mut().for_each(|w| *w = 0.0);
+                net.skip.weight[K] = -gain;
+                net.skip.weight[C] = gain;
+            }
+            Init::Nearest { gain } => {
+                net.out.weight.iter_mut().for_each(|w| *w = 0.0);
+                net.skip.weight[K] = -gain;
+            }
+            Init::Lookahead { gain } => {
+                net.out.weight.iter_mut().for_each(|w| *w = 0.0);
+                net.skip.weight[A] = gain;
+            }
+            Init::Blend { regret, lookahead } => {
+                net.out.weight.iter_mut().for_each(|w| *w = 0.0);
+                net.skip.weight[K] = -regret;
+                net.skip.weight[C] = regret;
+                net.skip.weight[A] = lookahead;
+            }
+        }
+        net
+    }
+
+    /// Every layer with its name, in a fixed order.
+    pub fn layers(&self) -> [(&'static str, &Dense); 11] {
+        [
+            ("task1", &self.task1),
+            ("task2", &self.task2),
+            ("robot1", &self.robot1),
+            ("robot2", &self.robot2),
+            ("task_query", &self.task_query),
+            ("robot_query", &self.robot_query),
+            ("free", &self.free),
+            ("context", &self.context),
+            ("score", &self.score),
+            ("out", &self.out),
+            ("skip", &self.skip),
+        ]
+    }
+
+    /// Number of parameters.
+    pub fn parameters(&self) -> usize {
+        self.layers().iter().map(|(_, l)| l.parameters()).sum()
+    }
+
+    /// Checks that every layer has the shape the hidden width implies and finite values.
+    pub fn validate(&self) -> Result<(), String> {
+        let h = self.hidden;
+        let expect = [
+            (TASK_FEATURES, h, true),
+            (h, h, true),
+            (ROBOT_FEATURES, h, true),
+            (h, h, true),
+            (h, 1, false),
+            (h, 1, false),
+            (FREE_FEATURES, h, true),
+            (3 * h, h, true),
+            (h, h, true),
+            (h, 1, true),
+            (TASK_FEATURES, 1, false),
+        ];
+        if h == 0 {
+            return Err("hidden width is 0".into());
+        }
+        for ((name, l), (i, o, bias)) in self.layers().iter().zip(expect) {
+            let bias_len = if bias { o } else { 0 };
+            if l.inputs != i
+                || l.outputs != o
+                || l.weight.len() != i * o
+                || l.bias.len() != bias_len
+            {
+                return Err(format!(
+                    "layer {name}: expected [{i}, {o}] with {bias_len} biases, found [{}, {}] with {} weights and {} biases",
+                    l.inputs,
+                    l.outputs,
+                    l.weight.len(),
+                    l.bias.len()
+                ));
+            }
+            if l.weight.iter().chain(&l.bias).any(|v| !v.is_finite()) {
+                return Err(format!("layer {name} holds a non-finite value"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The logit of every task (before masking and softmax).
+    pub fn logits(&self, inputs: &Inputs) -> Vec<f32> {
+        let (n, m, h) = (inputs.n(), inputs.m(), self.hidden);
+        let mut a = Vec::new();
+        let mut e_t = Vec::new();
+        self.task1.apply(&inputs.tasks, n, &mut a);
+        relu(&mut a);
+        self.task2.apply(&a, n, &mut e_t);
+        relu(&mut e_t);
+        let mut e_r = Vec::new();
+        self.robot1.apply(&inputs.robots, m, &mut a);
+        relu(&mut a);
+        self.robot2.apply(&a, m, &mut e_r);
+        relu(&mut e_r);
+
+        let mut ctx_in = Vec::with_capacity(3 * h);
+        ctx_in.extend(pool(&self.task_query, &e_t, n, h));
+        ctx_in.extend(pool(&self.robot_query, &e_r, m, h));
+        let mut f = Vec::new();
+        self.free.apply(&inputs.free, 1, &mut f);
+        relu(&mut f);
+        ctx_in.extend(f);
+        let mut ctx = Vec::new();
+        self.context.apply(&ctx_in, 1, &mut ctx);
+
+        let mut s = Vec::new();
+        self.score.apply(&e_t, n, &mut s);
+        for row in s.chunks_mut(h) {
+            for (v, c) in row.iter_mut().zip(&ctx) {
+                *v = (*v + c).max(0.0);
+            }
+        }
+        let mut z = Vec::new();
+        self.out.apply(&s, n, &mut z);
+        let mut k = Vec::new();
+        self.skip.apply(&inputs.tasks, n, &mut k);
+        z.iter().zip(&k).map(|(a, b)| a + b).collect()
+    }
+
+    /// Task probabilities: the softmax of the logits over the reachable tasks (unreachable
+    /// tasks get 0).
+    pub fn probabilities(&self, inputs: &Inputs) -> Vec<f32> {
+        masked_softmax(&self.logits(inputs), &inputs.reachable)
+    }
+}
+
+fn relu(x: &mut [f32]) {
+    x.iter_mut().for_each(|v| *v = v.max(0.0));
+}
+
+/// Attention pooling: softmax over the rows of `e·q`, then the weighted mean of the rows.
+fn pool(query: &Dense, e: &[f32], rows: usize, h: usize) -> Vec<f32> {
+    let mut scores = Vec::new();
+    query.apply(e, rows, &mut scores);
+    let weights = masked_softmax(&scores, &vec![true; rows]);
+    let mut g = vec![0.0f32; h];
+    for (row, w) in e.chunks(h).zip(&weights) {
+        for (gj, v) in g.iter_mut().zip(row) {
+            *gj += w * v;
+        }
+    }
+    g
+}
+
+/// Softmax of `z` over the entries where `keep` is true; 0 elsewhere.
+pub fn masked_softmax(z: &[f32], keep: &[bool]) -> Vec<f32> {
+    let max =
+        z.iter().zip(keep).filter(|(_, k)| **k).map(|(v, _)| *v).fold(f32::NEG_INFINITY, f32::max);
+    let e: Vec<f32> =
+        z.iter().zip(keep).map(|(v, k)| if *k { (v - max).exp() } else { 0.0 }).collect();
+    let sum: f32 = e.iter().sum();
+    e.iter().map(|v| v / sum).collect()
+}

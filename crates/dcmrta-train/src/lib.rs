@@ -1,0 +1,17 @@
+//! Training the DC-MRTA attention policy (paper §IV-C) by policy gradient, in burn.
+//!
+//! - [`model`]: the network of `dcmrta_policy::net` in burn, batched, with a critic.
+//! - [`rollout`]: episodes of the event-driven simulator with a sampling policy.
+//! - [`train`]: REINFORCE with a learned critic and Adam; checkpoints.
+//!
+//! This crate is the only one that compiles burn; the service and the CLI use the exported
+//! ONNX file through `dcmrta-policy`. Its library does no I/O; worker threads run only when
+//! [`train::Trainer::rollouts`] is asked for them. The `dcmrta-train` binary is the edge:
+//! arguments, files, progress.
+#![warn(missing_docs)]
+
+pub mod model;
+pub mod rollout;
+pub mod train;
+
+pub use train::{Checkpoint, Setting, TrainConfig, Trainer, UpdateStats};

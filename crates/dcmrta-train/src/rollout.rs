@@ -1,0 +1,116 @@
+//! Episodes from the simulator with a sampling policy, recorded for training.
+//!
+//! The sampling policy draws the task from the network's probabilities with the simulator's
+//! seeded policy stream, so an episode is a pure function of the network and its seed. Each
+//! decision is recorded with its inputs and the chosen index; its reward is minus the travel
+//! delay the navigation layer gives it (the normalised `k` of the chosen task), the paper's
+//! coupling of allocation and navigation.
+
+use std::sync::Mutex;
+
+use dcmrta_alloc::{AllocationRequest, Choice, Policy, PolicyError, Task};
+use dcmrta_layout::Layout;
+use dcmrta_nav::DistanceOracle;
+use dcmrta_policy::{Inputs, Network, choice_from_probabilities, encode};
+use dcmrta_sim::{SimConfig, SimError, simulate};
+use rand::{Rng, RngCore};
+
+/// One recorded decision.
+#[derive(Debug, Clone)]
+pub struct Step {
+    /// What the network saw.
+    pub inputs: Inputs,
+    /// The index it chose.
+    pub action: usize,
+}
+
+impl Step {
+    /// The reward: minus the chosen task's normalised travel delay.
+    pub fn reward(&self) -> f32 {
+        -self.inputs.tasks[self.action * dcmrta_policy::features::TASK_FEATURES + 4]
+    }
+}
+
+/// Samples from the network's probabilities and records every decision.
+pub struct Sampler<'a> {
+    net: &'a Network,
+    steps: Mutex<Vec<Step>>,
+}
+
+impl<'a> Sampler<'a> {
+    /// A sampler over `net`.
+    pub fn new(net: &'a Network) -> Self {
+        Self { net, steps: Mutex::new(Vec::new()) }
+    }
+
+    /// The decisions recorded so far.
+    pub fn into_steps(self) -> Vec<Step> {
+        self.steps.into_inner().unwrap_or_else(|e| e.into_inner())
+    }
+}
+
+impl Policy for Sampler<'_> {
+    fn name(&self) -> &str {
+        "sampler"
+    }
+
+    fn choose(
+        &self,
+        request: &AllocationRequest<'_>,
+        rng: &mut dyn RngCore,
+    ) -> Result<Choice, PolicyError> {
+        let inputs = encode(request)?;
+        let p = self.net.probabilities(&inputs);
+        let u: f32 = rng.random();
+        let mut acc = 0.0;
+        let mut action = None;
+        for (i, (&pi, &r)) in p.iter().zip(&inputs.reachable).enumerate() {
+            if !r {
+                continue;
+            }
+            acc += pi;
+            action = Some(i);
+            if u < acc {
+                break;
+            }
+        }
+        let action =
+            action.ok_or(PolicyError::NoReachableTask { from: request.free()?.position })?;
+        let mut choice = choice_from_probabilities(&p, &inputs.reachable)?;
+        choice.index = action;
+        self.steps.lock().unwrap_or_else(|e| e.into_inner()).push(Step { inputs, action });
+        Ok(choice)
+    }
+}
+
+/// A finished episode.
+pub struct Episode {
+    /// Every decision, in order.
+    pub steps: Vec<Step>,
+    /// The run's total travel delay, in seconds.
+    pub ttd: f64,
+}
+
+/// Runs one episode with the sampling policy.
+pub fn episode(
+    layout: &Layout,
+    nav: &dyn DistanceOracle,
+    net: &Network,
+    tasks: &[Task],
+    config: &SimConfig,
+) -> Result<Episode, SimError> {
+    let sampler = Sampler::new(net);
+    let report = simulate(layout, nav, &sampler, tasks, config, None)?;
+    Ok(Episode { steps: sampler.into_steps(), ttd: report.ttd })
+}
+
+/// Discounted returns `G_t = r_t + γ·G_{t+1}` of an episode's rewards.
+pub fn returns(steps: &[Step], gamma: f32) -> Vec<f32> {
+    let mut g = 0.0;
+    let mut out = vec![0.0; steps.len()];
+    for (i, s) in steps.iter().enumerate().rev() {
+        g = s.reward() + gamma * g;
+        out[i] = g;
+    }
+    out
+}

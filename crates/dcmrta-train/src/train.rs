@@ -1,0 +1,528 @@
+//! Policy-gradient training: REINFORCE with a learned critic (advantage actor-critic over whole
+//! episodes), Adam, entropy bonus.
+//!
+//! One iteration: `episodes` rollouts of the sampling policy, spread over the training settings
+//! (layout × robot count) and seeded from the training seed base; discounted returns of the
+//! per-decision rewards (minus the normalised travel delay); then `epochs` passes of
+//! minibatches over the decisions, grouped by `(N, M)` so nothing is padded:
+//!
+//! ```text
+//! A = normalise(G − V(s))          (per minibatch)
+//! loss = −mean(A · log π(a|s)) + c_v · mean((V(s) − G)²) − β · mean(H(π(·|s)))
+//! ```
+//!
+//! Every random choice (episode seeds, minibatch order, the initial weights) comes from the
+//! configuration's seed, and burn's CPU backend is deterministic here, so the same
+//! configuration gives the same weights.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+use dcmrta_layout::Layout;
+use dcmrta_nav::DistanceOracle;
+use dcmrta_policy::features::{FREE_FEATURES, ROBOT_FEATURES, TASK_FEATURES};
+use dcmrta_policy::{Dense, Init, Network};
+use dcmrta_sim::{SimConfig, SimError, TaskMode, generate_tasks};
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use rand_chacha::rand_core::SeedableRng;
+use serde::{Deserialize, Serialize};
+
+use crate::model::{Batch, Model, critic_init};
+use crate::rollout::{Episode, Step, episode, returns};
+
+/// The smallest training seed: seeds below it are evaluation seeds and never trained on.
+pub const MIN_TRAINING_SEED: u64 = 1_000_000;
+
+/// Logit given to an unreachable task: large and finite (never −∞, which turns into NaN
+/// in the softmax's gradient).
+const MASKED: f32 = -1.0e9;
+
+/// One layout and fleet size to train on.
+#[derive(Clone)]
+pub struct Setting {
+    /// Label, e.g. `A/100`.
+    pub label: String,
+    /// The layout.
+    pub layout: Arc<Layout>,
+    /// Its navigation metric.
+    pub nav: Arc<dyn DistanceOracle>,
+    /// Number of robots.
+    pub robots: usize,
+}
+
+/// Hyper-parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainConfig {
+    /// Hidden width `H`.
+    pub hidden: usize,
+    /// How the policy starts: `regret`, `nearest`, `lookahead`, `blend` or `random`.
+    pub init: String,
+    /// Logit gain of a heuristic start (`regret`, `nearest`; the regret part of `blend`).
+    pub init_gain: f32,
+    /// Logit gain of the look-ahead advantage (`lookahead`; the look-ahead part of `blend`).
+    pub init_lookahead_gain: f32,
+    /// Seed of everything random; episode seeds are `seed + i` (`seed ≥ 1 000 000`).
+    pub seed: u64,
+    /// Iterations.
+    pub iterations: usize,
+    /// Episodes per iteration.
+    pub episodes: usize,
+    /// Tasks per episode.
+    pub tasks: usize,
+    /// Visible queue length `N`.
+    pub queue: usize,
+    /// Discount γ.
+    pub gamma: f32,
+    /// Adam learning rate.
+    pub lr: f64,
+    /// Entropy bonus β.
+    pub entropy: f32,
+    /// Critic loss weight.
+    pub value_coef: f32,
+    /// Minibatch size (decisions).
+    pub batch: usize,
+    /// Passes over an iteration's decisions.
+    pub epochs: usize,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            hidden: 32,
+            init: "regret".into(),
+            init_gain: 20.0,
+            init_lookahead_gain: 20.0,
+            seed: MIN_TRAINING_SEED,
+            iterations: 60,
+            episodes: 8,
+            tasks: 500,
+            queue: 10,
+            gamma: 0.95,
+            lr: 1e-3,
+            entropy: 0.01,
+            value_coef: 0.5,
+            batch: 256,
+            epochs: 1,
+        }
+    }
+}
+
+impl TrainConfig {
+    /// Checks the values, with a message naming the bad one.
+    pub fn validate(&self) -> Result<Init, String> {
+        if self.seed < MIN_TRAINING_SEED {
+            return Err(format!(
+                "--seed {} is an evaluation seed: training seeds start at {MIN_TRAINING_SEED}",
+                self.seed
+            ));
+        }
+        let positive = [
+            ("hidden", self.hidden),
+            ("episodes", self.episodes),
+            ("tasks", self.tasks),
+            ("queue", self.queue),
+            ("batch", self.batch),
+            ("epochs", self.epochs),
+        ];
+        if let Some((name, _)) = positive.iter().find(|(_, v)| *v == 0) {
+            return Err(format!("--{name} must be at least 1"));
+        }
+        if !(0.0..=1.0).contains(&self.gamma) {
+            return Err(format!("--gamma {} is outside [0, 1]", self.gamma));
+        }
+        if !(self.lr > 0.0 && self.lr.is_finite()) {
+            return Err(format!("--lr {} must be positive", self.lr));
+        }
+        match self.init.as_str() {
+            "regret" => Ok(Init::Regret { gain: self.init_gain }),
+            "nearest" => Ok(Init::Nearest { gain: self.init_gain }),
+            "lookahead" => Ok(Init::Lookahead { gain: self.init_lookahead_gain }),
+            "blend" => {
+                Ok(Init::Blend { regret: self.init_gain, lookahead: self.init_lookahead_gain })
+            }
+            "random" => Ok(Init::Random),
+            other => Err(format!(
+                "--init '{other}': expected regret, nearest, lookahead, blend or random"
+            )),
+        }
+    }
+}
+
+/// Everything needed to resume: the weights and where training stood.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// Iterations done.
+    pub iteration: usize,
+    /// The policy.
+    pub network: Network,
+    /// The critic.
+    pub critic: [Dense; 2],
+}
+
+/// What one update did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UpdateStats {
+    /// Mean total TTD of the iteration's episodes (seconds).
+    pub mean_ttd: f64,
+    /// Mean policy loss.
+    pub policy_loss: f64,
+    /// Mean critic loss.
+    pub value_loss: f64,
+    /// Mean entropy of the policy (nats).
+    pub entropy: f64,
+    /// Decisions trained on.
+    pub decisions: usize,
+}
+
+/// The training state.
+pub struct Trainer {
+    config: TrainConfig,
+    settings: Vec<Setting>,
+    model: Model,
+    optim: ModuleOptimizer,
+    device: Device,
+    rng: ChaCha8Rng,
+    iteration: usize,
+}
+
+impl Trainer {
+    /// A fresh trainer, or one resumed from `checkpoint`. Adam's moment estimates are not
+    /// checkpointed: a resumed run restarts them.
+    pub fn new(
+        config: TrainConfig,
+        settings: Vec<Setting>,
+        checkpoint: Option<Checkpoint>,
+    ) -> Result<Self, String> {
+        let init = config.validate()?;
+        if settings.is_empty() {
+            return Err("no training settings".into());
+        }
+        let device = Device::default().autodiff();
+        let (iteration, network, critic) = match checkpoint {
+            Some(c) => {
+                c.network.validate()?;
+                if c.network.hidden != config.hidden {
+                    return Err(format!(
+                        "the checkpoint's hidden width is {}, the configuration's {}",
+                        c.network.hidden, config.hidden
+                    ));
+                }
+                (c.iteration, c.network, c.critic)
+            }
+            None => (
+                0,
+                Network::init(config.hidden, init, config.seed),
+                critic_init(config.hidden, config.seed ^ 0x5eed),
+            ),
+        };
+        let model = Model::from_network(&network, &critic, &device);
+        // Minibatch order: its own stream, advanced to where the checkpoint left it.
+        let rng = ChaCha8Rng::seed_from_u64(config.seed.wrapping_add(iteration as u64) ^ 0xba7c);
+        let optim = AdamConfig::new().init();
+        Ok(Self { config, settings, model, optim, device, rng, iteration })
+    }
+
+    /// Iterations done.
+    pub fn iteration(&self) -> usize {
+        self.iteration
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &TrainConfig {
+        &self.config
+    }
+
+    /// The current policy.
+    pub fn network(&self) -> Network {
+        self.model.network()
+    }
+
+    /// A checkpoint of the current state.
+    pub fn checkpoint(&self) -> Checkpoint {
+        Checkpoint {
+            iteration: self.iteration,
+            network: self.model.network(),
+            critic: self.model.critic(),
+        }
+    }
+
+    /// The episodes of the next iteration: `(setting index, seed)`.
+    pub fn jobs(&self) -> Vec<(usize, u64)> {
+        let e = self.config.episodes;
+        (0..e)
+            .map(|j| {
+                let seed = self.config.seed + (self.iteration * e + j) as u64;
+                (j % self.settings.len(), seed)
+            })
+            .collect()
+    }
+
+    /// Runs the next iteration's episodes on `threads` worker threads (results in job order,
+    /// so the outcome does not depend on the thread count).
+    pub fn rollouts(&self, threads: usize) -> Result<Vec<Episode>, SimError> {
+        let net = self.model.network();
+        let jobs = self.jobs();
+        run_parallel(&jobs, threads.max(1), |&(s, seed)| {
+            let setting = &self.settings[s];
+            let tasks =
+                generate_tasks(&setting.layout, TaskMode::Gaussian, self.config.tasks, seed)
+                    .map_err(|e| SimError::Config(e.to_string()))?;
+            let config = SimConfig {
+                robots: setting.robots,
+                queue: self.config.queue,
+                seed,
+                noise: false,
+                starts: None,
+            };
+            episode(&setting.layout, setting.nav.as_ref(), &net, &tasks, &config)
+        })
+    }
+
+    /// One policy-gradient update from `episodes` (normally [`Trainer::rollouts`]'s).
+    pub fn update(&mut self, episodes: &[Episode]) -> UpdateStats {
+        let mean_ttd = episodes.iter().map(|e| e.ttd).sum::<f64>() / episodes.len().max(1) as f64;
+        // Group decisions by shape; a group's decisions become minibatches.
+        let mut groups: BTreeMap<(usize, usize), Vec<(&Step, f32)>> = BTreeMap::new();
+        for e in episodes {
+            for (step, g) in e.steps.iter().zip(returns(&e.steps, self.config.gamma)) {
+                groups.entry((step.inputs.n(), step.inputs.m())).or_default().push((step, g));
+            }
+        }
+        let mut batches: Vec<Vec<(&Step, f32)>> = Vec::new();
+        for (_, mut items) in groups {
+            items.shuffle(&mut self.rng);
+            for chunk in items.chunks(self.config.batch) {
+                batches.push(chunk.to_vec());
+            }
+        }
+        let (mut pl, mut vl, mut ent, mut count) = (0.0, 0.0, 0.0, 0usize);
+        for _ in 0..self.config.epochs {
+            batches.shuffle(&mut self.rng);
+            for batch in &batches {
+                let (p, v, h) = self.step(batch);
+                let w = batch.len();
+                pl += p * w as f64;
+                vl += v * w as f64;
+                ent += h * w as f64;
+                count += w;
+            }
+        }
+        self.iteration += 1;
+        let c = count.max(1) as f64;
+        UpdateStats {
+            mean_ttd,
+            policy_loss: pl / c,
+            value_loss: vl / c,
+            entropy: ent / c,
+            decisions: count / self.config.epochs,
+        }
+    }
+
+    fn step(&mut self, items: &[(&Step, f32)]) -> (f64, f64, f64) {
+        let b = items.len();
+        let (n, m) = (items[0].0.inputs.n(), items[0].0.inputs.m());
+        let mut tasks = Vec::with_capacity(b * n * TASK_FEATURES);
+        let mut robots = Vec::with_capacity(b * m * ROBOT_FEATURES);
+        let mut free = Vec::with_capacity(b * FREE_FEATURES);
+        let mut mask = Vec::with_capacity(b * n);
+        let mut onehot = vec![0.0f32; b * n];
+        let mut g = Vec::with_capacity(b);
+        for (i, (step, ret)) in items.iter().enumerate() {
+            tasks.extend_from_slice(&step.inputs.tasks);
+            robots.extend_from_slice(&step.inputs.robots);
+            free.extend_from_slice(&step.inputs.free);
+            mask.extend(step.inputs.reachable.iter().map(|&r| if r { 0.0 } else { MASKED }));
+            onehot[i * n + step.action] = 1.0;
+            g.push(*ret);
+        }
+        let d = &self.device;
+        let batch = Batch {
+            tasks: Tensor::from_data(TensorData::new(tasks, [b, n, TASK_FEATURES]), d),
+            robots: Tensor::from_data(TensorData::new(robots, [b, m, ROBOT_FEATURES]), d),
+            free: Tensor::from_data(TensorData::new(free, [b, 1, FREE_FEATURES]), d),
+            mask: Tensor::from_data(TensorData::new(mask, [b, n]), d),
+        };
+        let onehot = Tensor::<2>::from_data(TensorData::new(onehot, [b, n]), d);
+        let g = Tensor::<1>::from_data(TensorData::new(g, [b]), d);
+
+        let out = self.model.forward(&batch);
+        let logp = (out.log_probs.clone() * onehot).sum_dim(1).reshape([b]);
+        let adv = g.clone() - out.values.clone().detach();
+        let adv = if b > 1 {
+            let mean = adv.clone().mean();
+            let centred = adv - mean.unsqueeze();
+            let sd = centred.clone().powf_scalar(2.0).mean().sqrt().add_scalar(1e-6);
+            centred / sd.unsqueeze()
+        } else {
+            adv
+        };
+        let policy_loss = (logp * adv).mean().neg();
+        let value_loss = (out.values - g).powf_scalar(2.0).mean();
+        let entropy = (out.log_probs.clone().exp() * out.log_probs).sum_dim(1).mean().neg();
+        let loss = policy_loss.clone() + value_loss.clone().mul_scalar(self.config.value_coef)
+            - entropy.clone().mul_scalar(self.config.entropy);
+        let grads = GradientsParams::from_grads(loss.backward(), &self.model);
+        // The optimiser takes the module by value; a clone shares the tensors.
+        self.model = self.optim.step(self.config.lr, self.model.clone(), grads);
+        let scalar = |t: Tensor<1>| f64::from(t.into_scalar::<f32>());
+        (scalar(policy_loss), scalar(value_loss), scalar(entropy))
+    }
+}
+
+/// Runs `f` over `jobs` on `threads` scoped threads; results in job order, the first error wins.
+pub fn run_parallel<J: Sync, T: Send, E: Send>(
+    jobs: &[J],
+    threads: usize,
+    f: impl Fn(&J) -> Result<T, E> + Sync,
+) -> Result<Vec<T>, E> {
+    let threads = threads.min(jobs.len()).max(1);
+    let mut slots: Vec<Option<Result<T, E>>> = (0..jobs.len()).map(|_| None).collect();
+    std::thread::scope(|scope| {
+        let chunks: Vec<_> = slots.chunks_mut(jobs.len().div_ceil(threads)).collect();
+        let mut start = 0;
+        for chunk in chunks {
+            let begin = start;
+            start += chunk.len();
+            let f = &f;
+            scope.spawn(move || {
+                for (i, slot) in chunk.iter_mut().enumerate() {
+                    *slot = Some(f(&jobs[begin + i]));
+                }
+            });
+        }
+    });
+    slots.into_iter().map(|s| s.expect("every job ran")).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use dcmrta_layout::{CellKind, Layout};
+    use dcmrta_nav::Direct;
+    use dcmrta_policy::NetworkPolicy;
+    use dcmrta_sim::simulate;
+
+    use super::*;
+    use crate::model::Output;
+
+    fn toy() -> Vec<Setting> {
+        let layout =
+            Arc::new(Layout::new("open", 16, 16, vec![CellKind::Free; 256]).expect("a valid grid"));
+        vec![Setting { label: "toy/4".into(), layout, nav: Arc::new(Direct), robots: 4 }]
+    }
+
+    fn tiny(seed: u64) -> TrainConfig {
+        TrainConfig {
+            hidden: 8,
+            init: "random".into(),
+            seed,
+            episodes: 2,
+            tasks: 40,
+            queue: 5,
+            batch: 32,
+            ..TrainConfig::default()
+        }
+    }
+
+    fn train(config: TrainConfig, iterations: usize) -> Trainer {
+        let mut t = Trainer::new(config, toy(), None).expect("a valid configuration");
+        for _ in 0..iterations {
+            let episodes = t.rollouts(2).expect("episodes run");
+            t.update(&episodes);
+        }
+        t
+    }
+
+    #[test]
+    fn same_seed_same_weights_any_thread_count() {
+        let a = train(tiny(MIN_TRAINING_SEED), 3).network();
+        let b = train(tiny(MIN_TRAINING_SEED), 3).network();
+        assert_eq!(a, b);
+        let c = train(tiny(MIN_TRAINING_SEED + 1), 3).network();
+        assert_ne!(a, c);
+        // Rollouts on one thread give the same episodes as on two.
+        let t = Trainer::new(tiny(MIN_TRAINING_SEED), toy(), None).unwrap();
+        let one: Vec<f64> = t.rollouts(1).unwrap().iter().map(|e| e.ttd).collect();
+        let two: Vec<f64> = t.rollouts(2).unwrap().iter().map(|e| e.ttd).collect();
+        assert_eq!(one, two);
+    }
+
+    #[test]
+    fn burn_forward_matches_the_plain_forward() {
+        let t = train(tiny(MIN_TRAINING_SEED), 1);
+        let net = t.network();
+        let episodes = t.rollouts(1).unwrap();
+        let steps: Vec<(&Step, f32)> = episodes[0].steps.iter().take(7).map(|s| (s, 0.0)).collect();
+        let (n, m) = (steps[0].0.inputs.n(), steps[0].0.inputs.m());
+        let batch = Batch {
+            tasks: Tensor::from_data(
+                TensorData::new(
+                    steps.iter().flat_map(|(s, _)| s.inputs.tasks.clone()).collect::<Vec<_>>(),
+                    [steps.len(), n, TASK_FEATURES],
+                ),
+                &t.device,
+            ),
+            robots: Tensor::from_data(
+                TensorData::new(
+                    steps.iter().flat_map(|(s, _)| s.inputs.robots.clone()).collect::<Vec<_>>(),
+                    [steps.len(), m, ROBOT_FEATURES],
+                ),
+                &t.device,
+            ),
+            free: Tensor::from_data(
+                TensorData::new(
+                    steps.iter().flat_map(|(s, _)| s.inputs.free).collect::<Vec<_>>(),
+                    [steps.len(), 1, FREE_FEATURES],
+                ),
+                &t.device,
+            ),
+            mask: Tensor::zeros([steps.len(), n], &t.device),
+        };
+        let Output { log_probs, .. } = t.model.forward(&batch);
+        let burn: Vec<f32> = log_probs.exp().into_data().try_to_vec().unwrap();
+        for (i, (s, _)) in steps.iter().enumerate() {
+            let plain = net.probabilities(&s.inputs);
+            for (a, b) in plain.iter().zip(&burn[i * n..(i + 1) * n]) {
+                assert!((a - b).abs() < 1e-5, "plain {a} vs burn {b}");
+            }
+        }
+    }
+
+    #[test]
+    fn training_improves_on_the_random_start() {
+        // A toy warehouse: 4 robots, queue 5, 40 tasks, direct metric. Evaluated greedily on
+        // seeds the training never saw (training-side seeds, not evaluation seeds).
+        let config =
+            TrainConfig { iterations: 30, episodes: 4, lr: 3e-3, ..tiny(MIN_TRAINING_SEED) };
+        let start = Trainer::new(config.clone(), toy(), None).unwrap().network();
+        let trained = train(config, 30).network();
+        let s = &toy()[0];
+        let score = |net: &Network| -> f64 {
+            let policy = NetworkPolicy::new("p", net.clone());
+            (0..8)
+                .map(|i| {
+                    let seed = 5_000_000 + i;
+                    let tasks = generate_tasks(&s.layout, TaskMode::Gaussian, 40, seed).unwrap();
+                    let cfg = SimConfig { robots: 4, queue: 5, seed, noise: false, starts: None };
+                    simulate(&s.layout, s.nav.as_ref(), &policy, &tasks, &cfg, None).unwrap().ttd
+                })
+                .sum()
+        };
+        let (before, after) = (score(&start), score(&trained));
+        assert!(after < 0.9 * before, "TTD before {before:.1}, after {after:.1}");
+    }
+
+    #[test]
+    fn bad_configurations_are_refused() {
+        let bad = |c: TrainConfig| Trainer::new(c, toy(), None).err().expect("refused");
+        assert!(
+            bad(TrainConfig { seed: 42, ..tiny(MIN_TRAINING_SEED) }).contains("evaluation seed")
+        );
+        assert!(
+            bad(TrainConfig { init: "best".into(), ..tiny(MIN_TRAINING_SEED) }).contains("--init")
+        );
+        assert!(bad(TrainConfig { episodes: 0, ..tiny(MIN_TRAINING_SEED) }).contains("--episodes"));
+    }
+}

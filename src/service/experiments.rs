@@ -1,0 +1,781 @@
+//! A/B experiments: `POST|GET /v1/experiments`, `GET /v1/experiments/{name}`,
+//! `POST /v1/experiments/{name}/stop` and `GET /v1/experiments/{name}/report`.
+//!
+//! An experiment has a name (its id), two or more arms `{policy, weight}` and an assignment
+//! unit. An allocation request that names the experiment instead of a policy is routed to an
+//! arm by [`unit_hash`] of the experiment name and the request's unit id:
+//!
+//! - `robot`: the free robot's id (in decimal), so a robot always runs under one arm;
+//! - `fleet`: the request's `fleet` field, so a whole fleet (warehouse) runs under one arm;
+//! - `request`: the decision id (a fresh v4 UUID), so every decision is drawn independently.
+//!
+//! The hash depends on nothing but those two strings, so every replica routes a unit to the
+//! same arm without sharing memory, and a unit stays in its arm for the experiment's life.
+//! Experiments live in the database; a replica caches each one for the registry's TTL (so a
+//! stop made through another replica is seen within `--layout-ttl-secs`).
+//!
+//! The report is computed from the database (decisions per arm from the decision log, outcome
+//! statistics from the outcomes table), so it counts the work of every replica.
+
+use std::collections::{HashMap, HashSet};
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::{Duration, Instant};
+
+use axum::extract::{Path, State};
+use axum::http::{HeaderMap, StatusCode};
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+use super::AppState;
+use super::db::{Db, StoredExperiment};
+use super::layouts::authorize;
+use super::problem::{ApiError, ApiJson, Problem};
+use super::registry::{now_ms, unavailable};
+use super::stats::{Sample, welch};
+
+/// Most arms of one experiment.
+pub const MAX_ARMS: usize = 16;
+/// Largest weight of one arm.
+pub const MAX_WEIGHT: u32 = 1_000_000;
+/// Default minimum number of outcomes per arm before a report calls a winner.
+pub const DEFAULT_MIN_OUTCOMES: u64 = 30;
+/// Significance level of the report's verdict (before the Bonferroni correction).
+pub const ALPHA: f64 = 0.05;
+
+/// What the hash of an experiment assigns to arms.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum Unit {
+    /// The free robot's id.
+    Robot,
+    /// The request's `fleet` field.
+    Fleet,
+    /// The decision id: every request is assigned independently.
+    Request,
+}
+
+impl Unit {
+    fn as_str(self) -> &'static str {
+        match self {
+            Unit::Robot => "robot",
+            Unit::Fleet => "fleet",
+            Unit::Request => "request",
+        }
+    }
+
+    fn parse(s: &str) -> Option<Unit> {
+        match s {
+            "robot" => Some(Unit::Robot),
+            "fleet" => Some(Unit::Fleet),
+            "request" => Some(Unit::Request),
+            _ => None,
+        }
+    }
+}
+
+/// One arm: a policy and its share of the units.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Arm {
+    /// The policy this arm allocates with; also the arm's name.
+    #[schema(example = "rbts")]
+    pub policy: String,
+    /// Relative weight, 1 to 1 000 000 (default 1).
+    #[serde(default = "one")]
+    #[schema(example = 1)]
+    pub weight: u32,
+}
+
+fn one() -> u32 {
+    1
+}
+
+/// `POST /v1/experiments`.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({
+    "name": "rbts-vs-mpdm", "unit": "robot",
+    "arms": [{"policy": "mpdm", "weight": 1}, {"policy": "rbts", "weight": 1}]
+}))]
+pub struct NewExperiment {
+    /// 1–64 characters of `A–Z a–z 0–9 _ - .`; the experiment's id.
+    pub name: String,
+    /// Two or more arms with distinct policies; the first is the control the others are
+    /// compared with in the report.
+    pub arms: Vec<Arm>,
+    /// What is assigned to arms: `robot`, `fleet` or `request`.
+    pub unit: Unit,
+    /// Unix milliseconds from which requests are routed (default: at once).
+    #[serde(default)]
+    pub starts_at_ms: Option<i64>,
+    /// Unix milliseconds from which requests are refused (default: until stopped).
+    #[serde(default)]
+    pub stops_at_ms: Option<i64>,
+    /// Outcomes per arm the report needs before it calls a winner (default 30, at least 2).
+    #[serde(default)]
+    pub min_outcomes: Option<u64>,
+}
+
+/// An experiment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(example = json!({
+    "name": "rbts-vs-mpdm", "unit": "robot", "status": "running",
+    "arms": [{"policy": "mpdm", "weight": 1}, {"policy": "rbts", "weight": 1}],
+    "min_outcomes": 30, "created_at_ms": 1_765_000_000_000_i64
+}))]
+pub struct Experiment {
+    /// Name (id).
+    pub name: String,
+    /// Arms, the control first.
+    pub arms: Vec<Arm>,
+    /// Assignment unit.
+    pub unit: Unit,
+    /// `scheduled` (before `starts_at_ms`), `running` or `stopped`.
+    pub status: String,
+    /// Outcomes per arm before a winner is called.
+    pub min_outcomes: u64,
+    /// Unix milliseconds of creation.
+    pub created_at_ms: i64,
+    /// Start, if scheduled.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub starts_at_ms: Option<i64>,
+    /// Planned end, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stops_at_ms: Option<i64>,
+    /// When it was stopped through the API.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stopped_at_ms: Option<i64>,
+}
+
+/// All experiments.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct ExperimentList {
+    /// Newest first.
+    pub experiments: Vec<Experiment>,
+}
+
+impl Experiment {
+    fn status_at(&self, now: i64) -> &'static str {
+        if self.stopped_at_ms.is_some() || self.stops_at_ms.is_some_and(|t| now >= t) {
+            "stopped"
+        } else if self.starts_at_ms.is_some_and(|t| now < t) {
+            "scheduled"
+        } else {
+            "running"
+        }
+    }
+
+    fn from_stored(s: StoredExperiment) -> Result<Experiment, ApiError> {
+        let arms: Vec<Arm> = serde_json::from_str(&s.arms).map_err(|e| {
+            ApiError::Internal(format!("stored experiment '{}' has unreadable arms: {e}", s.name))
+        })?;
+        let unit = Unit::parse(&s.unit).ok_or_else(|| {
+            ApiError::Internal(format!("stored experiment '{}' has unit {:?}", s.name, s.unit))
+        })?;
+        let mut e = Experiment {
+            name: s.name,
+            arms,
+            unit,
+            status: String::new(),
+            min_outcomes: u64::try_from(s.min_outcomes).unwrap_or(DEFAULT_MIN_OUTCOMES),
+            created_at_ms: s.created_at_ms,
+            starts_at_ms: s.starts_at_ms,
+            stops_at_ms: s.stops_at_ms,
+            stopped_at_ms: s.stopped_at_ms,
+        };
+        e.status = e.status_at(now_ms()).to_owned();
+        Ok(e)
+    }
+
+    /// Whether requests may be routed now; the problem to answer otherwise.
+    pub fn check_running(&self) -> Result<(), ApiError> {
+        match self.status_at(now_ms()) {
+            "running" => Ok(()),
+            status => Err(ApiError::unprocessable(
+                "experiment-not-running",
+                format!(
+                    "experiment '{}' is {status}; name a policy instead, or start a new experiment",
+                    self.name
+                ),
+            )),
+        }
+    }
+
+    /// The index of the arm `unit` is assigned to.
+    pub fn arm_for(&self, unit: &str) -> usize {
+        arm_index(&self.arms, unit_hash(&self.name, unit))
+    }
+}
+
+/// The assignment hash: 64-bit FNV-1a over the UTF-8 bytes of `experiment`, one 0 byte and
+/// `unit`, followed by the SplitMix64 finalizer (FNV-1a alone mixes its low bits poorly for
+/// ids that differ in their last digit, and the arm is taken from the low end of the range).
+/// Written down so that any client can predict its arm; never change it while experiments run.
+pub fn unit_hash(experiment: &str, unit: &str) -> u64 {
+    const OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+    const PRIME: u64 = 0x0000_0100_0000_01b3;
+    let mut h = OFFSET;
+    for b in experiment.bytes().chain([0]).chain(unit.bytes()) {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(PRIME);
+    }
+    h ^= h >> 30;
+    h = h.wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    h ^= h >> 27;
+    h = h.wrapping_mul(0x94d0_49bb_1331_11eb);
+    h ^ (h >> 31)
+}
+
+/// The arm of `hash`: the first arm whose cumulative weight exceeds `hash mod total weight`.
+pub fn arm_index(arms: &[Arm], hash: u64) -> usize {
+    let total: u64 = arms.iter().map(|a| u64::from(a.weight)).sum();
+    if total == 0 {
+        return 0;
+    }
+    let mut r = hash % total;
+    for (i, a) in arms.iter().enumerate() {
+        let w = u64::from(a.weight);
+        if r < w {
+            return i;
+        }
+        r -= w;
+    }
+    arms.len() - 1
+}
+
+fn check_name(name: &str) -> Result<(), ApiError> {
+    let ok_char = |c: char| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.');
+    if name.is_empty() || name.len() > 64 || !name.chars().all(ok_char) {
+        return Err(ApiError::unprocessable(
+            "invalid-experiment-name",
+            format!(
+                "experiment name {name:?} must be 1 to 64 characters of letters, digits, '_', \
+                 '-' and '.'"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+impl NewExperiment {
+    fn parse(self, now: i64) -> Result<StoredExperiment, ApiError> {
+        check_name(&self.name)?;
+        if self.arms.len() < 2 || self.arms.len() > MAX_ARMS {
+            return Err(ApiError::unprocessable(
+                "invalid-arms",
+                format!("an experiment has 2 to {MAX_ARMS} arms, not {}", self.arms.len()),
+            ));
+        }
+        let mut seen = HashSet::new();
+        for arm in &self.arms {
+            if !seen.insert(arm.policy.as_str()) {
+                return Err(ApiError::unprocessable(
+                    "invalid-arms",
+                    format!("policy '{}' is in more than one arm", arm.policy),
+                ));
+            }
+            if arm.weight == 0 || arm.weight > MAX_WEIGHT {
+                return Err(ApiError::unprocessable(
+                    "invalid-arms",
+                    format!(
+                        "arm '{}': weight {} is outside 1..={MAX_WEIGHT}",
+                        arm.policy, arm.weight
+                    ),
+                ));
+            }
+        }
+        let min_outcomes = self.min_outcomes.unwrap_or(DEFAULT_MIN_OUTCOMES);
+        if !(2..=1_000_000_000).contains(&min_outcomes) {
+            return Err(ApiError::unprocessable(
+                "invalid-min-outcomes",
+                format!("min_outcomes {min_outcomes} is outside 2..=1000000000"),
+            ));
+        }
+        for (what, t) in [("starts_at_ms", self.starts_at_ms), ("stops_at_ms", self.stops_at_ms)] {
+            if t.is_some_and(|t| t < 0) {
+                return Err(ApiError::unprocessable(
+                    "invalid-time",
+                    format!("{what} must be Unix milliseconds ≥ 0"),
+                ));
+            }
+        }
+        if let (Some(start), Some(stop)) = (self.starts_at_ms, self.stops_at_ms)
+            && stop <= start
+        {
+            return Err(ApiError::unprocessable(
+                "invalid-time",
+                format!("stops_at_ms {stop} is not after starts_at_ms {start}"),
+            ));
+        }
+        let arms = serde_json::to_string(&self.arms)
+            .map_err(|e| ApiError::Internal(format!("arms do not serialise: {e}")))?;
+        Ok(StoredExperiment {
+            name: self.name,
+            arms,
+            unit: self.unit.as_str().to_owned(),
+            min_outcomes: i64::try_from(min_outcomes).unwrap_or(i64::MAX),
+            created_at_ms: now,
+            starts_at_ms: self.starts_at_ms,
+            stops_at_ms: self.stops_at_ms,
+            stopped_at_ms: None,
+        })
+    }
+}
+
+struct Cached {
+    experiment: Arc<Experiment>,
+    checked: Instant,
+}
+
+/// The experiments one replica has looked up, each kept for `ttl`.
+pub struct ExperimentCache {
+    ttl: Duration,
+    map: Mutex<HashMap<String, Cached>>,
+}
+
+impl ExperimentCache {
+    /// An empty cache whose entries are re-read from the database after `ttl`.
+    pub fn new(ttl: Duration) -> Self {
+        ExperimentCache { ttl, map: Mutex::new(HashMap::new()) }
+    }
+
+    /// The experiment `name` for routing a request: from the cache while fresh, else from the
+    /// database (a stale copy is used while the database is unavailable).
+    pub async fn get(&self, db: &Db, name: &str) -> Result<Arc<Experiment>, ApiError> {
+        let cached = {
+            let map = self.map.lock().unwrap_or_else(PoisonError::into_inner);
+            map.get(name).map(|c| (Arc::clone(&c.experiment), c.checked.elapsed() < self.ttl))
+        };
+        if let Some((e, true)) = &cached {
+            return Ok(Arc::clone(e));
+        }
+        let stored = match db.experiment(name).await {
+            Ok(s) => s,
+            Err(e) => match cached {
+                Some((experiment, _)) => return Ok(experiment),
+                None => return Err(unavailable(e)),
+            },
+        };
+        let mut map = self.map.lock().unwrap_or_else(PoisonError::into_inner);
+        let Some(stored) = stored else {
+            map.remove(name);
+            return Err(unknown_experiment(name, "unknown-experiment"));
+        };
+        let experiment = Arc::new(Experiment::from_stored(stored)?);
+        map.insert(
+            name.to_owned(),
+            Cached { experiment: Arc::clone(&experiment), checked: Instant::now() },
+        );
+        Ok(experiment)
+    }
+
+    fn forget(&self, name: &str) {
+        self.map.lock().unwrap_or_else(PoisonError::into_inner).remove(name);
+    }
+}
+
+fn unknown_experiment(name: &str, slug: &'static str) -> ApiError {
+    let detail = format!("no experiment named '{name}'");
+    if slug == "not-found" {
+        ApiError::NotFound(detail)
+    } else {
+        ApiError::unprocessable(slug, detail)
+    }
+}
+
+/// Create an experiment (admin).
+#[utoipa::path(
+    post, path = "/v1/experiments", tag = "experiments",
+    request_body = NewExperiment,
+    responses(
+        (status = 201, description = "Created", body = Experiment),
+        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 401, description = "Missing, malformed or wrong admin token", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "An experiment of that name exists", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid name, arms (fewer than 2, unknown or repeated policy, weight out of range), times or min_outcomes", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The database is unavailable", body = Problem, content_type = "application/problem+json"),
+    ),
+    security(("admin_token" = []))
+)]
+pub async fn create(
+    State(state): State<AppState>,
+    headers: HeaderMap,
+    body: Result<ApiJson<NewExperiment>, ApiError>,
+) -> Result<(StatusCode, ApiJson<Experiment>), ApiError> {
+    // Authorise before looking at the body, so an unauthorised caller learns nothing from it.
+    authorize(&state, &headers)?;
+    let ApiJson(body) = body?;
+    // Every arm must name a policy this service can run: a baseline or a registered (shipped
+    // or uploaded) learned policy, with its version if one is given.
+    for arm in &body.arms {
+        state.policies.resolve(&arm.policy).await?;
+    }
+    let stored = body.parse(now_ms())?;
+    let name = stored.name.clone();
+    if !state.registry.db().insert_experiment(&stored).await.map_err(unavailable)? {
+        return Err(ApiError::Conflict(format!("an experiment named '{name}' exists already")));
+    }
+    state.experiments.forget(&name);
+    Ok((StatusCode::CREATED, ApiJson(Experiment::from_stored(stored)?)))
+}
+
+/// List the experiments.
+#[utoipa::path(
+    get, path = "/v1/experiments", tag = "experiments",
+    responses(
+        (status = 200, description = "All experiments, newest first", body = ExperimentList),
+        (status = 503, description = "The database is unavailable", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub async fn list(State(state): State<AppState>) -> Result<ApiJson<ExperimentList>, ApiError> {
+    let stored = state.registry.db().experiments().await.map_err(unavailable)?;
+    let experiments = stored.into_iter().map(Experiment::from_stored).collect::<Result<_, _>>()?;
+    Ok(ApiJson(ExperimentList { experiments }))
+}
+
+async fn fetch(state: &AppState, name: &str) -> Result<Experiment, ApiError> {
+    let stored = state.registry.db().experiment(name).await.map_err(unavailable)?;
+    Experiment::from_stored(stored.ok_or_else(|| unknown_experiment(name, "not-found"))?)
+}
+
+/// One experiment.
+#[utoipa::path(
+    get, path = "/v1/experiments/{name}", tag = "experiments",
+    params(("name" = String, Path, description = "Experiment name")),
+    responses(
+        (status = 200, description = "The experiment", body = Experiment),
+        (status = 404, description = "No such experiment", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The database is unavailable", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub async fn get(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+) -> Result<ApiJson<Experiment>, ApiError> {
+    fetch(&state, &name).await.map(ApiJson)
+}
+
+/// Stop an experiment (admin): requests naming it are refused from now on; its report stays.
+/// Stopping a stopped experiment changes nothing.
+#[utoipa::path(
+    post, path = "/v1/experiments/{name}/stop", tag = "experiments",
+    params(("name" = String, Path, description = "Experiment name")),
+    responses(
+        (status = 200, description = "The stopped experiment", body = Experiment),
+        (status = 401, description = "Missing, malformed or wrong admin token", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such experiment", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The database is unavailable", body = Problem, content_type = "application/problem+json"),
+    ),
+    security(("admin_token" = []))
+)]
+pub async fn stop(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+    headers: HeaderMap,
+) -> Result<ApiJson<Experiment>, ApiError> {
+    authorize(&state, &headers)?;
+    if !state.registry.db().stop_experiment(&name, now_ms()).await.map_err(unavailable)? {
+        return Err(unknown_experiment(&name, "not-found"));
+    }
+    state.experiments.forget(&name);
+    fetch(&state, &name).await.map(ApiJson)
+}
+
+/// One arm's results.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct ArmReport {
+    /// The arm's policy.
+    pub policy: String,
+    /// Its weight.
+    pub weight: u32,
+    /// Decisions logged under this arm (written to the database so far).
+    pub decisions: u64,
+    /// Outcomes reported for them.
+    pub outcomes: u64,
+    /// Mean observed TTD, seconds; `null` without outcomes.
+    pub mean_ttd: Option<f64>,
+    /// Sample standard deviation of the TTD; `null` below 2 outcomes.
+    pub sd_ttd: Option<f64>,
+    /// 95% confidence interval of the mean (Student's t); `null` below 2 outcomes.
+    pub ci95: Option<[f64; 2]>,
+}
+
+/// One arm compared with the control (the first arm).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Comparison {
+    /// The control arm's policy.
+    pub control: String,
+    /// The compared arm's policy.
+    pub treatment: String,
+    /// `mean_ttd(treatment) − mean_ttd(control)`, seconds (negative: the treatment is faster).
+    pub difference: f64,
+    /// 95% confidence interval of the difference (Welch).
+    pub ci95: [f64; 2],
+    /// Welch's t statistic.
+    pub t: f64,
+    /// Welch–Satterthwaite degrees of freedom.
+    pub df: f64,
+    /// Two-sided p-value of Welch's t test.
+    pub p_value: f64,
+}
+
+/// `GET /v1/experiments/{name}/report`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(example = json!({
+    "experiment": "rbts-vs-mpdm", "status": "running", "min_outcomes": 30,
+    "significance": 0.05,
+    "arms": [
+        {"policy": "mpdm", "weight": 1, "decisions": 412, "outcomes": 412, "mean_ttd": 9.84, "sd_ttd": 6.1, "ci95": [9.25, 10.43]},
+        {"policy": "rbts", "weight": 1, "decisions": 388, "outcomes": 388, "mean_ttd": 8.71, "sd_ttd": 5.7, "ci95": [8.14, 9.28]}
+    ],
+    "comparisons": [{"control": "mpdm", "treatment": "rbts", "difference": -1.13, "ci95": [-1.95, -0.31], "t": -2.7, "df": 797.1, "p_value": 0.007}],
+    "verdict": "rbts has a lower (better) mean TTD than mpdm: -1.13 s (95% CI -1.95 to -0.31 s, p = 0.007)."
+}))]
+pub struct Report {
+    /// The experiment.
+    pub experiment: String,
+    /// Its status.
+    pub status: String,
+    /// Outcomes per arm needed before a winner is called.
+    pub min_outcomes: u64,
+    /// The significance level each comparison is held to (0.05 / number of comparisons).
+    pub significance: f64,
+    /// Per arm, in the experiment's order.
+    pub arms: Vec<ArmReport>,
+    /// Every arm after the first against the first; empty while an arm has fewer than 2
+    /// outcomes or no spread.
+    pub comparisons: Vec<Comparison>,
+    /// The result in one sentence per comparison.
+    pub verdict: String,
+}
+
+/// The report of an experiment.
+#[utoipa::path(
+    get, path = "/v1/experiments/{name}/report", tag = "experiments",
+    params(("name" = String, Path, description = "Experiment name")),
+    responses(
+        (status = 200, description = "Per-arm statistics, comparisons with the control and a verdict", body = Report),
+        (status = 404, description = "No such experiment", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The database is unavailable", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub async fn report(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+) -> Result<ApiJson<Report>, ApiError> {
+    let experiment = fetch(&state, &name).await?;
+    let db = state.registry.db();
+    let decisions: HashMap<String, i64> =
+        db.decisions_per_arm(&name).await.map_err(unavailable)?.into_iter().collect();
+    let outcomes = db.outcomes_per_arm(&name).await.map_err(unavailable)?;
+    Ok(ApiJson(build_report(&experiment, &decisions, &outcomes)))
+}
+
+fn fmt_s(x: f64) -> String {
+    format!("{x:.2}")
+}
+
+fn fmt_p(p: f64) -> String {
+    if p < 0.001 { "p < 0.001".to_owned() } else { format!("p = {p:.3}") }
+}
+
+/// The report from the per-arm counts and outcome moments.
+pub fn build_report(
+    e: &Experiment,
+    decisions: &HashMap<String, i64>,
+    outcomes: &[super::db::ArmOutcomes],
+) -> Report {
+    let samples: Vec<Option<Sample>> = e
+        .arms
+        .iter()
+        .map(|a| {
+            outcomes.iter().find(|o| o.arm == a.policy).map(|o| {
+                Sample::from_moments(u64::try_from(o.n).unwrap_or(0), o.mean, o.sum_sq_dev)
+            })
+        })
+        .collect();
+    let arms: Vec<ArmReport> = e
+        .arms
+        .iter()
+        .zip(&samples)
+        .map(|(a, s)| ArmReport {
+            policy: a.policy.clone(),
+            weight: a.weight,
+            decisions: decisions.get(&a.policy).map_or(0, |&n| u64::try_from(n).unwrap_or(0)),
+            outcomes: s.map_or(0, |s| s.n),
+            mean_ttd: s.filter(|s| s.n > 0).map(|s| s.mean),
+            sd_ttd: s.filter(|s| s.n > 1).map(|s| s.var.sqrt()),
+            ci95: s.and_then(|s| s.ci95_half_width().map(|h| [s.mean - h, s.mean + h])),
+        })
+        .collect();
+    let comparisons_wanted = e.arms.len().saturating_sub(1).max(1);
+    let significance = ALPHA / comparisons_wanted as f64;
+    let control = samples[0];
+    let mut comparisons = Vec::new();
+    for (i, s) in samples.iter().enumerate().skip(1) {
+        if let (Some(c), Some(s)) = (control, s)
+            && let Some(w) = welch(&c, s)
+        {
+            comparisons.push(Comparison {
+                control: e.arms[0].policy.clone(),
+                treatment: e.arms[i].policy.clone(),
+                difference: w.difference,
+                ci95: [w.difference - w.ci95_half_width, w.difference + w.ci95_half_width],
+                t: w.t,
+                df: w.df,
+                p_value: w.p_value,
+            });
+        }
+    }
+    let short: Vec<&ArmReport> = arms.iter().filter(|a| a.outcomes < e.min_outcomes).collect();
+    let verdict = if !short.is_empty() {
+        format!(
+            "Not enough data to call a winner: {} {} fewer than the {} outcomes per arm needed ({}).",
+            short.iter().map(|a| a.policy.as_str()).collect::<Vec<_>>().join(", "),
+            if short.len() == 1 { "has" } else { "have" },
+            e.min_outcomes,
+            arms.iter()
+                .map(|a| format!("{}: {}", a.policy, a.outcomes))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    } else if comparisons.len() < e.arms.len() - 1 {
+        "No comparison is possible: an arm's TTDs have no spread.".to_owned()
+    } else {
+        comparisons
+            .iter()
+            .map(|c| {
+                let ci = format!(
+                    "{} s (95% CI {} to {} s, {})",
+                    fmt_s(c.difference),
+                    fmt_s(c.ci95[0]),
+                    fmt_s(c.ci95[1]),
+                    fmt_p(c.p_value)
+                );
+                if c.p_value < significance {
+                    let better =
+                        if c.difference < 0.0 { "lower (better)" } else { "higher (worse)" };
+                    format!("{} has a {better} mean TTD than {}: {ci}.", c.treatment, c.control)
+                } else {
+                    format!(
+                        "No significant difference between {} and {}: {ci}; keep collecting or \
+                         accept that they perform alike.",
+                        c.treatment, c.control
+                    )
+                }
+            })
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    Report {
+        experiment: e.name.clone(),
+        status: e.status.clone(),
+        min_outcomes: e.min_outcomes,
+        significance,
+        arms,
+        comparisons,
+        verdict,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn arms(weights: &[u32]) -> Vec<Arm> {
+        weights
+            .iter()
+            .enumerate()
+            .map(|(i, &w)| Arm { policy: format!("p{i}"), weight: w })
+            .collect()
+    }
+
+    /// The hash is part of the API (clients may predict their arm): pinned values.
+    #[test]
+    fn unit_hash_is_pinned() {
+        assert_eq!(unit_hash("exp", "1"), unit_hash("exp", "1"));
+        assert_ne!(unit_hash("exp", "1"), unit_hash("exp", "2"));
+        // The separator keeps ("ab", "c") and ("a", "bc") apart.
+        assert_ne!(unit_hash("ab", "c"), unit_hash("a", "bc"));
+        let pinned: Vec<usize> = (0..16)
+            .map(|r| arm_index(&arms(&[1, 1]), unit_hash("rbts-vs-mpdm", &r.to_string())))
+            .collect();
+        assert_eq!(pinned, PINNED_ARMS);
+        assert_eq!(unit_hash("rbts-vs-mpdm", "1"), 5_284_456_229_880_735_556);
+    }
+
+    /// Computed independently (a Python transcription of the documented hash).
+    const PINNED_ARMS: [usize; 16] = [0, 0, 0, 0, 0, 1, 1, 1, 1, 0, 1, 0, 0, 1, 1, 0];
+
+    fn experiment(arms: Vec<Arm>, min_outcomes: u64) -> Experiment {
+        Experiment {
+            name: "e".into(),
+            arms,
+            unit: Unit::Request,
+            status: "running".into(),
+            min_outcomes,
+            created_at_ms: 0,
+            starts_at_ms: None,
+            stops_at_ms: None,
+            stopped_at_ms: None,
+        }
+    }
+
+    fn moments(arm: &str, n: i64, mean: f64, sd: f64) -> super::super::db::ArmOutcomes {
+        super::super::db::ArmOutcomes {
+            arm: arm.into(),
+            n,
+            mean,
+            sum_sq_dev: sd * sd * (n - 1) as f64,
+        }
+    }
+
+    /// Three arms: two comparisons, each at 0.05 / 2; one clear, one not.
+    #[test]
+    fn reports_correct_for_several_comparisons_and_refuse_small_samples() {
+        let e = experiment(arms(&[1, 1, 1]), 30);
+        let decisions = HashMap::from([("p0".to_owned(), 100), ("p1".to_owned(), 100)]);
+        let outcomes = [
+            moments("p0", 100, 10.0, 3.0),
+            moments("p1", 100, 8.0, 3.0),
+            moments("p2", 100, 9.7, 3.0),
+        ];
+        let r = build_report(&e, &decisions, &outcomes);
+        assert_eq!(r.significance, 0.025);
+        assert_eq!(r.comparisons.len(), 2);
+        assert_eq!(r.arms[2].decisions, 0, "no decision rows for p2");
+        let c = &r.comparisons[0];
+        assert!((c.difference + 2.0).abs() < 1e-12 && c.p_value < 1e-4, "{c:?}");
+        assert!(r.comparisons[1].p_value > 0.025, "{:?}", r.comparisons[1]);
+        assert!(r.verdict.starts_with("p1 has a lower (better) mean TTD than p0"), "{}", r.verdict);
+        assert!(r.verdict.contains("No significant difference between p2 and p0"), "{}", r.verdict);
+        let ci = r.arms[0].ci95.unwrap();
+        assert!(
+            (ci[1] - ci[0] - 2.0 * 1.984_217 * 0.3).abs() < 1e-5,
+            "t(0.975, 99) · sd/√n: {ci:?}"
+        );
+        // Below the minimum sample the verdict refuses, whatever the p-value.
+        let r = build_report(&experiment(arms(&[1, 1]), 200), &decisions, &outcomes[..2]);
+        assert!(r.verdict.starts_with("Not enough data"), "{}", r.verdict);
+        assert_eq!(r.comparisons.len(), 1, "the numbers are still shown");
+        // No outcomes at all.
+        let r = build_report(&experiment(arms(&[1, 1]), 30), &HashMap::new(), &[]);
+        assert!(r.comparisons.is_empty() && r.arms[0].mean_ttd.is_none());
+        // No spread in either arm: nothing to test.
+        let flat = [moments("p0", 40, 5.0, 0.0), moments("p1", 40, 5.0, 0.0)];
+        let r = build_report(&experiment(arms(&[1, 1]), 30), &decisions, &flat);
+        assert!(r.verdict.starts_with("No comparison is possible"), "{}", r.verdict);
+    }
+
+    #[test]
+    fn arms_are_drawn_in_proportion_to_their_weights() {
+        let a = arms(&[1, 3]);
+        let mut counts = [0usize; 2];
+        for r in 0..40_000 {
+            counts[arm_index(&a, unit_hash("w", &r.to_string()))] += 1;
+        }
+        // 10 000 expected in arm 0; the binomial sd is about 87.
+        assert!((9_600..=10_400).contains(&counts[0]), "{counts:?}");
+        assert_eq!(arm_index(&arms(&[5]), u64::MAX), 0);
+    }
+}

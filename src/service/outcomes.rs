@@ -1,0 +1,160 @@
+//! `POST /v1/decisions/{id}/outcome`: what happened after a decision, for experiment reports.
+//!
+//! An outcome is written to the database before it is acknowledged, so an acknowledged outcome
+//! survives a crash. Each decision has at most one: repeating the same outcome is answered 200
+//! (so a client may retry after a lost answer), a different one 409.
+//!
+//! Decisions are logged asynchronously (the decision log's buffer), so an outcome can arrive —
+//! at this replica or another — before its decision row is in the database. The handler then
+//! polls for the row with a short backoff for up to `Limits::outcome_wait` (the buffer is
+//! written within milliseconds while the database is healthy), and only then answers 404.
+
+use std::time::Duration;
+
+use axum::extract::{Path, State};
+use axum::http::StatusCode;
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+use super::AppState;
+use super::db::StoredOutcome;
+use super::problem::{ApiError, ApiJson, Problem};
+use super::registry::{now_ms, unavailable};
+
+/// `POST /v1/decisions/{id}/outcome`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+#[schema(example = json!({"ttd": 7.5, "completion_s": 31.0}))]
+pub struct OutcomeBody {
+    /// Observed travel delay of the robot to the task's pickup, seconds (finite, ≥ 0).
+    pub ttd: f64,
+    /// Observed time until the task was completed, seconds (finite, ≥ 0).
+    #[serde(default)]
+    pub completion_s: Option<f64>,
+}
+
+/// A recorded outcome.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(example = json!({
+    "decision_id": "a0c9d322-446a-4ebf-ac9f-563995b76707", "experiment": "rbts-vs-mpdm",
+    "arm": "rbts", "ttd": 7.5, "completion_s": 31.0, "reported_at_ms": 1_765_000_000_000_i64
+}))]
+pub struct Outcome {
+    /// The decision.
+    pub decision_id: String,
+    /// Its experiment, if it was made under one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub experiment: Option<String>,
+    /// Its arm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub arm: Option<String>,
+    /// Observed TTD, seconds.
+    pub ttd: f64,
+    /// Observed completion time, seconds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub completion_s: Option<f64>,
+    /// Unix milliseconds when it was first reported.
+    pub reported_at_ms: i64,
+}
+
+impl From<StoredOutcome> for Outcome {
+    fn from(o: StoredOutcome) -> Self {
+        Outcome {
+            decision_id: o.decision_id,
+            experiment: o.experiment,
+            arm: o.arm,
+            ttd: o.ttd,
+            completion_s: o.completion_s,
+            reported_at_ms: o.reported_at_ms,
+        }
+    }
+}
+
+fn check_seconds(what: &str, v: f64) -> Result<(), ApiError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(ApiError::unprocessable(
+            "invalid-number",
+            format!("{what} {v} is not a finite number of seconds ≥ 0"),
+        ))
+    }
+}
+
+/// Records `body` for decision `id`; `true` if it was new.
+pub async fn record(
+    state: &AppState,
+    id: &str,
+    body: &OutcomeBody,
+) -> Result<(bool, Outcome), ApiError> {
+    check_seconds("ttd", body.ttd)?;
+    if let Some(c) = body.completion_s {
+        check_seconds("completion_s", c)?;
+    }
+    let unknown = || ApiError::NotFound(format!("no decision with id '{id}'"));
+    // Decision ids are v4 UUIDs in hyphenated lower case; anything else cannot exist.
+    let id = match uuid::Uuid::try_parse(id) {
+        Ok(u) => u.hyphenated().to_string(),
+        Err(_) => return Err(unknown()),
+    };
+    let db = state.registry.db();
+    let mut delay = Duration::from_millis(5);
+    let mut waited = Duration::ZERO;
+    let (experiment, arm) = loop {
+        if let Some(found) = db.decision_arm(&id).await.map_err(unavailable)? {
+            break found;
+        }
+        if waited >= state.limits.outcome_wait {
+            return Err(unknown());
+        }
+        let step = delay.min(state.limits.outcome_wait - waited);
+        tokio::time::sleep(step).await;
+        waited += step;
+        delay = (delay * 2).min(Duration::from_millis(200));
+    };
+    let new = StoredOutcome {
+        decision_id: id.clone(),
+        experiment,
+        arm,
+        ttd: body.ttd,
+        completion_s: body.completion_s,
+        reported_at_ms: now_ms(),
+    };
+    match db.insert_outcome(&new).await.map_err(unavailable)? {
+        None => Ok((true, new.into())),
+        Some(old) if old.ttd == new.ttd && old.completion_s == new.completion_s => {
+            Ok((false, old.into()))
+        }
+        Some(old) => Err(ApiError::Conflict(format!(
+            "decision {id} already has a different outcome (ttd {}, completion_s {}); an outcome \
+             cannot be changed",
+            old.ttd,
+            old.completion_s.map_or("none".to_owned(), |c| c.to_string())
+        ))),
+    }
+}
+
+/// Report the observed outcome of a decision.
+#[utoipa::path(
+    post, path = "/v1/decisions/{id}/outcome", tag = "experiments",
+    params(("id" = String, Path, description = "The decision id from the allocation answer")),
+    request_body = OutcomeBody,
+    responses(
+        (status = 201, description = "Recorded", body = Outcome),
+        (status = 200, description = "The same outcome was recorded before", body = Outcome),
+        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such decision (after waiting briefly for a decision still being logged)", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "A different outcome was recorded before", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "ttd or completion_s not a finite number ≥ 0, or unknown fields", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The database is unavailable", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub async fn post(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    body: Result<ApiJson<OutcomeBody>, ApiError>,
+) -> Result<(StatusCode, ApiJson<Outcome>), ApiError> {
+    let ApiJson(body) = body?;
+    let (new, outcome) = record(&state, &id, &body).await?;
+    Ok((if new { StatusCode::CREATED } else { StatusCode::OK }, ApiJson(outcome)))
+}

@@ -1,0 +1,1008 @@
+//! The policy registry: the baselines, the learned policies shipped as files, and learned
+//! policies uploaded through `PUT /v1/policies/{name}`; and its handlers, `GET /v1/policies`,
+//! `GET|PUT|DELETE /v1/policies/{name}`.
+//!
+//! **Names.** An allocation request names a baseline (`random`, `mpdm`, `rbts`, `lookahead`),
+//! a learned policy `dcmrta/<name>` (its latest version) or one version of it,
+//! `dcmrta/<name>@<version>`. The registry's paths take the bare `<name>` (`/v1/policies/A`),
+//! because a `/` inside a path segment has to be percent-encoded; `dcmrta%2FA` is accepted
+//! too. Names are 1–64 characters of `A–Z a–z 0–9 _ - .`, not starting with `.` and not a
+//! baseline's name; versions are 1–64 of the same characters.
+//!
+//! **Sources.** At start the service loads every `*.onnx` file of its policies directory
+//! ([`Shipped::load_dir`]); those live in this replica's memory and cannot be replaced or
+//! deleted through the API. Uploads are validated by loading them (the loader is the one
+//! definition of a valid model) and stored in the database's `policies` table, so every
+//! replica serves them. A version is immutable: uploading an existing one again is accepted
+//! only with identical bytes. Where a shipped file and an upload have the same name and
+//! version, the shipped file wins (it is what the operator deployed with the binary).
+//!
+//! **Latest.** A name's latest version is the greatest in natural order: runs of digits compare
+//! as numbers, so `2 < 10`, and ISO dates (`2026-12-15`) order by time.
+//!
+//! **Caching.** Each replica keeps the version list of every name it has resolved for the
+//! registry's TTL (so uploads and deletions made through another replica are seen within it)
+//! and each loaded model, an `Arc<OnnxPolicy>`, per (name, version) for as long as that
+//! version's stored revision stays the same. While the database is unavailable, a cached list
+//! keeps being used, and without one the shipped versions are.
+
+use std::cmp::Ordering;
+use std::collections::{BTreeMap, HashMap};
+use std::path::Path as FsPath;
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::{Duration, Instant};
+
+use axum::body::Bytes;
+use axum::extract::rejection::BytesRejection;
+use axum::extract::{Path, RawQuery, State};
+use axum::http::{HeaderMap, StatusCode};
+use dcmrta_alloc::{BASELINE_NAMES, Policy, baseline};
+use dcmrta_policy::{Card, OnnxPolicy};
+use serde::{Deserialize, Serialize};
+use sqlx::Row;
+use utoipa::ToSchema;
+
+use super::AppState;
+use super::allocate::POLICY_VERSION;
+use super::db::Db;
+use super::layouts::authorize;
+use super::problem::{ApiError, ApiJson, Problem};
+use super::registry::{now_ms, unavailable};
+
+/// The prefix of learned policies' names in requests.
+pub const LEARNED_PREFIX: &str = "dcmrta/";
+/// The version of a learned policy whose card names none (and of an upload without
+/// `?version=` and without a card).
+pub const DEFAULT_VERSION: &str = "1";
+
+/// A policy ready to decide, and the version reported with its decisions.
+#[derive(Clone)]
+pub struct Resolved {
+    /// The policy; its name is what decisions report (`mpdm`, `dcmrta/A`).
+    pub policy: Arc<dyn Policy>,
+    /// The baselines' version is the service's; a learned policy's is its registry version.
+    pub version: String,
+}
+
+/// Where a learned policy version comes from.
+#[derive(Debug, Clone, PartialEq)]
+enum Origin {
+    /// A file of this replica's policies directory.
+    Shipped {
+        /// The model's bytes, to tell an identical upload from a conflicting one.
+        bytes: Arc<[u8]>,
+    },
+    /// A row of the `policies` table.
+    Uploaded {
+        /// Changes on every insert, so a deleted and re-uploaded version is reloaded.
+        revision: String,
+        /// Unix milliseconds of the upload.
+        created_at_ms: i64,
+    },
+}
+
+/// One loaded version of a learned policy.
+struct Model {
+    version: String,
+    policy: Arc<OnnxPolicy>,
+    card: Option<serde_json::Value>,
+    size_bytes: u64,
+    origin: Origin,
+}
+
+impl Model {
+    fn resolved(&self) -> Resolved {
+        Resolved {
+            policy: Arc::clone(&self.policy) as Arc<dyn Policy>,
+            version: self.version.clone(),
+        }
+    }
+
+    fn describe(&self) -> PolicyVersion {
+        let created_at_ms = match &self.origin {
+            Origin::Shipped { .. } => None,
+            Origin::Uploaded { created_at_ms, .. } => Some(*created_at_ms),
+        };
+        PolicyVersion {
+            version: self.version.clone(),
+            source: match self.origin {
+                Origin::Shipped { .. } => "shipped",
+                Origin::Uploaded { .. } => "uploaded",
+            }
+            .to_owned(),
+            size_bytes: self.size_bytes,
+            created_at_ms,
+            card: self.card.clone(),
+        }
+    }
+}
+
+/// The learned policies of the policies directory, loaded once at start.
+#[derive(Default)]
+pub struct Shipped {
+    models: BTreeMap<String, Arc<Model>>,
+}
+
+impl Shipped {
+    /// Loads every `*.onnx` file of `dir` as the policy `dcmrta/<stem>`, with the card of
+    /// `<stem>.card.json` next to it when there is one (it has the evaluation the card inside
+    /// the model lacks), else the model's own. The version is the card's, else
+    /// [`DEFAULT_VERSION`]. A missing directory is no policy; every unusable file is an error
+    /// naming it and the reason.
+    pub fn load_dir(dir: &FsPath) -> Result<Shipped, String> {
+        let entries = match std::fs::read_dir(dir) {
+            Ok(entries) => entries,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Shipped::default()),
+            Err(e) => return Err(format!("policies directory {}: {e}", dir.display())),
+        };
+        let mut files = Vec::new();
+        for entry in entries {
+            let path =
+                entry.map_err(|e| format!("policies directory {}: {e}", dir.display()))?.path();
+            if path.extension().is_some_and(|x| x == "onnx") && path.is_file() {
+                files.push(path);
+            }
+        }
+        // Sorted, so the first error reported does not depend on the directory's order.
+        files.sort();
+        let mut models = BTreeMap::new();
+        for path in files {
+            let fail = |reason: String| format!("policy file {}: {reason}", path.display());
+            let stem = path
+                .file_stem()
+                .and_then(|s| s.to_str())
+                .ok_or_else(|| fail("the file name is not UTF-8".to_owned()))?;
+            check_name(stem).map_err(|e| fail(e.problem().detail))?;
+            let bytes = std::fs::read(&path).map_err(|e| fail(e.to_string()))?;
+            let policy = OnnxPolicy::from_bytes(&format!("{LEARNED_PREFIX}{stem}"), &bytes)
+                .map_err(|e| fail(e.to_string()))?;
+            let sidecar = path.with_file_name(format!("{stem}.card.json"));
+            let card = match std::fs::read_to_string(&sidecar) {
+                Ok(text) => {
+                    let fail = |reason: String| format!("card {}: {reason}", sidecar.display());
+                    let card = Card::from_json(&text).map_err(|e| fail(e.to_string()))?;
+                    if let Some(hidden) = policy.hidden()
+                        && hidden != card.hidden
+                    {
+                        return Err(fail(format!(
+                            "it says hidden width {}, the model {} has {hidden}",
+                            card.hidden,
+                            path.display()
+                        )));
+                    }
+                    Some(card)
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => policy.card().cloned(),
+                Err(e) => return Err(format!("card {}: {e}", sidecar.display())),
+            };
+            let version = card.as_ref().map_or(DEFAULT_VERSION, |c| c.version.as_str()).to_owned();
+            check_version(&version).map_err(|e| fail(e.problem().detail))?;
+            let model = Model {
+                version,
+                card: card.as_ref().and_then(|c| serde_json::to_value(c).ok()),
+                size_bytes: bytes.len() as u64,
+                policy: Arc::new(policy),
+                origin: Origin::Shipped { bytes: Arc::from(bytes) },
+            };
+            models.insert(stem.to_owned(), Arc::new(model));
+        }
+        Ok(Shipped { models })
+    }
+
+    /// The policies' request names and versions (`dcmrta/A@1`), for the start-up log.
+    pub fn describe(&self) -> Vec<String> {
+        self.models.iter().map(|(n, m)| format!("{LEARNED_PREFIX}{n}@{}", m.version)).collect()
+    }
+
+    /// Whether no policy was loaded.
+    pub fn is_empty(&self) -> bool {
+        self.models.is_empty()
+    }
+}
+
+/// A version as stored in the `policies` table, without the model bytes.
+#[derive(Debug, Clone)]
+struct StoredVersion {
+    version: String,
+    revision: String,
+    created_at_ms: i64,
+    size_bytes: i64,
+    card: Option<String>,
+}
+
+impl StoredVersion {
+    fn describe(&self) -> PolicyVersion {
+        PolicyVersion {
+            version: self.version.clone(),
+            source: "uploaded".to_owned(),
+            size_bytes: u64::try_from(self.size_bytes).unwrap_or(0),
+            created_at_ms: Some(self.created_at_ms),
+            card: self.card.as_deref().and_then(|c| serde_json::from_str(c).ok()),
+        }
+    }
+}
+
+struct Listed {
+    versions: Arc<[StoredVersion]>,
+    checked: Instant,
+}
+
+/// Every policy one service instance can decide with.
+pub struct PolicyRegistry {
+    db: Db,
+    ttl: Duration,
+    shipped: Shipped,
+    /// Uploaded versions per name, as last read from the database.
+    listed: Mutex<HashMap<String, Listed>>,
+    /// Loaded uploaded models per (name, version).
+    loaded: Mutex<HashMap<(String, String), Arc<Model>>>,
+}
+
+impl PolicyRegistry {
+    /// A registry of the baselines, `shipped` and the uploads stored in `db`; version lists
+    /// are re-read from the database after `ttl`.
+    pub fn new(db: Db, ttl: Duration, shipped: Shipped) -> Self {
+        PolicyRegistry {
+            db,
+            ttl,
+            shipped,
+            listed: Mutex::new(HashMap::new()),
+            loaded: Mutex::new(HashMap::new()),
+        }
+    }
+
+    /// The policy a request names: a baseline, `dcmrta/<name>` or `dcmrta/<name>@<version>`.
+    pub async fn resolve(&self, spec: &str) -> Result<Resolved, ApiError> {
+        if let Some(policy) = baseline(spec) {
+            return Ok(Resolved { policy: Arc::from(policy), version: POLICY_VERSION.to_owned() });
+        }
+        let Some(rest) = spec.strip_prefix(LEARNED_PREFIX) else {
+            return Err(ApiError::unprocessable(
+                "unknown-policy",
+                format!(
+                    "unknown policy '{spec}', expected one of {}, {LEARNED_PREFIX}<name> or \
+                     {LEARNED_PREFIX}<name>@<version>; {}",
+                    BASELINE_NAMES.join(", "),
+                    self.learned_summary().await
+                ),
+            ));
+        };
+        let (name, version) = match rest.split_once('@') {
+            Some((n, v)) => (n, Some(v)),
+            None => (rest, None),
+        };
+        if check_name(name).is_err() || version.is_some_and(|v| check_version(v).is_err()) {
+            return Err(ApiError::unprocessable(
+                "unknown-policy",
+                format!(
+                    "bad policy '{spec}': expected {LEARNED_PREFIX}<name> or \
+                     {LEARNED_PREFIX}<name>@<version>, names and versions being 1 to 64 \
+                     letters, digits, '_', '-' and '.'"
+                ),
+            ));
+        }
+        let uploaded = self.uploaded_versions(name).await?;
+        let shipped = self.shipped.models.get(name);
+        let mut versions: Vec<&str> = uploaded.iter().map(|v| v.version.as_str()).collect();
+        versions.extend(shipped.map(|m| m.version.as_str()));
+        versions.sort_by(|a, b| natural_cmp(a, b));
+        versions.dedup();
+        let Some(&latest) = versions.last() else {
+            return Err(ApiError::unprocessable(
+                "unknown-policy",
+                format!(
+                    "unknown policy '{spec}': no learned policy is named '{name}'; {}",
+                    self.learned_summary().await
+                ),
+            ));
+        };
+        let wanted = version.unwrap_or(latest);
+        if let Some(model) = shipped.filter(|m| m.version == wanted) {
+            return Ok(model.resolved());
+        }
+        let Some(stored) = uploaded.iter().find(|v| v.version == wanted) else {
+            return Err(ApiError::unprocessable(
+                "unknown-policy-version",
+                format!(
+                    "policy '{LEARNED_PREFIX}{name}' has no version '{wanted}'; its versions: {}",
+                    versions.join(", ")
+                ),
+            ));
+        };
+        Ok(self.load_uploaded(name, stored).await?.resolved())
+    }
+
+    /// "learned policies: dcmrta/A, dcmrta/B" (or "no learned policy is loaded"), for errors.
+    async fn learned_summary(&self) -> String {
+        let mut names: Vec<String> = self.shipped.models.keys().cloned().collect();
+        // On the error path only: a database failure just leaves the uploads out.
+        if let Ok(rows) =
+            sqlx::query("SELECT DISTINCT name FROM policies").fetch_all(self.db.pool()).await
+        {
+            names.extend(rows.iter().filter_map(|r| r.try_get::<String, _>(0).ok()));
+        }
+        names.sort();
+        names.dedup();
+        if names.is_empty() {
+            "no learned policy is loaded".to_owned()
+        } else {
+            let names: Vec<String> = names.iter().map(|n| format!("{LEARNED_PREFIX}{n}")).collect();
+            format!("learned policies: {}", names.join(", "))
+        }
+    }
+
+    /// The uploaded versions of `name`, from the cache while fresh, else from the database.
+    async fn uploaded_versions(&self, name: &str) -> Result<Arc<[StoredVersion]>, ApiError> {
+        let cached = {
+            let listed = self.listed.lock().unwrap_or_else(PoisonError::into_inner);
+            listed.get(name).map(|l| (Arc::clone(&l.versions), l.checked.elapsed() < self.ttl))
+        };
+        if let Some((versions, true)) = &cached {
+            return Ok(Arc::clone(versions));
+        }
+        match stored_versions(&self.db, name).await {
+            Ok(versions) => {
+                let versions: Arc<[StoredVersion]> = versions.into();
+                self.remember_list(name, Arc::clone(&versions));
+                Ok(versions)
+            }
+            // Stale knowledge is better than failing decisions while the database is down;
+            // without any, the shipped versions still serve.
+            Err(e) => match cached {
+                Some((versions, _)) => Ok(versions),
+                None if self.shipped.models.contains_key(name) => {
+                    tracing::warn!(error = %e, policy = name, "database error; shipped only");
+                    Ok(Arc::from(Vec::new()))
+                }
+                None => Err(unavailable(e)),
+            },
+        }
+    }
+
+    fn remember_list(&self, name: &str, versions: Arc<[StoredVersion]>) {
+        // Models of versions gone from the list (deleted, or re-uploaded with other bytes)
+        // are dropped, so memory follows the database.
+        self.loaded.lock().unwrap_or_else(PoisonError::into_inner).retain(|(n, v), model| {
+            n != name
+                || versions.iter().any(|s| {
+                    s.version == *v
+                        && matches!(&model.origin, Origin::Uploaded { revision, .. } if *revision == s.revision)
+                })
+        });
+        let mut listed = self.listed.lock().unwrap_or_else(PoisonError::into_inner);
+        listed.insert(name.to_owned(), Listed { versions, checked: Instant::now() });
+    }
+
+    fn forget(&self, name: &str) {
+        self.listed.lock().unwrap_or_else(PoisonError::into_inner).remove(name);
+        self.loaded.lock().unwrap_or_else(PoisonError::into_inner).retain(|(n, _), _| n != name);
+    }
+
+    /// The model of an uploaded version, loaded once per revision.
+    async fn load_uploaded(
+        &self,
+        name: &str,
+        stored: &StoredVersion,
+    ) -> Result<Arc<Model>, ApiError> {
+        let key = (name.to_owned(), stored.version.clone());
+        if let Some(model) = self.loaded.lock().unwrap_or_else(PoisonError::into_inner).get(&key)
+            && matches!(&model.origin, Origin::Uploaded { revision, .. } if *revision == stored.revision)
+        {
+            return Ok(Arc::clone(model));
+        }
+        let row = sqlx::query(
+            "SELECT model FROM policies WHERE name = $1 AND version = $2 AND revision = $3",
+        )
+        .bind(name.to_owned())
+        .bind(stored.version.clone())
+        .bind(stored.revision.clone())
+        .fetch_optional(self.db.pool())
+        .await
+        .map_err(unavailable)?;
+        let Some(row) = row else {
+            // Deleted (or replaced) since the list was read: read it again next time.
+            self.forget(name);
+            return Err(ApiError::unprocessable(
+                "unknown-policy-version",
+                format!(
+                    "policy '{LEARNED_PREFIX}{name}' version '{}' was just deleted",
+                    stored.version
+                ),
+            ));
+        };
+        let bytes: Vec<u8> = row.try_get(0).map_err(unavailable)?;
+        let policy = load(name, bytes).await?.0.map_err(|e| {
+            ApiError::Internal(format!(
+                "stored policy '{LEARNED_PREFIX}{name}@{}' no longer loads: {e}",
+                stored.version
+            ))
+        })?;
+        let model = Arc::new(Model {
+            version: stored.version.clone(),
+            policy: Arc::new(policy),
+            card: stored.card.as_deref().and_then(|c| serde_json::from_str(c).ok()),
+            size_bytes: u64::try_from(stored.size_bytes).unwrap_or(0),
+            origin: Origin::Uploaded {
+                revision: stored.revision.clone(),
+                created_at_ms: stored.created_at_ms,
+            },
+        });
+        self.loaded.lock().unwrap_or_else(PoisonError::into_inner).insert(key, Arc::clone(&model));
+        Ok(model)
+    }
+
+    /// Every policy: the baselines, then the learned policies by name.
+    pub async fn list(&self) -> Result<Vec<PolicyInfo>, ApiError> {
+        let mut policies: Vec<PolicyInfo> =
+            BASELINE_NAMES.iter().map(|n| baseline_info(n)).collect();
+        let rows = sqlx::query(
+            "SELECT name, version, revision, created_at_ms, size_bytes, card FROM policies",
+        )
+        .fetch_all(self.db.pool())
+        .await
+        .map_err(unavailable)?;
+        let mut uploaded: BTreeMap<String, Vec<StoredVersion>> = BTreeMap::new();
+        for r in &rows {
+            let name: String = r.try_get(0).map_err(unavailable)?;
+            uploaded.entry(name).or_default().push(stored_version(r, 1).map_err(unavailable)?);
+        }
+        for name in self.shipped.models.keys() {
+            uploaded.entry(name.clone()).or_default();
+        }
+        for (name, stored) in uploaded {
+            policies.push(self.learned_info(&name, &stored));
+        }
+        Ok(policies)
+    }
+
+    /// The policy `name` (bare, or with the `dcmrta/` prefix); `None` if there is none.
+    pub async fn info(&self, name: &str) -> Result<Option<PolicyInfo>, ApiError> {
+        if BASELINE_NAMES.contains(&name) {
+            return Ok(Some(baseline_info(name)));
+        }
+        let name = name.strip_prefix(LEARNED_PREFIX).unwrap_or(name);
+        if check_name(name).is_err() {
+            return Ok(None);
+        }
+        let stored = stored_versions(&self.db, name).await.map_err(unavailable)?;
+        if stored.is_empty() && !self.shipped.models.contains_key(name) {
+            return Ok(None);
+        }
+        Ok(Some(self.learned_info(name, &stored)))
+    }
+
+    fn learned_info(&self, name: &str, stored: &[StoredVersion]) -> PolicyInfo {
+        let shipped = self.shipped.models.get(name);
+        let mut versions: Vec<PolicyVersion> = stored
+            .iter()
+            .filter(|s| shipped.is_none_or(|m| m.version != s.version))
+            .map(StoredVersion::describe)
+            .collect();
+        versions.extend(shipped.map(|m| m.describe()));
+        versions.sort_by(|a, b| natural_cmp(&a.version, &b.version));
+        let latest = versions.last().map(|v| v.version.clone()).unwrap_or_default();
+        let card = versions.last().and_then(|v| v.card.clone());
+        PolicyInfo {
+            name: format!("{LEARNED_PREFIX}{name}"),
+            kind: "learned".to_owned(),
+            latest,
+            card,
+            versions,
+        }
+    }
+
+    /// Validates and stores an upload; `true` if it is new, `false` if the same bytes were
+    /// stored (or shipped) under that version already.
+    pub async fn put(
+        &self,
+        name: &str,
+        version: Option<String>,
+        bytes: Vec<u8>,
+    ) -> Result<(PolicyVersion, bool), ApiError> {
+        check_new_name(name)?;
+        if let Some(v) = &version {
+            check_version(v)?;
+        }
+        let (policy, bytes) = load(name, bytes).await?;
+        let policy = policy.map_err(|e| {
+            ApiError::unprocessable("invalid-policy", format!("the model does not load: {e}"))
+        })?;
+        let version = match version {
+            Some(v) => v,
+            None => {
+                let v = policy.version().unwrap_or(DEFAULT_VERSION).to_owned();
+                check_version(&v).map_err(|_| {
+                    ApiError::unprocessable(
+                        "invalid-policy-version",
+                        format!(
+                            "the model's card has version {v:?}, which is not 1 to 64 letters, \
+                             digits, '_', '-' and '.'; pass ?version="
+                        ),
+                    )
+                })?;
+                v
+            }
+        };
+        let conflict = || {
+            ApiError::Conflict(format!(
+                "policy '{LEARNED_PREFIX}{name}' already has a version '{version}' with other \
+                 bytes; versions are immutable: upload under another ?version="
+            ))
+        };
+        if let Some(model) = self.shipped.models.get(name).filter(|m| m.version == version) {
+            return match &model.origin {
+                Origin::Shipped { bytes: shipped } if **shipped == *bytes => {
+                    Ok((model.describe(), false))
+                }
+                _ => Err(conflict()),
+            };
+        }
+        let card = policy.card().map(Card::to_json);
+        let stored = StoredVersion {
+            version: version.clone(),
+            revision: uuid::Uuid::new_v4().to_string(),
+            created_at_ms: now_ms(),
+            size_bytes: i64::try_from(bytes.len()).unwrap_or(i64::MAX),
+            card,
+        };
+        let size_bytes = bytes.len() as u64;
+        let done = sqlx::query(
+            "INSERT INTO policies (name, version, model, card, size_bytes, revision, \
+             created_at_ms) VALUES ($1, $2, $3, $4, $5, $6, $7) \
+             ON CONFLICT (name, version) DO NOTHING",
+        )
+        .bind(name.to_owned())
+        .bind(version.clone())
+        .bind(bytes.clone())
+        .bind(stored.card.clone())
+        .bind(stored.size_bytes)
+        .bind(stored.revision.clone())
+        .bind(stored.created_at_ms)
+        .execute(self.db.pool())
+        .await
+        .map_err(unavailable)?;
+        if done.rows_affected() == 0 {
+            let existing = sqlx::query(
+                "SELECT model, version, revision, created_at_ms, size_bytes, card FROM policies \
+                 WHERE name = $1 AND version = $2",
+            )
+            .bind(name.to_owned())
+            .bind(version.clone())
+            .fetch_optional(self.db.pool())
+            .await
+            .map_err(unavailable)?;
+            // Deleted again in between: a retry will insert it.
+            let Some(existing) = existing else { return Err(conflict()) };
+            let existing_bytes: Vec<u8> = existing.try_get(0).map_err(unavailable)?;
+            if existing_bytes != bytes {
+                return Err(conflict());
+            }
+            return Ok((stored_version(&existing, 1).map_err(unavailable)?.describe(), false));
+        }
+        let model = Arc::new(Model {
+            version: version.clone(),
+            card: stored.card.as_deref().and_then(|c| serde_json::from_str(c).ok()),
+            policy: Arc::new(policy),
+            size_bytes,
+            origin: Origin::Uploaded {
+                revision: stored.revision.clone(),
+                created_at_ms: stored.created_at_ms,
+            },
+        });
+        let described = model.describe();
+        // The next request re-reads the version list, so this replica sees the upload at
+        // once; the model itself is already loaded.
+        self.listed.lock().unwrap_or_else(PoisonError::into_inner).remove(name);
+        self.loaded
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .insert((name.to_owned(), version), model);
+        Ok((described, true))
+    }
+
+    /// Deletes the uploaded versions of `name` (only `version`, if given); `false` if there
+    /// was none.
+    pub async fn delete(&self, name: &str, version: Option<&str>) -> Result<bool, ApiError> {
+        let name = name.strip_prefix(LEARNED_PREFIX).unwrap_or(name);
+        if BASELINE_NAMES.contains(&name) {
+            return Err(ApiError::Conflict(format!(
+                "'{name}' is a baseline policy; baselines cannot be deleted"
+            )));
+        }
+        if let (Some(model), Some(v)) = (self.shipped.models.get(name), version)
+            && v == model.version
+        {
+            return Err(ApiError::Conflict(format!(
+                "policy '{LEARNED_PREFIX}{name}' version '{}' is shipped with the service (its \
+                 policies directory); remove the file instead",
+                model.version
+            )));
+        }
+        let done = match version {
+            Some(v) => {
+                sqlx::query("DELETE FROM policies WHERE name = $1 AND version = $2")
+                    .bind(name.to_owned())
+                    .bind(v.to_owned())
+                    .execute(self.db.pool())
+                    .await
+            }
+            None => {
+                sqlx::query("DELETE FROM policies WHERE name = $1")
+                    .bind(name.to_owned())
+                    .execute(self.db.pool())
+                    .await
+            }
+        }
+        .map_err(unavailable)?;
+        self.forget(name);
+        if done.rows_affected() == 0 && version.is_none() && self.shipped.models.contains_key(name)
+        {
+            return Err(ApiError::Conflict(format!(
+                "policy '{LEARNED_PREFIX}{name}' is shipped with the service (its policies \
+                 directory) and has no uploaded version; remove the file instead"
+            )));
+        }
+        Ok(done.rows_affected() > 0)
+    }
+}
+
+/// Loads `bytes` as `dcmrta/<name>` on the blocking pool (tract's optimisation costs
+/// milliseconds of CPU that must not stall the async workers); gives the bytes back.
+async fn load(
+    name: &str,
+    bytes: Vec<u8>,
+) -> Result<(Result<OnnxPolicy, dcmrta_policy::ModelError>, Vec<u8>), ApiError> {
+    let full = format!("{LEARNED_PREFIX}{name}");
+    tokio::task::spawn_blocking(move || (OnnxPolicy::from_bytes(&full, &bytes), bytes))
+        .await
+        .map_err(|e| ApiError::Internal(format!("loading the model failed: {e}")))
+}
+
+async fn stored_versions(db: &Db, name: &str) -> Result<Vec<StoredVersion>, sqlx::Error> {
+    let rows = sqlx::query(
+        "SELECT version, revision, created_at_ms, size_bytes, card FROM policies WHERE name = $1",
+    )
+    .bind(name.to_owned())
+    .fetch_all(db.pool())
+    .await?;
+    rows.iter().map(|r| stored_version(r, 0)).collect()
+}
+
+/// The version columns `version, revision, created_at_ms, size_bytes, card` from `first` on.
+fn stored_version(r: &sqlx::any::AnyRow, first: usize) -> Result<StoredVersion, sqlx::Error> {
+    Ok(StoredVersion {
+        version: r.try_get(first)?,
+        revision: r.try_get(first + 1)?,
+        created_at_ms: r.try_get(first + 2)?,
+        size_bytes: r.try_get(first + 3)?,
+        card: r.try_get(first + 4)?,
+    })
+}
+
+fn baseline_info(name: &str) -> PolicyInfo {
+    PolicyInfo {
+        name: name.to_owned(),
+        kind: "baseline".to_owned(),
+        latest: POLICY_VERSION.to_owned(),
+        versions: vec![PolicyVersion {
+            version: POLICY_VERSION.to_owned(),
+            source: "builtin".to_owned(),
+            size_bytes: 0,
+            created_at_ms: None,
+            card: None,
+        }],
+        card: None,
+    }
+}
+
+fn name_chars(s: &str) -> bool {
+    !s.is_empty()
+        && s.len() <= 64
+        && s.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.'))
+}
+
+/// Checks a learned policy's bare name: 1–64 of `A–Z a–z 0–9 _ - .`, no leading `.` (the
+/// name is also a file stem in the policies directory).
+pub fn check_name(name: &str) -> Result<(), ApiError> {
+    if !name_chars(name) || name.starts_with('.') {
+        return Err(ApiError::unprocessable(
+            "invalid-policy-name",
+            format!(
+                "policy name {name:?} must be 1 to 64 letters, digits, '_', '-' and '.', not \
+                 starting with '.'"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// [`check_name`], and not a baseline's name (`GET /v1/policies/mpdm` must stay unambiguous).
+fn check_new_name(name: &str) -> Result<(), ApiError> {
+    if BASELINE_NAMES.contains(&name) {
+        return Err(ApiError::Conflict(format!(
+            "'{name}' is a baseline policy; baselines cannot be replaced"
+        )));
+    }
+    check_name(name)
+}
+
+/// Checks a version: 1–64 of `A–Z a–z 0–9 _ - .`.
+pub fn check_version(version: &str) -> Result<(), ApiError> {
+    if !name_chars(version) {
+        return Err(ApiError::unprocessable(
+            "invalid-policy-version",
+            format!("policy version {version:?} must be 1 to 64 letters, digits, '_', '-' and '.'"),
+        ));
+    }
+    Ok(())
+}
+
+/// Natural order of versions: runs of digits compare as numbers (`2 < 10`), other runs as
+/// text; versions equal that way (`01` and `1`) fall back to plain text order.
+pub fn natural_cmp(a: &str, b: &str) -> Ordering {
+    fn runs(s: &str) -> Vec<&str> {
+        let mut out = Vec::new();
+        let mut start = 0;
+        let bytes = s.as_bytes();
+        for i in 1..=bytes.len() {
+            if i == bytes.len() || bytes[i].is_ascii_digit() != bytes[i - 1].is_ascii_digit() {
+                out.push(&s[start..i]);
+                start = i;
+            }
+        }
+        out
+    }
+    let (ra, rb) = (runs(a), runs(b));
+    for (x, y) in ra.iter().zip(&rb) {
+        let both_digits = x.as_bytes()[0].is_ascii_digit() && y.as_bytes()[0].is_ascii_digit();
+        let order = if both_digits {
+            let (x, y) = (x.trim_start_matches('0'), y.trim_start_matches('0'));
+            x.len().cmp(&y.len()).then_with(|| x.cmp(y))
+        } else {
+            x.cmp(y)
+        };
+        if order != Ordering::Equal {
+            return order;
+        }
+    }
+    ra.len().cmp(&rb.len()).then_with(|| a.cmp(b))
+}
+
+/// The `version` query parameter (percent-decoded); any other parameter is an error.
+fn version_param(query: Option<&str>) -> Result<Option<String>, ApiError> {
+    let mut version = None;
+    for pair in query.unwrap_or("").split('&').filter(|p| !p.is_empty()) {
+        let (key, value) = pair.split_once('=').unwrap_or((pair, ""));
+        if key != "version" {
+            return Err(ApiError::unprocessable(
+                "invalid-query",
+                format!("unknown query parameter '{key}', expected only version"),
+            ));
+        }
+        let decoded = percent_decode(value).ok_or_else(|| {
+            ApiError::unprocessable("invalid-query", format!("bad percent-encoding in {value:?}"))
+        })?;
+        check_version(&decoded)?;
+        version = Some(decoded);
+    }
+    Ok(version)
+}
+
+fn percent_decode(s: &str) -> Option<String> {
+    let bytes = s.as_bytes();
+    let mut out = Vec::with_capacity(bytes.len());
+    let mut i = 0;
+    while i < bytes.len() {
+        if bytes[i] == b'%' {
+            let hex = std::str::from_utf8(bytes.get(i + 1..i + 3)?).ok()?;
+            out.push(u8::from_str_radix(hex, 16).ok()?);
+            i += 3;
+        } else {
+            out.push(bytes[i]);
+            i += 1;
+        }
+    }
+    String::from_utf8(out).ok()
+}
+
+/// One version of a policy.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct PolicyVersion {
+    /// Name it with `dcmrta/<name>@<version>`.
+    pub version: String,
+    /// `builtin` (a baseline), `shipped` (a file of the policies directory) or `uploaded`
+    /// (stored in the database).
+    pub source: String,
+    /// Size of the ONNX model (0 for baselines).
+    pub size_bytes: u64,
+    /// Unix milliseconds of the upload.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub created_at_ms: Option<i64>,
+    /// The policy card: how it was trained and how it scores (for shipped policies the
+    /// `<name>.card.json` next to the model, else the card inside the model).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Object>)]
+    pub card: Option<serde_json::Value>,
+}
+
+/// A policy and its versions.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(example = json!({
+    "name": "dcmrta/A", "kind": "learned", "latest": "2",
+    "versions": [
+        {"version": "1", "source": "shipped", "size_bytes": 31764,
+         "card": {"name": "A", "version": "1", "hidden": 32, "layouts": ["A"]}},
+        {"version": "2", "source": "uploaded", "size_bytes": 31764, "created_at_ms": 1765767780000_i64}
+    ],
+    "card": null
+}))]
+pub struct PolicyInfo {
+    /// The name requests use: `mpdm`, or `dcmrta/A` (the registry's paths take `A`).
+    pub name: String,
+    /// `baseline` or `learned`.
+    pub kind: String,
+    /// The version a request without `@<version>` gets: the greatest in natural order.
+    pub latest: String,
+    /// Every version, in natural order (the latest last).
+    pub versions: Vec<PolicyVersion>,
+    /// The latest version's card, if it has one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Option<Object>)]
+    pub card: Option<serde_json::Value>,
+}
+
+/// All policies.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(example = json!({"policies": [
+    {"name": "mpdm", "kind": "baseline", "latest": "0.1.0",
+     "versions": [{"version": "0.1.0", "source": "builtin", "size_bytes": 0}]},
+    {"name": "dcmrta/A", "kind": "learned", "latest": "1",
+     "versions": [{"version": "1", "source": "shipped", "size_bytes": 31764,
+                   "card": {"name": "A", "version": "1", "hidden": 32}}],
+     "card": {"name": "A", "version": "1", "hidden": 32}}
+]}))]
+pub struct PolicyList {
+    /// The baselines, then the learned policies by name.
+    pub policies: Vec<PolicyInfo>,
+}
+
+/// The answer to an upload.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[schema(example = json!({"name": "dcmrta/A", "version": "2", "source": "uploaded",
+    "size_bytes": 31764, "created_at_ms": 1765767780000_i64}))]
+pub struct PolicyUpload {
+    /// The policy's request name, `dcmrta/<name>`.
+    pub name: String,
+    /// The stored version.
+    #[serde(flatten)]
+    pub version: PolicyVersion,
+}
+
+/// An ONNX model with the `tasks`, `robots`, `free` → `logits` interface.
+#[derive(ToSchema)]
+#[expect(dead_code, reason = "only the OpenAPI schema of the upload body; axum reads Bytes")]
+#[schema(value_type = String, format = Binary)]
+pub struct OnnxModel(pub Vec<u8>);
+
+/// List every policy: the baselines and the learned policies with their versions and cards.
+#[utoipa::path(
+    get, path = "/v1/policies", tag = "policies",
+    responses(
+        (status = 200, description = "All policies", body = PolicyList),
+        (status = 503, description = "The database is unavailable", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub async fn list(State(state): State<AppState>) -> Result<ApiJson<PolicyList>, ApiError> {
+    Ok(ApiJson(PolicyList { policies: state.policies.list().await? }))
+}
+
+/// One policy with its versions and cards.
+#[utoipa::path(
+    get, path = "/v1/policies/{name}", tag = "policies",
+    params(("name" = String, Path, description = "A baseline (`mpdm`) or a learned policy's bare name (`A` for `dcmrta/A`; `dcmrta%2FA` works too)", example = "A")),
+    responses(
+        (status = 200, description = "The policy", body = PolicyInfo),
+        (status = 404, description = "No such policy", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The database is unavailable", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub async fn get(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+) -> Result<ApiJson<PolicyInfo>, ApiError> {
+    state
+        .policies
+        .info(&name)
+        .await?
+        .map(ApiJson)
+        .ok_or_else(|| ApiError::NotFound(format!("no policy named '{name}'")))
+}
+
+/// Upload a version of a learned policy (admin). The body is the ONNX file; it is loaded
+/// (interface, metadata, a probe run) before it is accepted. The version is `?version=`, else
+/// the version of the card inside the model, else `1`. The card is the one inside the model.
+#[utoipa::path(
+    put, path = "/v1/policies/{name}", tag = "policies",
+    params(
+        ("name" = String, Path, description = "Bare name, requested as `dcmrta/<name>`: 1-64 of A-Z a-z 0-9 _ - ., not starting with '.'", example = "A"),
+        ("version" = Option<String>, Query, description = "Version to store it as (default: the card's, else 1)", example = "2"),
+    ),
+    request_body(content = OnnxModel, content_type = "application/octet-stream", description = "The ONNX model"),
+    responses(
+        (status = 200, description = "The same bytes are stored under this version already", body = PolicyUpload),
+        (status = 201, description = "Stored", body = PolicyUpload),
+        (status = 400, description = "The body could not be read", body = Problem, content_type = "application/problem+json"),
+        (status = 401, description = "Missing, malformed or wrong admin token", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "A baseline's name, or the version exists with other bytes", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Body over the policy size limit", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid name, version or query, or the model does not load (the loader's reason in the detail)", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The database is unavailable", body = Problem, content_type = "application/problem+json"),
+    ),
+    security(("admin_token" = []))
+)]
+pub async fn put(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+    RawQuery(query): RawQuery,
+    headers: HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<(StatusCode, ApiJson<PolicyUpload>), ApiError> {
+    authorize_policies(&state, &headers)?;
+    let body = body.map_err(|e| {
+        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+            ApiError::TooLarge(format!(
+                "the model is larger than the limit of {} bytes",
+                state.limits.max_policy_bytes
+            ))
+        } else {
+            ApiError::MalformedJson(format!("the body could not be read: {}", e.body_text()))
+        }
+    })?;
+    let version = version_param(query.as_deref())?;
+    let name = name.strip_prefix(LEARNED_PREFIX).unwrap_or(&name).to_owned();
+    let (version, created) = state.policies.put(&name, version, body.to_vec()).await?;
+    let status = if created { StatusCode::CREATED } else { StatusCode::OK };
+    Ok((status, ApiJson(PolicyUpload { name: format!("{LEARNED_PREFIX}{name}"), version })))
+}
+
+/// Delete the uploaded versions of a learned policy, or one with `?version=` (admin).
+#[utoipa::path(
+    delete, path = "/v1/policies/{name}", tag = "policies",
+    params(
+        ("name" = String, Path, description = "Bare name", example = "A"),
+        ("version" = Option<String>, Query, description = "Only this version", example = "2"),
+    ),
+    responses(
+        (status = 204, description = "Deleted"),
+        (status = 401, description = "Missing, malformed or wrong admin token", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such uploaded policy or version", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "A baseline or a shipped version", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Invalid query", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The database is unavailable", body = Problem, content_type = "application/problem+json"),
+    ),
+    security(("admin_token" = []))
+)]
+pub async fn delete(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+    RawQuery(query): RawQuery,
+    headers: HeaderMap,
+) -> Result<StatusCode, ApiError> {
+    authorize_policies(&state, &headers)?;
+    let version = version_param(query.as_deref())?;
+    if state.policies.delete(&name, version.as_deref()).await? {
+        Ok(StatusCode::NO_CONTENT)
+    } else {
+        let which = version.map_or(String::new(), |v| format!(" version '{v}'"));
+        Err(ApiError::NotFound(format!("no uploaded policy '{name}'{which}")))
+    }
+}
+
+fn authorize_policies(state: &AppState, headers: &HeaderMap) -> Result<(), ApiError> {
+    if state.admin_token.is_none() {
+        return Err(ApiError::Unauthorized(
+            "policy uploads are disabled: the server has no admin token (--admin-token)".to_owned(),
+        ));
+    }
+    authorize(state, headers)
+}

@@ -1,0 +1,663 @@
+//! Tests of the policy registry (issue 5, "Registries → Policies"): uploads validated by
+//! loading, versions, resolution of `dcmrta/<name>[@<version>]` in allocation requests,
+//! replicas sharing uploads through the database, and the shipped policies directory.
+//!
+//! Each scenario runs on a fresh SQLite file and, when `DCMRTA_TEST_POSTGRES_URL` is set, on a
+//! fresh PostgreSQL database (without it the PostgreSQL variants say they did not run).
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+
+use axum::Router;
+use axum::body::Body;
+use axum::http::{Request, StatusCode, header};
+use dcmrta_alloc::{AllocationRequest, RobotState, Task};
+use dcmrta_nav::{Connectivity, GridNav};
+use dcmrta_policy::{Card, Init, Network, export};
+use rand::SeedableRng;
+use serde_json::{Value, json};
+use tower::ServiceExt;
+
+use super::db::Db;
+use super::decision_log::{DecisionLog, LogWriter};
+use super::policies::{PolicyRegistry, Shipped, natural_cmp};
+use super::registry::Registry;
+use super::{AppState, Limits, app};
+
+const TOKEN: &str = "policy-admin-token";
+
+/// A replica over `url` with the shipped policies of `dir` (none if `None`).
+async fn replica(url: &str, ttl: Duration, dir: Option<&Path>) -> (Router, LogWriter) {
+    let db = Db::connect(url, 2).await.unwrap();
+    let (log, writer) = DecisionLog::start(db.clone(), 1000);
+    let shipped = dir.map_or_else(|| Ok(Shipped::default()), Shipped::load_dir).unwrap();
+    let limits = Limits { max_policy_bytes: 1 << 20, ..Limits::default() };
+    let state = AppState::new(
+        Arc::new(Registry::new(db.clone(), ttl, 8 << 20)),
+        log,
+        Some(Arc::from(TOKEN)),
+        limits,
+    )
+    .with_policies(PolicyRegistry::new(db, ttl, shipped));
+    (app(state), writer)
+}
+
+fn temp_dir(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir()
+        .join(format!("dcmrta-policies-{tag}-{}", uuid::Uuid::new_v4().simple()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn sqlite_url(dir: &Path) -> String {
+    format!("sqlite://{}?mode=rwc", dir.join("db.sqlite").display())
+}
+
+/// A fresh PostgreSQL database, dropped with the guard; `None` without the variable.
+async fn fresh_postgres() -> Option<(String, DropDatabase)> {
+    let Ok(base) = std::env::var("DCMRTA_TEST_POSTGRES_URL") else {
+        println!("SKIPPED: DCMRTA_TEST_POSTGRES_URL not set, the PostgreSQL variant did not run");
+        return None;
+    };
+    let name = format!("dcmrta_policies_{}", uuid::Uuid::new_v4().simple());
+    admin_sql(&base, &format!("CREATE DATABASE {name}")).await;
+    let (prefix, _) = base.rsplit_once('/').expect("the URL names a database");
+    Some((format!("{prefix}/{name}"), DropDatabase { base, name }))
+}
+
+async fn admin_sql(base: &str, sql: &str) {
+    sqlx::any::install_default_drivers();
+    let pool = sqlx::AnyPool::connect(base).await.expect("DCMRTA_TEST_POSTGRES_URL connects");
+    sqlx::query(sqlx::AssertSqlSafe(sql.to_owned())).execute(&pool).await.unwrap();
+    pool.close().await;
+}
+
+struct DropDatabase {
+    base: String,
+    name: String,
+}
+
+impl Drop for DropDatabase {
+    fn drop(&mut self) {
+        // A runtime of its own on a thread of its own: this may run inside the test's runtime.
+        let (base, sql) =
+            (self.base.clone(), format!("DROP DATABASE IF EXISTS {} WITH (FORCE)", self.name));
+        let _ = std::thread::spawn(move || {
+            tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build()
+                .unwrap()
+                .block_on(admin_sql(&base, &sql));
+        })
+        .join();
+    }
+}
+
+struct Reply {
+    status: StatusCode,
+    body: Value,
+}
+
+async fn call(
+    app: &Router,
+    method: &str,
+    uri: &str,
+    auth: Option<&str>,
+    content_type: Option<&str>,
+    body: Vec<u8>,
+) -> Reply {
+    let mut request = Request::builder().method(method).uri(uri);
+    if let Some(c) = content_type {
+        request = request.header(header::CONTENT_TYPE, c);
+    }
+    if let Some(a) = auth {
+        request = request.header(header::AUTHORIZATION, a);
+    }
+    let response = app.clone().oneshot(request.body(Body::from(body)).unwrap()).await.unwrap();
+    let status = response.status();
+    let bytes = axum::body::to_bytes(response.into_body(), usize::MAX).await.unwrap();
+    let body = if bytes.is_empty() { Value::Null } else { serde_json::from_slice(&bytes).unwrap() };
+    Reply { status, body }
+}
+
+fn bearer() -> String {
+    format!("Bearer {TOKEN}")
+}
+
+async fn upload(app: &Router, uri: &str, bytes: &[u8]) -> Reply {
+    call(app, "PUT", uri, Some(&bearer()), Some("application/octet-stream"), bytes.to_vec()).await
+}
+
+async fn get(app: &Router, uri: &str) -> Reply {
+    call(app, "GET", uri, None, None, Vec::new()).await
+}
+
+async fn delete(app: &Router, uri: &str) -> Reply {
+    call(app, "DELETE", uri, Some(&bearer()), None, Vec::new()).await
+}
+
+async fn post(app: &Router, uri: &str, body: &Value) -> Reply {
+    call(app, "POST", uri, None, Some("application/json"), body.to_string().into_bytes()).await
+}
+
+fn check_problem(reply: &Reply, status: u16, slug: &str, detail: &str, case: &str) {
+    assert_eq!(reply.status.as_u16(), status, "{case}: {}", reply.body);
+    assert_eq!(
+        reply.body["type"],
+        format!("https://dcmrta.invalid/problems/{slug}"),
+        "{case}: {}",
+        reply.body
+    );
+    let d = reply.body["detail"].as_str().unwrap_or_default();
+    assert!(d.contains(detail), "{case}: expected '{detail}' in '{d}'");
+}
+
+/// A valid model: a randomly initialised network of hidden width 8 (a different one per
+/// `seed`), with `card` inside it if given.
+fn model(seed: u64, card: Option<&Card>) -> Vec<u8> {
+    export(&Network::init(8, Init::Random, seed), card).unwrap()
+}
+
+fn card(name: &str, version: &str) -> Card {
+    let mut card =
+        Card::from_json(&format!(r#"{{"name": "{name}", "version": "{version}", "hidden": 8}}"#))
+            .unwrap();
+    card.description = format!("test policy {name}");
+    card
+}
+
+/// Robots and a queue on layout A, from its main area (deterministic).
+fn scene() -> (Vec<RobotState>, Vec<Task>) {
+    let layout = dcmrta_layout::builtin("A").unwrap();
+    let cells = layout.main_area();
+    let pick = |i: usize| cells[(i * 7919 + 13) % cells.len()];
+    let robots = (0..5)
+        .map(|i| RobotState {
+            id: i as u32 + 1,
+            position: pick(i),
+            remaining_time: i as f64 * 1.5,
+            destination: None,
+        })
+        .collect();
+    let queue = (0..9)
+        .map(|i| Task { id: 100 + i as u64, origin: pick(20 + i), destination: pick(40 + i) })
+        .collect();
+    (robots, queue)
+}
+
+fn allocate_body(policy: &str) -> Value {
+    let (robots, queue) = scene();
+    json!({
+        "layout": "A",
+        "robots": robots.iter().map(|r| json!({"id": r.id, "position": {"x": r.position.x, "y": r.position.y}, "remaining_time": r.remaining_time})).collect::<Vec<_>>(),
+        "queue": queue.iter().map(|t| json!({"id": t.id, "origin": {"x": t.origin.x, "y": t.origin.y}, "destination": {"x": t.destination.x, "y": t.destination.y}})).collect::<Vec<_>>(),
+        "free_robot": 1,
+        "policy": policy,
+    })
+}
+
+/// The CLI's own choice (`resolve::policy` on the model file, as `dcmrta sim --policy`) for
+/// [`scene`] with robot 1 free: the chosen task id and the scores.
+fn in_process_choice(model_file: &Path) -> (u64, Vec<Option<f32>>) {
+    let policy = crate::resolve::policy(model_file.to_str().unwrap()).unwrap();
+    let (robots, queue) = scene();
+    let layout = Arc::new(dcmrta_layout::builtin("A").unwrap());
+    let nav = GridNav::new(Arc::clone(&layout), Connectivity::Four);
+    let request = AllocationRequest {
+        time: 0.0,
+        free_robot: 0,
+        robots: &robots,
+        queue: &queue,
+        nav: &nav,
+        extent: (layout.width(), layout.height()),
+    };
+    let choice = policy.choose(&request, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).unwrap();
+    (
+        queue[choice.index].id,
+        choice.scores.iter().map(|s| s.is_finite().then_some(*s as f32)).collect(),
+    )
+}
+
+/// The decision's scores, as the model's `f32` probabilities: serde_json's float parsing may
+/// be one unit in the last place off the `f64` sent, which rounding to `f32` removes.
+fn scores(decision: &Value) -> Vec<Option<f32>> {
+    decision["scores"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["score"].as_f64().map(|s| s as f32))
+        .collect()
+}
+
+fn versions(info: &Value) -> Vec<(String, String)> {
+    info["versions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| {
+            (v["version"].as_str().unwrap().to_owned(), v["source"].as_str().unwrap().to_owned())
+        })
+        .collect()
+}
+
+/// Uploads, versions, conflicts, resolution and deletion, seen by two replicas of one
+/// database (the second re-reads the database on every request: TTL 0).
+async fn registry_round_trip(url: &str) {
+    let (a, _wa) = replica(url, Duration::from_secs(60), None).await;
+    let (b, _wb) = replica(url, Duration::ZERO, None).await;
+    let dir = temp_dir("files");
+    let m1 = model(1, None);
+    let m2 = model(2, None);
+    let m10 = model(10, Some(&card("m", "10")));
+
+    // Admin only.
+    let put = |auth: Option<&'static str>| {
+        call(&a, "PUT", "/v1/policies/m", auth, Some("application/octet-stream"), m1.clone())
+    };
+    check_problem(&put(None).await, 401, "unauthorized", "missing Authorization", "no token");
+    check_problem(&put(Some("Bearer nope")).await, 401, "unauthorized", "wrong", "wrong token");
+
+    // Validated by loading: the loader's reason comes back.
+    check_problem(
+        &upload(&a, "/v1/policies/m", b"definitely not onnx").await,
+        422,
+        "invalid-policy",
+        "the model does not load: not an ONNX model",
+        "garbage",
+    );
+    check_problem(
+        &upload(&a, "/v1/policies/m", b"").await,
+        422,
+        "invalid-policy",
+        "no bytes",
+        "empty",
+    );
+    check_problem(
+        &upload(&a, "/v1/policies/m", &vec![0u8; (1 << 20) + 1]).await,
+        413,
+        "too-large",
+        "larger than the limit of 1048576 bytes",
+        "too large",
+    );
+    check_problem(
+        &upload(&a, "/v1/policies/mpdm", &m1).await,
+        409,
+        "conflict",
+        "baseline",
+        "baseline name",
+    );
+    check_problem(
+        &upload(&a, "/v1/policies/.hidden", &m1).await,
+        422,
+        "invalid-policy-name",
+        "not starting with '.'",
+        "bad name",
+    );
+    check_problem(
+        &upload(&a, "/v1/policies/m?version=a%2Fb", &m1).await,
+        422,
+        "invalid-policy-version",
+        "\"a/b\"",
+        "bad version",
+    );
+    check_problem(
+        &upload(&a, "/v1/policies/m?v=2", &m1).await,
+        422,
+        "invalid-query",
+        "unknown query parameter 'v'",
+        "bad query",
+    );
+
+    // No card, no ?version=: version 1. The same bytes again: 200, not a new version.
+    let r = upload(&a, "/v1/policies/m", &m1).await;
+    assert_eq!(r.status, StatusCode::CREATED, "{}", r.body);
+    assert_eq!(
+        (r.body["name"].as_str(), r.body["version"].as_str()),
+        (Some("dcmrta/m"), Some("1"))
+    );
+    assert_eq!(r.body["source"], "uploaded");
+    assert_eq!(r.body["size_bytes"], m1.len());
+    let r = upload(&b, "/v1/policies/m?version=1", &m1).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    check_problem(
+        &upload(&b, "/v1/policies/m", &m2).await,
+        409,
+        "conflict",
+        "already has a version '1' with other bytes",
+        "duplicate version",
+    );
+    assert_eq!(upload(&a, "/v1/policies/m?version=2", &m2).await.status, StatusCode::CREATED);
+    // The card's version, and natural order: 10 is the latest, not 2.
+    let r = upload(&b, "/v1/policies/dcmrta%2Fm", &m10).await;
+    assert_eq!((r.status, r.body["version"].as_str()), (StatusCode::CREATED, Some("10")));
+
+    // Listed, with versions and the latest's card, on both replicas.
+    for app in [&a, &b] {
+        let list = get(app, "/v1/policies").await;
+        assert_eq!(list.status, StatusCode::OK);
+        let names: Vec<&str> = list.body["policies"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p["name"].as_str().unwrap())
+            .collect();
+        assert_eq!(names, ["random", "mpdm", "rbts", "lookahead", "dcmrta/m"]);
+        let mpdm = &list.body["policies"][1];
+        assert_eq!(
+            (mpdm["kind"].as_str(), mpdm["latest"].as_str()),
+            (Some("baseline"), Some(env!("CARGO_PKG_VERSION")))
+        );
+        let m = &list.body["policies"][4];
+        assert_eq!(m["kind"], "learned");
+        assert_eq!(m["latest"], "10");
+        assert_eq!(
+            versions(m),
+            [("1", "uploaded"), ("2", "uploaded"), ("10", "uploaded")]
+                .map(|(v, s)| (v.to_owned(), s.to_owned()))
+        );
+        assert_eq!(m["card"]["description"], "test policy m");
+        for path in ["/v1/policies/m", "/v1/policies/dcmrta%2Fm"] {
+            assert_eq!(get(app, path).await.body, *m, "{path}");
+        }
+    }
+    assert_eq!(get(&a, "/v1/policies/rbts").await.body["kind"], "baseline");
+    check_problem(&get(&a, "/v1/policies/zz").await, 404, "not-found", "'zz'", "unknown get");
+
+    // Allocation: latest, a pinned version, the version reported; the choice is the CLI's.
+    std::fs::write(dir.join("m1.onnx"), &m1).unwrap();
+    std::fs::write(dir.join("m10.onnx"), &m10).unwrap();
+    for (app, spec, version, file) in [
+        (&a, "dcmrta/m", "10", "m10.onnx"),
+        (&b, "dcmrta/m", "10", "m10.onnx"),
+        (&a, "dcmrta/m@1", "1", "m1.onnx"),
+        (&b, "dcmrta/m@1", "1", "m1.onnx"),
+    ] {
+        let r = post(app, "/v1/allocate", &allocate_body(spec)).await;
+        assert_eq!(r.status, StatusCode::OK, "{spec}: {}", r.body);
+        assert_eq!(
+            (r.body["policy"].as_str(), r.body["version"].as_str()),
+            (Some("dcmrta/m"), Some(version))
+        );
+        let (task, expected) = in_process_choice(&dir.join(file));
+        assert_eq!(r.body["task_id"], task, "{spec}");
+        assert_eq!(scores(&r.body), expected, "{spec}");
+    }
+    let mut batch = allocate_body("dcmrta/m@2");
+    batch["free_robots"] = json!([1, 2]);
+    batch.as_object_mut().unwrap().remove("free_robot");
+    let r = post(&b, "/v1/allocate/batch", &batch).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    for d in r.body["decisions"].as_array().unwrap() {
+        assert_eq!((d["policy"].as_str(), d["version"].as_str()), (Some("dcmrta/m"), Some("2")));
+    }
+    check_problem(
+        &post(&a, "/v1/allocate", &allocate_body("dcmrta/m@7")).await,
+        422,
+        "unknown-policy-version",
+        "policy 'dcmrta/m' has no version '7'; its versions: 1, 2, 10",
+        "unknown version",
+    );
+    check_problem(
+        &post(&a, "/v1/allocate", &allocate_body("dcmrta/zz")).await,
+        422,
+        "unknown-policy",
+        "no learned policy is named 'zz'; learned policies: dcmrta/m",
+        "unknown learned",
+    );
+    check_problem(
+        &post(&a, "/v1/allocate", &allocate_body("dcmrta/m@")).await,
+        422,
+        "unknown-policy",
+        "bad policy 'dcmrta/m@'",
+        "empty version",
+    );
+    check_problem(
+        &post(&a, "/v1/allocate", &allocate_body("greedy")).await,
+        422,
+        "unknown-policy",
+        "unknown policy 'greedy', expected one of random, mpdm, rbts, lookahead, dcmrta/<name> \
+         or dcmrta/<name>@<version>; learned policies: dcmrta/m",
+        "unknown baseline",
+    );
+
+    // Deletion: one version, then the rest; seen at once by the replica that deleted and,
+    // through the database, by the other.
+    check_problem(&delete(&a, "/v1/policies/mpdm").await, 409, "conflict", "baseline", "baseline");
+    assert_eq!(delete(&a, "/v1/policies/m?version=10").await.status, StatusCode::NO_CONTENT);
+    check_problem(
+        &delete(&a, "/v1/policies/m?version=10").await,
+        404,
+        "not-found",
+        "version '10'",
+        "gone",
+    );
+    for app in [&a, &b] {
+        let r = post(app, "/v1/allocate", &allocate_body("dcmrta/m")).await;
+        assert_eq!(r.body["version"], "2", "{}", r.body);
+    }
+    assert_eq!(delete(&b, "/v1/policies/m").await.status, StatusCode::NO_CONTENT);
+    check_problem(&delete(&b, "/v1/policies/m").await, 404, "not-found", "'m'", "all gone");
+    check_problem(
+        &post(&b, "/v1/allocate", &allocate_body("dcmrta/m@1")).await,
+        422,
+        "unknown-policy",
+        "no learned policy is named 'm'",
+        "deleted",
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[tokio::test]
+async fn sqlite_uploads_are_validated_versioned_shared_and_used() {
+    let dir = temp_dir("sqlite");
+    registry_round_trip(&sqlite_url(&dir)).await;
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[tokio::test]
+async fn postgres_uploads_are_validated_versioned_shared_and_used() {
+    let Some((url, _guard)) = fresh_postgres().await else { return };
+    registry_round_trip(&url).await;
+}
+
+/// The policies directory: cards from the sidecar first, versions from the cards, unusable
+/// files named in the error, and decisions equal to the CLI's for the same model file.
+async fn shipped_directory(url: &str) {
+    let dir = temp_dir("shipped");
+    let plain = model(3, None);
+    std::fs::write(dir.join("plain.onnx"), &plain).unwrap();
+    std::fs::write(dir.join("carded.onnx"), model(4, Some(&card("carded", "3")))).unwrap();
+    let mut sidecar = card("carded", "4");
+    sidecar.evaluation = json!({"A": {"ttd": 12.5}});
+    std::fs::write(dir.join("carded.card.json"), sidecar.to_json()).unwrap();
+    // Not models: ignored.
+    std::fs::write(dir.join("notes.txt"), "hello").unwrap();
+    std::fs::write(dir.join("plain.curve.csv"), "iteration,ttd\n").unwrap();
+
+    let (app, _w) = replica(url, Duration::from_secs(60), Some(&dir)).await;
+    let list = get(&app, "/v1/policies").await.body;
+    let learned: Vec<&Value> =
+        list["policies"].as_array().unwrap().iter().filter(|p| p["kind"] == "learned").collect();
+    assert_eq!(learned.len(), 2, "{list}");
+    assert_eq!(learned[0]["name"], "dcmrta/carded");
+    assert_eq!(versions(learned[0]), [("4".to_owned(), "shipped".to_owned())]);
+    assert_eq!(learned[0]["card"]["evaluation"]["A"]["ttd"], 12.5, "the sidecar card wins");
+    assert_eq!(learned[1]["name"], "dcmrta/plain");
+    assert_eq!(learned[1]["latest"], "1");
+    assert!(learned[1].get("card").is_none());
+
+    let r = post(&app, "/v1/allocate", &allocate_body("dcmrta/plain")).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    assert_eq!(
+        (r.body["policy"].as_str(), r.body["version"].as_str()),
+        (Some("dcmrta/plain"), Some("1"))
+    );
+    let (task, expected) = in_process_choice(&dir.join("plain.onnx"));
+    assert_eq!(r.body["task_id"], task);
+    assert_eq!(scores(&r.body), expected);
+    assert_eq!(
+        post(&app, "/v1/allocate", &allocate_body("dcmrta/carded@4")).await.body["version"],
+        "4"
+    );
+
+    // A shipped version is fixed: the same bytes are accepted, others refused; it cannot be
+    // deleted. Uploading a new version beside it works, and becomes the latest.
+    assert_eq!(upload(&app, "/v1/policies/plain?version=1", &plain).await.status, StatusCode::OK);
+    check_problem(
+        &upload(&app, "/v1/policies/plain", &model(5, None)).await,
+        409,
+        "conflict",
+        "version '1'",
+        "shipped version",
+    );
+    check_problem(
+        &delete(&app, "/v1/policies/plain?version=1").await,
+        409,
+        "conflict",
+        "shipped",
+        "delete shipped",
+    );
+    check_problem(
+        &delete(&app, "/v1/policies/plain").await,
+        409,
+        "conflict",
+        "shipped",
+        "delete shipped name",
+    );
+    assert_eq!(
+        upload(&app, "/v1/policies/plain?version=2", &model(5, None)).await.status,
+        StatusCode::CREATED
+    );
+    assert_eq!(
+        post(&app, "/v1/allocate", &allocate_body("dcmrta/plain")).await.body["version"],
+        "2"
+    );
+    let info = get(&app, "/v1/policies/plain").await.body;
+    assert_eq!(
+        versions(&info),
+        [("1", "shipped"), ("2", "uploaded")].map(|(v, s)| (v.to_owned(), s.to_owned()))
+    );
+    // Deleting the uploads leaves the shipped version.
+    assert_eq!(delete(&app, "/v1/policies/plain").await.status, StatusCode::NO_CONTENT);
+    assert_eq!(
+        post(&app, "/v1/allocate", &allocate_body("dcmrta/plain")).await.body["version"],
+        "1"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[tokio::test]
+async fn sqlite_shipped_policies_are_loaded_and_decide_as_the_cli() {
+    let dir = temp_dir("sqlite-shipped");
+    shipped_directory(&sqlite_url(&dir)).await;
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[tokio::test]
+async fn postgres_shipped_policies_are_loaded_and_decide_as_the_cli() {
+    let Some((url, _guard)) = fresh_postgres().await else { return };
+    shipped_directory(&url).await;
+}
+
+/// Every unusable file of the policies directory stops the start with its name and reason;
+/// a missing directory is no policy.
+#[test]
+fn unusable_policy_files_are_named() {
+    let missing = std::env::temp_dir().join("dcmrta-no-such-policies-dir");
+    assert!(Shipped::load_dir(&missing).unwrap().is_empty());
+    let check = |files: &[(&str, Vec<u8>)], expected: &str| {
+        let dir = temp_dir("bad");
+        for (name, bytes) in files {
+            std::fs::write(dir.join(name), bytes).unwrap();
+        }
+        let error = match Shipped::load_dir(&dir) {
+            Ok(_) => panic!("{expected}: loaded"),
+            Err(e) => e,
+        };
+        let expected = expected.replace("DIR", &dir.display().to_string());
+        assert!(error.starts_with(&expected), "expected '{expected}…', got '{error}'");
+        std::fs::remove_dir_all(&dir).unwrap();
+    };
+    let good = model(1, None);
+    check(
+        &[("ok.onnx", good.clone()), ("bad.onnx", b"junk".to_vec())],
+        "policy file DIR/bad.onnx: not an ONNX model",
+    );
+    check(&[("a b.onnx", good.clone())], "policy file DIR/a b.onnx: policy name \"a b\" must be");
+    check(
+        &[("ok.onnx", good.clone()), ("ok.card.json", b"{".to_vec())],
+        "card DIR/ok.card.json: invalid card",
+    );
+    let wide = card("ok", "1");
+    let wide = Card { hidden: 32, ..wide };
+    check(
+        &[
+            ("ok.onnx", model(1, Some(&card("ok", "1")))),
+            ("ok.card.json", wide.to_json().into_bytes()),
+        ],
+        "card DIR/ok.card.json: it says hidden width 32, the model DIR/ok.onnx has 8",
+    );
+    check(
+        &[("ok.onnx", model(1, Some(&card("ok", "v 1"))))],
+        "policy file DIR/ok.onnx: policy version \"v 1\"",
+    );
+}
+
+#[test]
+fn versions_are_in_natural_order() {
+    let mut v = ["10", "2", "1", "2026-12-15", "2026-01-31", "1.10", "1.9", "01", "b", "a"];
+    v.sort_by(|a, b| natural_cmp(a, b));
+    assert_eq!(v, ["01", "1", "1.9", "1.10", "2", "10", "2026-01-31", "2026-12-15", "a", "b"]);
+}
+
+/// An experiment may compare learned policies (shipped or uploaded, with a version or not)
+/// with the baselines; an arm naming a policy the service cannot run is refused.
+#[tokio::test]
+async fn experiments_take_learned_arms() {
+    let dir = temp_dir("experiment-arms");
+    std::fs::write(dir.join("carded.onnx"), model(4, Some(&card("carded", "3")))).unwrap();
+    let (app, _log) = replica(&sqlite_url(&dir), Duration::from_secs(5), Some(&dir)).await;
+    let create = |name: &str, arm: &str| {
+        json!({"name": name, "unit": "request",
+               "arms": [{"policy": "mpdm", "weight": 1}, {"policy": arm, "weight": 1}]})
+    };
+    let admin_post = |body: Value| {
+        let app = app.clone();
+        async move {
+            call(
+                &app,
+                "POST",
+                "/v1/experiments",
+                Some(&bearer()),
+                Some("application/json"),
+                body.to_string().into_bytes(),
+            )
+            .await
+        }
+    };
+    for (name, arm) in [("learned", "dcmrta/carded"), ("pinned", "dcmrta/carded@3")] {
+        let r = admin_post(create(name, arm)).await;
+        assert_eq!(r.status.as_u16(), 201, "{arm}: {}", r.body);
+        let mut body = allocate_body("mpdm");
+        body.as_object_mut().unwrap().remove("policy");
+        body["experiment"] = json!(name);
+        let r = post(&app, "/v1/allocate", &body).await;
+        assert_eq!(r.status.as_u16(), 200, "{arm}: {}", r.body);
+    }
+    check_problem(
+        &admin_post(create("unknown", "dcmrta/nope")).await,
+        422,
+        "unknown-policy",
+        "'nope'",
+        "unknown learned arm",
+    );
+    check_problem(
+        &admin_post(create("badversion", "dcmrta/carded@9")).await,
+        422,
+        "unknown-policy-version",
+        "no version '9'",
+        "unknown version",
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
