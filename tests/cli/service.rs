@@ -689,6 +689,74 @@ fn sigterm_under_load_loses_no_acknowledged_outcome() {
     assert!(missing.is_empty(), "acknowledged outcomes lost: {missing:?}");
 }
 
+/// Issue 6: a bounded load run on loopback — four clients for five seconds, a quarter of the
+/// requests with the learned policy — answers every request without a 5xx, drops no decision
+/// record, and has every answered decision in the database after shutdown. Throughput and
+/// latency are printed (this is a check, not a benchmark: `benches/service_load.sh` measures).
+#[test]
+fn load_run_has_no_5xx_and_drops_no_decision_record() {
+    let dir = temp_dir("load");
+    let url = sqlite_url(&dir);
+    let server = Server::start(&url, &[]);
+    let learned = allocate_body("direct").replace("\"mpdm\"", "\"dcmrta/Direct\"");
+    let run_for = Duration::from_secs(5);
+    let start = std::time::Instant::now();
+    let workers: Vec<_> = (0..4)
+        .map(|w| {
+            let addr = server.addr.clone();
+            let bodies = [allocate_body("direct"), learned.clone()];
+            std::thread::spawn(move || {
+                let (mut ids, mut latencies, mut statuses) = (Vec::new(), Vec::new(), Vec::new());
+                let mut i = 0usize;
+                while start.elapsed() < run_for {
+                    let body = &bodies[usize::from((i + w).is_multiple_of(4))];
+                    let t = std::time::Instant::now();
+                    let (status, d) =
+                        try_json(&addr, "POST", "/v1/allocate", body).expect("the server answers");
+                    latencies.push(t.elapsed());
+                    statuses.push(status);
+                    if status == 200 {
+                        ids.push(d["decision_id"].as_str().unwrap().to_owned());
+                    }
+                    i += 1;
+                }
+                (ids, latencies, statuses)
+            })
+        })
+        .collect();
+    let (mut ids, mut latencies, mut statuses) = (Vec::new(), Vec::new(), Vec::new());
+    for w in workers {
+        let (i, l, s) = w.join().unwrap();
+        ids.extend(i);
+        latencies.extend(l);
+        statuses.extend(s);
+    }
+    let elapsed = start.elapsed().as_secs_f64();
+    let (_, health) = server.json("GET", "/healthz", false, "");
+    assert!(server.stop().success());
+
+    latencies.sort();
+    let pct = |q: f64| latencies[((latencies.len() - 1) as f64 * q) as usize].as_secs_f64() * 1e3;
+    println!(
+        "load run: {} requests in {elapsed:.1} s ({:.0} req/s, 4 clients, a new connection each), \
+         p50 {:.2} ms, p99 {:.2} ms",
+        statuses.len(),
+        statuses.len() as f64 / elapsed,
+        pct(0.5),
+        pct(0.99)
+    );
+    assert!(statuses.len() >= 100, "the load ran: {} requests", statuses.len());
+    let errors: Vec<&u16> = statuses.iter().filter(|&&s| s >= 500).collect();
+    assert!(errors.is_empty(), "{} 5xx answers", errors.len());
+    assert!(statuses.iter().all(|&s| s == 200), "every request was valid: {statuses:?}");
+    assert_eq!(health["decision_log"]["dropped"], 0, "{health}");
+    let mut logged: Vec<String> =
+        runtime().block_on(logged_decisions(&url)).into_iter().map(|r| r.0).collect();
+    logged.sort();
+    ids.sort();
+    assert_eq!(logged, ids, "every answered decision is in the database");
+}
+
 /// One request, or `None` when the server is gone (refused, reset or closed early).
 fn try_json(addr: &str, method: &str, path: &str, body: &str) -> Option<(u16, Value)> {
     let mut stream = TcpStream::connect(addr).ok()?;
