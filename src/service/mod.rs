@@ -209,8 +209,9 @@ pub struct Ready {
     pub policies: Vec<String>,
 }
 
-/// Readiness: the database answers and the policies are loaded; 503 otherwise, so a load
-/// balancer sends no traffic to a replica that could not log or look up layouts.
+/// Readiness: the database answers and the policies are loaded (the baselines and the shipped
+/// learned policies, which every replica loads at start); 503 otherwise, so a load balancer
+/// sends no traffic to a replica that could not log or look up layouts.
 #[utoipa::path(
     get, path = "/readyz", tag = "service",
     responses(
@@ -223,11 +224,12 @@ pub async fn readyz(State(state): State<AppState>) -> Result<ApiJson<Ready>, Api
         metrics::count_db_error();
         return Err(ApiError::Unavailable("not ready: the database does not answer".to_owned()));
     }
-    let policies: Vec<String> = dcmrta_alloc::BASELINE_NAMES
+    let mut policies: Vec<String> = dcmrta_alloc::BASELINE_NAMES
         .iter()
         .filter(|n| allocate::policy(n).is_ok())
         .map(|n| (*n).to_owned())
         .collect();
+    policies.extend(state.policies.shipped());
     if policies.is_empty() {
         return Err(ApiError::Unavailable("not ready: no policy is loaded".to_owned()));
     }

@@ -239,6 +239,12 @@ pub struct PolicyRegistry {
 }
 
 impl PolicyRegistry {
+    /// The shipped learned policies' request names and versions (`dcmrta/A@1`), loaded at
+    /// start; uploads are not listed (they live in the database and load on first use).
+    pub fn shipped(&self) -> Vec<String> {
+        self.shipped.describe()
+    }
+
     /// A registry of the baselines, `shipped` and the uploads stored in `db`; version lists
     /// are re-read from the database after `ttl`.
     pub fn new(db: Db, ttl: Duration, shipped: Shipped) -> Self {

@@ -611,7 +611,7 @@ fn versions_are_in_natural_order() {
     assert_eq!(v, ["01", "1", "1.9", "1.10", "2", "10", "2026-01-31", "2026-12-15", "a", "b"]);
 }
 
-/// An experiment may compare learned policies (shipped or uploaded, with a version or not)
+/// `/readyz` lists the shipped learned policies, and an experiment may compare learned policies (shipped or uploaded, with a version or not)
 /// with the baselines; an arm naming a policy the service cannot run is refused.
 #[tokio::test]
 async fn experiments_take_learned_arms() {
@@ -636,6 +636,12 @@ async fn experiments_take_learned_arms() {
             .await
         }
     };
+    let ready = get(&app, "/readyz").await;
+    assert_eq!(ready.status.as_u16(), 200, "{}", ready.body);
+    assert_eq!(
+        ready.body["policies"],
+        json!(["random", "mpdm", "rbts", "lookahead", "dcmrta/carded@3"])
+    );
     for (name, arm) in [("learned", "dcmrta/carded"), ("pinned", "dcmrta/carded@3")] {
         let r = admin_post(create(name, arm)).await;
         assert_eq!(r.status.as_u16(), 201, "{arm}: {}", r.body);
