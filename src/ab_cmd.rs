@@ -74,6 +74,7 @@ pub fn run(a: &AbArgs) -> Result<(), CliError> {
     let nav = resolve::navigation(&a.nav, &layout)?;
     let policy = RemotePolicy::connect_experiment(
         &a.server,
+        a.token.as_deref(),
         &a.experiment,
         a.fleet.as_deref(),
         &layout,

@@ -45,6 +45,9 @@ pub struct AbArgs {
     /// the same host over HTTP).
     #[arg(long, value_name = "URL")]
     pub server: String,
+    /// Bearer token for a service started with `--client-token`.
+    #[arg(long, env = "DCMRTA_TOKEN", hide_env_values = true)]
+    pub token: Option<String>,
     /// The experiment every decision is routed by (create it first: POST /v1/experiments).
     #[arg(long)]
     pub experiment: String,
@@ -86,6 +89,10 @@ pub struct ServeArgs {
     /// Bearer token of the admin endpoints (layout writes); without it they are disabled.
     #[arg(long, env = "DCMRTA_ADMIN_TOKEN", hide_env_values = true)]
     pub admin_token: Option<String>,
+    /// Bearer token that allocation (HTTP and WebSocket) and outcome reports must carry (the
+    /// admin token is accepted too); without it they are open.
+    #[arg(long, env = "DCMRTA_CLIENT_TOKEN", hide_env_values = true)]
+    pub client_token: Option<String>,
     /// Largest JSON body and WebSocket message, in bytes.
     #[arg(long, env = "DCMRTA_MAX_BODY_BYTES", default_value_t = 1 << 20)]
     pub max_body_bytes: usize,
@@ -118,6 +125,10 @@ pub struct ServeArgs {
     /// Seconds between the server's WebSocket pings.
     #[arg(long, env = "DCMRTA_WS_PING_SECS", default_value_t = 30)]
     pub ws_ping_secs: u64,
+    /// Seconds open WebSocket sessions get at shutdown to answer what they have read and
+    /// close (1001, going away) before the decision log is flushed and the process exits.
+    #[arg(long, env = "DCMRTA_DRAIN_SECS", default_value_t = 10)]
+    pub drain_secs: u64,
     /// Seconds a replica trusts its copy of a registered layout before re-checking the
     /// database.
     #[arg(long, env = "DCMRTA_LAYOUT_TTL_SECS", default_value_t = 5)]
@@ -289,6 +300,9 @@ pub struct SimArgs {
     /// `ws://127.0.0.1:8080/v1/ws`) instead of deciding in-process.
     #[arg(long, value_name = "URL")]
     pub server: Option<String>,
+    /// Bearer token for a service (`--server`) started with `--client-token`.
+    #[arg(long, env = "DCMRTA_TOKEN", hide_env_values = true)]
+    pub token: Option<String>,
     /// Write a replay of the run to this file: one self-contained HTML page (canvas and
     /// script, no network) with play/pause, speed and a timeline; `FILE#t=42.5&paused` opens
     /// it at a time.

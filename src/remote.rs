@@ -18,6 +18,7 @@ use rand::RngCore;
 use serde_json::{Value, json};
 use tokio::net::TcpStream;
 use tokio_tungstenite::tungstenite::Message;
+use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::{MaybeTlsStream, WebSocketStream, connect_async};
 
 use crate::error::CliError;
@@ -54,8 +55,15 @@ pub struct RemoteDecision {
 
 impl RemotePolicy {
     /// Connects to `url` (e.g. `ws://127.0.0.1:8080/v1/ws`) for policy `name` on `layout`.
-    /// `nav` must be what the service uses for that layout.
-    pub fn connect(url: &str, name: &str, layout: &Layout, nav: &str) -> Result<Self, CliError> {
+    /// `nav` must be what the service uses for that layout; `token` is sent as
+    /// `Authorization: Bearer <token>` (for a service with a client token).
+    pub fn connect(
+        url: &str,
+        token: Option<&str>,
+        name: &str,
+        layout: &Layout,
+        nav: &str,
+    ) -> Result<Self, CliError> {
         let direct = layout.name() == "direct" || layout.name().starts_with("direct:");
         let compatible = if direct {
             nav == "direct"
@@ -78,9 +86,29 @@ impl RemotePolicy {
             .enable_all()
             .build()
             .map_err(|e| CliError::Usage(format!("cannot start the network runtime: {e}")))?;
-        let (socket, _) = runtime
-            .block_on(connect_async(url))
-            .map_err(|e| CliError::Usage(format!("cannot connect to {url}: {e}")))?;
+        let mut request = url
+            .into_client_request()
+            .map_err(|e| CliError::Usage(format!("--server {url}: {e}")))?;
+        if let Some(token) = token {
+            let value = format!("Bearer {token}")
+                .parse()
+                .map_err(|_| CliError::Usage("--token: not usable in an HTTP header".to_owned()))?;
+            request.headers_mut().insert("authorization", value);
+        }
+        let (socket, _) = runtime.block_on(connect_async(request)).map_err(|e| match e {
+            tokio_tungstenite::tungstenite::Error::Http(r) if r.status().as_u16() == 401 => {
+                let detail = r
+                    .body()
+                    .as_deref()
+                    .and_then(|b| serde_json::from_slice::<serde_json::Value>(b).ok())
+                    .and_then(|v| v["detail"].as_str().map(str::to_owned))
+                    .unwrap_or_else(|| "unauthorized".to_owned());
+                CliError::Usage(format!(
+                    "cannot connect to {url}: {detail}; give the service's client token with --token or DCMRTA_TOKEN"
+                ))
+            }
+            e => CliError::Usage(format!("cannot connect to {url}: {e}")),
+        })?;
         Ok(Self {
             name: name.to_string(),
             layout: layout_field,
@@ -97,12 +125,14 @@ impl RemotePolicy {
     /// reproducible.
     pub fn connect_experiment(
         url: &str,
+        token: Option<&str>,
         experiment: &str,
         fleet: Option<&str>,
         layout: &Layout,
         nav: &str,
     ) -> Result<Self, CliError> {
-        let mut policy = Self::connect(url, &format!("experiment:{experiment}"), layout, nav)?;
+        let mut policy =
+            Self::connect(url, token, &format!("experiment:{experiment}"), layout, nav)?;
         policy.experiment = Some(experiment.to_owned());
         policy.fleet = fleet.map(str::to_owned);
         Ok(policy)

@@ -115,7 +115,24 @@ pub fn policy(name: &str) -> Result<Box<dyn Policy>, CliError> {
                 "bad policy '{name}': expected dcmrta/<name> with a plain name"
             )));
         }
-        return onnx_policy(name, &policies_dir().join(format!("{stem}.onnx")));
+        let path = policies_dir().join(format!("{stem}.onnx"));
+        if !path.exists() {
+            let dir = policies_dir();
+            let shipped = shipped_names(&dir);
+            let known = if shipped.is_empty() {
+                format!(
+                    "there is no policy in {} (run from the repository root, or set {POLICIES_DIR_VAR} to the directory of the shipped policies)",
+                    dir.display()
+                )
+            } else {
+                format!("the policies in {} are {}", dir.display(), shipped.join(", "))
+            };
+            return Err(CliError::Usage(format!(
+                "unknown policy '{name}': {} does not exist; {known}",
+                path.display()
+            )));
+        }
+        return onnx_policy(name, &path);
     }
     if name.ends_with(".onnx") {
         return onnx_policy(name, Path::new(name));
@@ -124,6 +141,21 @@ pub fn policy(name: &str) -> Result<Box<dyn Policy>, CliError> {
         "unknown policy '{name}', expected one of {}, dcmrta/<name> or a .onnx file",
         BASELINE_NAMES.join(", ")
     )))
+}
+
+/// `dcmrta/<stem>` for every `<stem>.onnx` in `dir`, sorted; none when `dir` is unreadable.
+fn shipped_names(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .filter_map(|e| {
+            let path = e.ok()?.path();
+            let stem = path.file_stem()?.to_str()?.to_owned();
+            (path.extension()? == "onnx").then(|| format!("dcmrta/{stem}"))
+        })
+        .collect();
+    names.sort();
+    names
 }
 
 /// Loads the ONNX policy at `path`; every failure is one line naming the path and the reason.

@@ -1,5 +1,6 @@
 //! `dcmrta serve`: configuration → database (migrated) → decision log → HTTP server, stopped
-//! gracefully on SIGTERM or Ctrl-C (in-flight requests finish, the decision log is flushed).
+//! gracefully on SIGTERM or Ctrl-C (in-flight requests finish, open WebSocket sessions answer
+//! what they have read and close, the decision log is flushed).
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -72,7 +73,9 @@ async fn serve(args: &ServeArgs, shipped: Shipped) -> Result<(), CliError> {
         db.clone(),
         Duration::from_secs(args.layout_ttl_secs),
         shipped,
-    ));
+    ))
+    .with_client_token(args.client_token.as_deref().filter(|t| !t.is_empty()).map(Arc::from));
+    let drain = Arc::clone(&state.drain);
     let listener = tokio::net::TcpListener::bind(&args.listen)
         .await
         .map_err(|e| CliError::Usage(format!("cannot listen on {}: {e}", args.listen)))?;
@@ -81,8 +84,26 @@ async fn serve(args: &ServeArgs, shipped: Shipped) -> Result<(), CliError> {
         .map_err(|e| CliError::Usage(format!("cannot listen on {}: {e}", args.listen)))?;
     // Tests and scripts read this line to find a port chosen with `:0`.
     println!("dcmrta serve: listening on http://{address}");
-    let served = axum::serve(listener, app(state)).with_graceful_shutdown(stop_signal()).await;
-    tracing::info!("stopping; flushing the decision log");
+    let stop = {
+        let drain = Arc::clone(&drain);
+        async move {
+            stop_signal().await;
+            tracing::info!(
+                websocket_sessions = drain.open(),
+                "stopping: finishing requests and WebSocket sessions"
+            );
+            drain.stop();
+        }
+    };
+    let served = axum::serve(listener, app(state)).with_graceful_shutdown(stop).await;
+    let still_open = drain.finish(Duration::from_secs(args.drain_secs)).await;
+    if still_open > 0 {
+        tracing::warn!(
+            websocket_sessions = still_open,
+            "WebSocket sessions still open after --drain-secs; closing them"
+        );
+    }
+    tracing::info!("flushing the decision log");
     writer.shutdown().await;
     db.close().await;
     served.map_err(|e| CliError::Usage(format!("server failed: {e}")))

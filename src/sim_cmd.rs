@@ -145,7 +145,13 @@ pub fn run(a: &SimArgs) -> Result<(), CliError> {
         // Check the name here too, so a typo fails before connecting.
         Some(url) => {
             resolve::policy(&a.policy)?;
-            Box::new(crate::remote::RemotePolicy::connect(url, &a.policy, &layout, &a.nav)?)
+            Box::new(crate::remote::RemotePolicy::connect(
+                url,
+                a.token.as_deref(),
+                &a.policy,
+                &layout,
+                &a.nav,
+            )?)
         }
         None => resolve::policy(&a.policy)?,
     };

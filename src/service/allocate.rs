@@ -626,10 +626,12 @@ pub async fn allocate_batch(state: &AppState, body: &BatchBody) -> Result<BatchD
 
 /// Allocate one task to the free robot.
 #[utoipa::path(
-    post, path = "/v1/allocate", tag = "allocation",
+    post, path = "/v1/allocate", operation_id = "allocate", tag = "allocation",
     request_body = AllocateBody,
+    security((), ("client_token" = [])),
     responses(
         (status = 200, description = "The decision", body = Decision),
+        (status = 401, description = "The server requires a client token (--client-token) and the request has none or a wrong one", body = Problem, content_type = "application/problem+json"),
         (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
         (status = 413, description = "Body, robots or tasks over the limit", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not application/json", body = Problem, content_type = "application/problem+json"),
@@ -646,10 +648,12 @@ pub async fn allocate(
 
 /// Allocate tasks to several free robots in order; no task is assigned twice.
 #[utoipa::path(
-    post, path = "/v1/allocate/batch", tag = "allocation",
+    post, path = "/v1/allocate/batch", operation_id = "allocateBatch", tag = "allocation",
     request_body = BatchBody,
+    security((), ("client_token" = [])),
     responses(
         (status = 200, description = "One decision per free robot", body = BatchDecision),
+        (status = 401, description = "The server requires a client token (--client-token) and the request has none or a wrong one", body = Problem, content_type = "application/problem+json"),
         (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
         (status = 413, description = "Body, robots or tasks over the limit", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not application/json", body = Problem, content_type = "application/problem+json"),

@@ -385,7 +385,7 @@ fn unknown_experiment(name: &str, slug: &'static str) -> ApiError {
 
 /// Create an experiment (admin).
 #[utoipa::path(
-    post, path = "/v1/experiments", tag = "experiments",
+    post, path = "/v1/experiments", operation_id = "createExperiment", tag = "experiments",
     request_body = NewExperiment,
     responses(
         (status = 201, description = "Created", body = Experiment),
@@ -421,7 +421,7 @@ pub async fn create(
 
 /// List the experiments.
 #[utoipa::path(
-    get, path = "/v1/experiments", tag = "experiments",
+    get, path = "/v1/experiments", operation_id = "listExperiments", tag = "experiments",
     responses(
         (status = 200, description = "All experiments, newest first", body = ExperimentList),
         (status = 503, description = "The database is unavailable", body = Problem, content_type = "application/problem+json"),
@@ -440,7 +440,7 @@ async fn fetch(state: &AppState, name: &str) -> Result<Experiment, ApiError> {
 
 /// One experiment.
 #[utoipa::path(
-    get, path = "/v1/experiments/{name}", tag = "experiments",
+    get, path = "/v1/experiments/{name}", operation_id = "getExperiment", tag = "experiments",
     params(("name" = String, Path, description = "Experiment name")),
     responses(
         (status = 200, description = "The experiment", body = Experiment),
@@ -458,7 +458,7 @@ pub async fn get(
 /// Stop an experiment (admin): requests naming it are refused from now on; its report stays.
 /// Stopping a stopped experiment changes nothing.
 #[utoipa::path(
-    post, path = "/v1/experiments/{name}/stop", tag = "experiments",
+    post, path = "/v1/experiments/{name}/stop", operation_id = "stopExperiment", tag = "experiments",
     params(("name" = String, Path, description = "Experiment name")),
     responses(
         (status = 200, description = "The stopped experiment", body = Experiment),
@@ -551,7 +551,7 @@ pub struct Report {
 
 /// The report of an experiment.
 #[utoipa::path(
-    get, path = "/v1/experiments/{name}/report", tag = "experiments",
+    get, path = "/v1/experiments/{name}/report", operation_id = "experimentReport", tag = "experiments",
     params(("name" = String, Path, description = "Experiment name")),
     responses(
         (status = 200, description = "Per-arm statistics, comparisons with the control and a verdict", body = Report),

@@ -97,24 +97,34 @@ pub fn authorize(state: &AppState, headers: &HeaderMap) -> Result<(), ApiError> 
             "layout writes are disabled: the server has no admin token (--admin-token)".to_owned(),
         ));
     };
+    check_bearer(headers, &[expected], "admin")
+}
+
+/// Checks that `headers` carry `Authorization: Bearer <t>` with `t` one of `accepted`
+/// (compared in constant time); `what` names the token in the message.
+pub fn check_bearer(headers: &HeaderMap, accepted: &[&str], what: &str) -> Result<(), ApiError> {
     let Some(value) = headers.get(header::AUTHORIZATION) else {
-        return Err(ApiError::Unauthorized(
-            "missing Authorization: Bearer <token> header".to_owned(),
-        ));
+        return Err(ApiError::Unauthorized(format!(
+            "missing Authorization: Bearer <token> header (this server requires the {what} token)"
+        )));
     };
     let token = value.to_str().ok().and_then(|v| v.strip_prefix("Bearer ")).ok_or_else(|| {
         ApiError::Unauthorized("malformed Authorization header: expected Bearer <token>".to_owned())
     })?;
-    if bool::from(token.as_bytes().ct_eq(expected.as_bytes())) {
+    // Every candidate is compared, so the time does not tell which one matched.
+    let matched = accepted
+        .iter()
+        .fold(subtle::Choice::from(0), |any, t| any | token.as_bytes().ct_eq(t.as_bytes()));
+    if bool::from(matched) {
         Ok(())
     } else {
-        Err(ApiError::Unauthorized("wrong admin token".to_owned()))
+        Err(ApiError::Unauthorized(format!("wrong {what} token")))
     }
 }
 
 /// List the built-in and registered layouts.
 #[utoipa::path(
-    get, path = "/v1/layouts", tag = "layouts",
+    get, path = "/v1/layouts", operation_id = "listLayouts", tag = "layouts",
     responses(
         (status = 200, description = "All layouts", body = LayoutList),
         (status = 503, description = "The layout database is unavailable", body = Problem, content_type = "application/problem+json"),
@@ -149,7 +159,7 @@ pub async fn list(State(state): State<AppState>) -> Result<ApiJson<LayoutList>, 
 
 /// One layout: size, region counts and the grid as text.
 #[utoipa::path(
-    get, path = "/v1/layouts/{name}", tag = "layouts",
+    get, path = "/v1/layouts/{name}", operation_id = "getLayout", tag = "layouts",
     params(("name" = String, Path, description = "Layout name")),
     responses(
         (status = 200, description = "The layout", body = LayoutDetail),
@@ -179,7 +189,7 @@ pub async fn get(
 /// Register or replace a layout (admin). The body is the layout text: MovingAI `.map`, SBPL
 /// `.cfg` or the JSON grid format, recognised by its content.
 #[utoipa::path(
-    put, path = "/v1/layouts/{name}", tag = "layouts",
+    put, path = "/v1/layouts/{name}", operation_id = "putLayout", tag = "layouts",
     params(("name" = String, Path, description = "Layout name: 1-64 of A-Z a-z 0-9 _ - .")),
     request_body(content = String, content_type = "text/plain", description = "Layout text"),
     responses(
@@ -218,7 +228,7 @@ pub async fn put(
 
 /// Delete a registered layout (admin).
 #[utoipa::path(
-    delete, path = "/v1/layouts/{name}", tag = "layouts",
+    delete, path = "/v1/layouts/{name}", operation_id = "deleteLayout", tag = "layouts",
     params(("name" = String, Path, description = "Layout name")),
     responses(
         (status = 204, description = "Deleted"),

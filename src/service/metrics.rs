@@ -257,7 +257,7 @@ pub async fn track(State(state): State<AppState>, mut request: Request, next: Ne
 
 /// Prometheus metrics.
 #[utoipa::path(
-    get, path = "/metrics", tag = "service",
+    get, path = "/metrics", operation_id = "metrics", tag = "service",
     responses((status = 200, description = "Metrics in the Prometheus text exposition format 0.0.4", content_type = "text/plain; version=0.0.4",
         example = "# TYPE dcmrta_http_requests_total counter\ndcmrta_http_requests_total{route=\"/v1/allocate\",status=\"200\"} 42\n"))
 )]

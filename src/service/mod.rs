@@ -27,11 +27,13 @@ mod policies_tests;
 mod tests;
 
 use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
 use axum::Router;
-use axum::extract::{DefaultBodyLimit, State};
-use axum::response::IntoResponse;
+use axum::extract::{DefaultBodyLimit, Request, State};
+use axum::middleware::Next;
+use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
@@ -96,6 +98,9 @@ pub struct AppState {
     pub log: DecisionLog,
     /// The admin token; `None` disables layout writes.
     pub admin_token: Option<Arc<str>>,
+    /// The client token; when set, allocation (HTTP and WebSocket) and outcomes require it
+    /// (or the admin token).
+    pub client_token: Option<Arc<str>>,
     /// Limits.
     pub limits: Arc<Limits>,
     /// Permits for decisions in flight (`limits.max_in_flight` of them).
@@ -106,6 +111,8 @@ pub struct AppState {
     pub metrics: Arc<Metrics>,
     /// The policies requests may name (baselines, shipped and uploaded learned policies).
     pub policies: Arc<PolicyRegistry>,
+    /// Open WebSocket sessions, asked to finish at shutdown.
+    pub drain: Arc<Drain>,
 }
 
 impl AppState {
@@ -127,12 +134,20 @@ impl AppState {
             registry,
             log,
             admin_token,
+            client_token: None,
             limits: Arc::new(limits),
             in_flight,
             experiments,
             metrics: Arc::new(Metrics::default()),
             policies,
+            drain: Arc::new(Drain::default()),
         }
+    }
+
+    /// This state requiring `token` (or the admin token) for allocation and outcomes.
+    pub fn with_client_token(mut self, token: Option<Arc<str>>) -> Self {
+        self.client_token = token;
+        self
     }
 
     /// This state with `policies` instead of the baselines and uploads only.
@@ -140,6 +155,87 @@ impl AppState {
         self.policies = Arc::new(policies);
         self
     }
+}
+
+/// The WebSocket sessions still open, and the signal asking them to finish.
+///
+/// axum's graceful shutdown waits for HTTP requests, but an upgraded connection lives in its
+/// own task that the server no longer tracks. At shutdown [`Drain::stop`] tells every session
+/// to stop reading, answer what it has read and close with 1001 (going away);
+/// [`Drain::finish`] then waits for them before the decision log is flushed.
+#[derive(Debug)]
+pub struct Drain {
+    stopping: tokio::sync::watch::Sender<bool>,
+    open: AtomicUsize,
+    idle: tokio::sync::Notify,
+}
+
+impl Default for Drain {
+    fn default() -> Self {
+        Drain {
+            stopping: tokio::sync::watch::Sender::new(false),
+            open: AtomicUsize::new(0),
+            idle: tokio::sync::Notify::new(),
+        }
+    }
+}
+
+/// One open session, counted until dropped.
+pub struct SessionGuard(Arc<Drain>);
+
+impl Drop for SessionGuard {
+    fn drop(&mut self) {
+        if self.0.open.fetch_sub(1, Ordering::SeqCst) == 1 {
+            self.0.idle.notify_waiters();
+        }
+    }
+}
+
+impl Drain {
+    /// Counts a new session; its receiver turns `true` when the server stops.
+    pub fn session(self: &Arc<Self>) -> (SessionGuard, tokio::sync::watch::Receiver<bool>) {
+        self.open.fetch_add(1, Ordering::SeqCst);
+        (SessionGuard(Arc::clone(self)), self.stopping.subscribe())
+    }
+
+    /// Asks every session (open now or opened later) to finish.
+    pub fn stop(&self) {
+        self.stopping.send_replace(true);
+    }
+
+    /// Sessions open now.
+    pub fn open(&self) -> usize {
+        self.open.load(Ordering::SeqCst)
+    }
+
+    /// Waits until no session is open or `timeout` has passed; returns the sessions still
+    /// open.
+    pub async fn finish(&self, timeout: Duration) -> usize {
+        let deadline = tokio::time::Instant::now() + timeout;
+        loop {
+            // Created before the count is read, so a session ending in between still wakes us.
+            let idle = self.idle.notified();
+            let open = self.open();
+            if open == 0 {
+                return 0;
+            }
+            if tokio::time::timeout_at(deadline, idle).await.is_err() {
+                return self.open();
+            }
+        }
+    }
+}
+
+/// Requires the client token (or the admin token) when the server has one.
+async fn client_auth(State(state): State<AppState>, request: Request, next: Next) -> Response {
+    if let Some(client) = state.client_token.as_deref() {
+        let accepted: Vec<&str> =
+            std::iter::once(client).chain(state.admin_token.as_deref()).collect();
+        if let Err(e) = layouts::check_bearer(request.headers(), &accepted, "client") {
+            return e.into_response();
+        }
+    }
+    next.run(request).await
 }
 
 /// `GET /healthz`.
@@ -184,7 +280,7 @@ impl From<LogStats> for LogStatsBody {
 
 /// Liveness, database state and decision log counters.
 #[utoipa::path(
-    get, path = "/healthz", tag = "service",
+    get, path = "/healthz", operation_id = "healthz", tag = "service",
     responses((status = 200, description = "The service answers", body = Health))
 )]
 pub async fn healthz(State(state): State<AppState>) -> ApiJson<Health> {
@@ -213,7 +309,7 @@ pub struct Ready {
 /// learned policies, which every replica loads at start); 503 otherwise, so a load balancer
 /// sends no traffic to a replica that could not log or look up layouts.
 #[utoipa::path(
-    get, path = "/readyz", tag = "service",
+    get, path = "/readyz", operation_id = "readyz", tag = "service",
     responses(
         (status = 200, description = "Ready to serve", body = Ready),
         (status = 503, description = "The database is unreachable or no policy is loaded", body = Problem, content_type = "application/problem+json"),
@@ -241,9 +337,13 @@ pub fn app(state: AppState) -> Router {
     let body_limit = DefaultBodyLimit::max(state.limits.max_body_bytes);
     let layout_limit = DefaultBodyLimit::max(state.limits.max_layout_bytes);
     let policy_limit = DefaultBodyLimit::max(state.limits.max_policy_bytes);
+    let client = axum::middleware::from_fn_with_state(state.clone(), client_auth);
+    // The API page: Swagger UI's own files, reading the description from /openapi.json.
+    let docs = utoipa_swagger_ui::SwaggerUi::new("/docs")
+        .config(utoipa_swagger_ui::Config::new(["/openapi.json"]));
     Router::new()
-        .route("/v1/allocate", post(allocate::allocate).layer(body_limit))
-        .route("/v1/allocate/batch", post(allocate::batch).layer(body_limit))
+        .route("/v1/allocate", post(allocate::allocate).layer(body_limit).layer(client.clone()))
+        .route("/v1/allocate/batch", post(allocate::batch).layer(body_limit).layer(client.clone()))
         .route("/v1/layouts", get(layouts::list))
         .route(
             "/v1/layouts/{name}",
@@ -254,7 +354,7 @@ pub fn app(state: AppState) -> Router {
             "/v1/policies/{name}",
             get(policies::get).put(policies::put).delete(policies::delete).layer(policy_limit),
         )
-        .route("/v1/ws", get(ws::handler))
+        .route("/v1/ws", get(ws::handler).layer(client.clone()))
         .route(
             "/v1/experiments",
             post(experiments::create).get(experiments::list).layer(body_limit),
@@ -262,11 +362,12 @@ pub fn app(state: AppState) -> Router {
         .route("/v1/experiments/{name}", get(experiments::get))
         .route("/v1/experiments/{name}/stop", post(experiments::stop))
         .route("/v1/experiments/{name}/report", get(experiments::report))
-        .route("/v1/decisions/{id}/outcome", post(outcomes::post).layer(body_limit))
+        .route("/v1/decisions/{id}/outcome", post(outcomes::post).layer(body_limit).layer(client))
         .route("/healthz", get(healthz))
         .route("/readyz", get(readyz))
         .route("/metrics", get(metrics::serve))
         .route("/openapi.json", get(openapi::serve))
+        .merge(docs)
         .fallback(problem::not_found)
         .method_not_allowed_fallback(problem::method_not_allowed)
         .route_layer(axum::middleware::from_fn_with_state(state.clone(), metrics::mark_route))

@@ -23,7 +23,7 @@ use super::{Health, LogStatsBody, Ready};
 #[openapi(
     info(
         title = "dcmrta allocation service",
-        description = "Warehouse multi-robot task allocation (DC-MRTA): which queued task a free robot takes next. Errors are RFC 9457 problem details. WebSocket: GET /v1/ws with messages {seq, type: \"allocate\", ...AllocateBody} answered by {seq, type: \"decision\", ...Decision} or {seq, type: \"error\", problem}; {seq, type: \"outcome\", decision_id, ttd} reports an outcome. A/B experiments: POST /v1/experiments, then name the experiment instead of a policy in allocation requests; report outcomes; GET /v1/experiments/{name}/report.",
+        description = "Warehouse multi-robot task allocation (DC-MRTA): which queued task a free robot takes next. Errors are RFC 9457 problem details. WebSocket: GET /v1/ws with messages {seq, type: \"allocate\", ...AllocateBody} answered by {seq, type: \"decision\", ...Decision} or {seq, type: \"error\", problem}; {seq, type: \"outcome\", decision_id, ttd} reports an outcome. Allocation and outcomes require the client token (Authorization: Bearer) only when the server was started with one. The interactive page is GET /docs/. A/B experiments: POST /v1/experiments, then name the experiment instead of a policy in allocation requests; report outcomes; GET /v1/experiments/{name}/report.",
         license(name = "MIT")
     ),
     paths(
@@ -55,19 +55,21 @@ use super::{Health, LogStatsBody, Ready};
         NewExperiment, Arm, Unit, Experiment, ExperimentList, Report, ArmReport, Comparison,
         OutcomeBody, Outcome, PolicyList, PolicyInfo, PolicyVersion, PolicyUpload, OnnxModel
     )),
-    modifiers(&AdminToken)
+    modifiers(&BearerTokens)
 )]
 pub struct ApiDoc;
 
-struct AdminToken;
+struct BearerTokens;
 
-impl Modify for AdminToken {
+impl Modify for BearerTokens {
     fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
         let components = openapi.components.get_or_insert_with(Default::default);
-        components.add_security_scheme(
-            "admin_token",
-            SecurityScheme::Http(HttpBuilder::new().scheme(HttpAuthScheme::Bearer).build()),
-        );
+        for name in ["admin_token", "client_token"] {
+            components.add_security_scheme(
+                name,
+                SecurityScheme::Http(HttpBuilder::new().scheme(HttpAuthScheme::Bearer).build()),
+            );
+        }
     }
 }
 
@@ -81,7 +83,7 @@ pub fn json() -> String {
 
 /// This OpenAPI description.
 #[utoipa::path(
-    get, path = "/openapi.json", tag = "service",
+    get, path = "/openapi.json", operation_id = "openapi", tag = "service",
     responses((status = 200, description = "The OpenAPI 3.1 description", content_type = "application/json"))
 )]
 pub async fn serve() -> Response {

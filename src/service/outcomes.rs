@@ -136,11 +136,13 @@ pub async fn record(
 
 /// Report the observed outcome of a decision.
 #[utoipa::path(
-    post, path = "/v1/decisions/{id}/outcome", tag = "experiments",
+    post, path = "/v1/decisions/{id}/outcome", operation_id = "postOutcome", tag = "experiments",
     params(("id" = String, Path, description = "The decision id from the allocation answer")),
     request_body = OutcomeBody,
+    security((), ("client_token" = [])),
     responses(
         (status = 201, description = "Recorded", body = Outcome),
+        (status = 401, description = "The server requires a client token (--client-token) and the request has none or a wrong one", body = Problem, content_type = "application/problem+json"),
         (status = 200, description = "The same outcome was recorded before", body = Outcome),
         (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such decision (after waiting briefly for a decision still being logged)", body = Problem, content_type = "application/problem+json"),

@@ -892,7 +892,7 @@ pub struct OnnxModel(pub Vec<u8>);
 
 /// List every policy: the baselines and the learned policies with their versions and cards.
 #[utoipa::path(
-    get, path = "/v1/policies", tag = "policies",
+    get, path = "/v1/policies", operation_id = "listPolicies", tag = "policies",
     responses(
         (status = 200, description = "All policies", body = PolicyList),
         (status = 503, description = "The database is unavailable", body = Problem, content_type = "application/problem+json"),
@@ -904,7 +904,7 @@ pub async fn list(State(state): State<AppState>) -> Result<ApiJson<PolicyList>, 
 
 /// One policy with its versions and cards.
 #[utoipa::path(
-    get, path = "/v1/policies/{name}", tag = "policies",
+    get, path = "/v1/policies/{name}", operation_id = "getPolicy", tag = "policies",
     params(("name" = String, Path, description = "A baseline (`mpdm`) or a learned policy's bare name (`A` for `dcmrta/A`; `dcmrta%2FA` works too)", example = "A")),
     responses(
         (status = 200, description = "The policy", body = PolicyInfo),
@@ -928,7 +928,7 @@ pub async fn get(
 /// (interface, metadata, a probe run) before it is accepted. The version is `?version=`, else
 /// the version of the card inside the model, else `1`. The card is the one inside the model.
 #[utoipa::path(
-    put, path = "/v1/policies/{name}", tag = "policies",
+    put, path = "/v1/policies/{name}", operation_id = "putPolicy", tag = "policies",
     params(
         ("name" = String, Path, description = "Bare name, requested as `dcmrta/<name>`: 1-64 of A-Z a-z 0-9 _ - ., not starting with '.'", example = "A"),
         ("version" = Option<String>, Query, description = "Version to store it as (default: the card's, else 1)", example = "2"),
@@ -973,7 +973,7 @@ pub async fn put(
 
 /// Delete the uploaded versions of a learned policy, or one with `?version=` (admin).
 #[utoipa::path(
-    delete, path = "/v1/policies/{name}", tag = "policies",
+    delete, path = "/v1/policies/{name}", operation_id = "deletePolicy", tag = "policies",
     params(
         ("name" = String, Path, description = "Bare name", example = "A"),
         ("version" = Option<String>, Query, description = "Only this version", example = "2"),

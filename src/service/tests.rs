@@ -874,6 +874,18 @@ fn committed_openapi_matches_the_code() {
     {
         assert!(doc["paths"].get(path).is_some(), "{path} is documented");
     }
+    // Client generators need one operationId per operation.
+    let mut ids: Vec<&str> = doc["paths"]
+        .as_object()
+        .unwrap()
+        .values()
+        .flat_map(|ops| ops.as_object().unwrap().values())
+        .map(|op| op["operationId"].as_str().expect("every operation has an operationId"))
+        .collect();
+    let operations = ids.len();
+    ids.sort_unstable();
+    ids.dedup();
+    assert_eq!(ids.len(), operations, "operationIds repeat: {ids:?}");
 }
 
 /// Issue 5: with every decision permit taken a request is shed with 503 `overloaded` at once
@@ -1462,4 +1474,173 @@ async fn fuzzed_websocket_frames_are_answered_with_errors() {
         }
     }
     assert!(replies.iter().any(|r| r["seq"] == 999 && r["type"] == "decision"), "{replies:?}");
+}
+
+/// Issue 5: with a client token, allocation (HTTP, batch, WebSocket) and outcomes need it or
+/// the admin token; everything else stays as it was.
+#[tokio::test]
+async fn a_client_token_guards_allocation_and_outcomes_only() {
+    let (state, _writer) = state(Limits::default()).await;
+    let app = app(state.with_client_token(Some(Arc::from("client-secret"))));
+    let body = Body::from(direct_body().to_string());
+    let r = call(&app, "POST", "/v1/allocate", None, body).await;
+    assert_problem(&r, 401, "unauthorized", "requires the client token", "no token");
+    for (auth, ok) in [
+        ("Bearer wrong", false),
+        ("Bearer client-secret-and-more", false),
+        ("Basic Y2xpZW50", false),
+        ("Bearer client-secret", true),
+        ("Bearer s3cret-token", true),
+    ] {
+        let body = Body::from(direct_body().to_string());
+        let r = call(&app, "POST", "/v1/allocate", Some(auth), body).await;
+        if ok {
+            assert_eq!(r.status, StatusCode::OK, "{auth}: {}", r.body);
+        } else {
+            assert_eq!(r.status, StatusCode::UNAUTHORIZED, "{auth}: {}", r.body);
+        }
+    }
+    let batch = with(direct_body(), "free_robots", json!([1]));
+    let r = post(&app, "/v1/allocate/batch", &batch).await;
+    assert_problem(&r, 401, "unauthorized", "client token", "batch");
+    let outcome = format!("/v1/decisions/{}/outcome", uuid::Uuid::new_v4());
+    let r = post(&app, &outcome, &json!({"ttd": 1.0})).await;
+    assert_problem(&r, 401, "unauthorized", "client token", "outcome");
+    let upgrade = Request::builder()
+        .uri("/v1/ws")
+        .header(header::CONNECTION, "upgrade")
+        .header(header::UPGRADE, "websocket")
+        .header(header::SEC_WEBSOCKET_VERSION, "13")
+        .header(header::SEC_WEBSOCKET_KEY, "dGhlIHNhbXBsZSBub25jZQ==")
+        .body(Body::empty())
+        .unwrap();
+    let response = app.clone().oneshot(upgrade).await.unwrap();
+    assert_eq!(response.status(), StatusCode::UNAUTHORIZED, "websocket upgrade");
+    for open in ["/v1/layouts", "/v1/policies", "/v1/experiments", "/healthz", "/openapi.json"] {
+        let r = app.clone().oneshot(Request::get(open).body(Body::empty()).unwrap()).await;
+        assert_eq!(r.unwrap().status(), StatusCode::OK, "{open}");
+    }
+}
+
+async fn get_raw(app: &Router, uri: &str) -> (StatusCode, String, String) {
+    let response = app.clone().oneshot(Request::get(uri).body(Body::empty()).unwrap()).await;
+    let response = response.unwrap();
+    let status = response.status();
+    let header_of =
+        |h| response.headers().get(h).map(|v: &header::HeaderValue| v.to_str().unwrap().to_owned());
+    let kind = header_of(header::CONTENT_TYPE).or(header_of(header::LOCATION)).unwrap_or_default();
+    let bytes = axum::body::to_bytes(response.into_body(), usize::MAX).await.unwrap();
+    (status, kind, String::from_utf8_lossy(&bytes).into_owned())
+}
+
+/// Issue 5: the API page is served from the binary: every file it loads is a relative URL
+/// the service answers, and it reads the description from /openapi.json.
+#[tokio::test]
+async fn the_api_page_is_served_offline() {
+    let (state, _writer) = state(Limits::default()).await;
+    let app = app(state);
+    let (status, location, _) = get_raw(&app, "/docs").await;
+    assert_eq!((status.as_u16(), location.as_str()), (303, "/docs/"));
+    let (status, kind, html) = get_raw(&app, "/docs/").await;
+    assert_eq!(status, StatusCode::OK);
+    assert!(kind.starts_with("text/html"), "{kind}");
+    let mut assets = Vec::new();
+    for attribute in ["src=\"", "href=\""] {
+        for (at, _) in html.match_indices(attribute) {
+            let rest = &html[at + attribute.len()..];
+            assets.push(rest[..rest.find('"').unwrap()].to_owned());
+        }
+    }
+    assert!(assets.iter().any(|a| a.ends_with("swagger-ui-bundle.js")), "{assets:?}");
+    for asset in &assets {
+        assert!(!asset.contains("//"), "{asset} is not served by the service");
+        let path = format!("/docs/{}", asset.trim_start_matches("./"));
+        let (status, _, _) = get_raw(&app, &path).await;
+        assert_eq!(status, StatusCode::OK, "{path}");
+    }
+    let (_, _, init) = get_raw(&app, "/docs/swagger-initializer.js").await;
+    assert!(init.contains("\"url\": \"/openapi.json\""), "{init}");
+}
+
+/// Issue 5: at shutdown a session answers what it has read, then closes with 1001 while the
+/// peer is still connected; a session opened after the stop closes at once.
+#[tokio::test]
+async fn websocket_sessions_drain_at_shutdown() {
+    let limits = Limits { outcome_wait: Duration::from_millis(600), ..Limits::default() };
+    let (state, _writer) = state(limits).await;
+    let (in_tx, in_rx) = tokio::sync::mpsc::channel::<Result<Frame, ()>>(16);
+    let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<Frame>(64);
+    let stream =
+        futures_util::stream::unfold(in_rx, |mut rx| async { rx.recv().await.map(|f| (f, rx)) });
+    let sink = futures_util::sink::unfold(out_tx, |tx, frame: Frame| async move {
+        tx.send(frame).await.map_err(|_| ())?;
+        Ok::<_, ()>(tx)
+    });
+    let task = tokio::spawn(session(
+        state.clone(),
+        Box::pin(sink),
+        Box::pin(stream),
+        4,
+        Duration::from_secs(60),
+    ));
+    let mut decide = direct_body();
+    decide["seq"] = json!(1);
+    decide["type"] = json!("allocate");
+    in_tx.send(Ok(Frame::Text(decide.to_string()))).await.unwrap();
+    let Some(Frame::Text(first)) = out_rx.recv().await else { panic!("no answer") };
+    assert_eq!(serde_json::from_str::<Value>(&first).unwrap()["type"], "decision");
+    assert_eq!(state.drain.open(), 1);
+    // An outcome for an unknown decision waits `outcome_wait` before its 404: in flight when
+    // the stop comes.
+    let waiting = json!({"seq": 2, "type": "outcome", "decision_id": uuid::Uuid::new_v4().to_string(), "ttd": 1.0});
+    in_tx.send(Ok(Frame::Text(waiting.to_string()))).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    state.drain.stop();
+    let closed = tokio::time::timeout(Duration::from_secs(5), task).await;
+    assert!(closed.is_ok(), "the session did not close at the stop");
+    let mut out = Vec::new();
+    while let Ok(f) = out_rx.try_recv() {
+        out.push(f);
+    }
+    assert_eq!(out.len(), 2, "{out:?}");
+    let Frame::Text(second) = &out[0] else { panic!("{out:?}") };
+    let second: Value = serde_json::from_str(second).unwrap();
+    assert_eq!(
+        (second["seq"].clone(), second["problem"]["status"].clone()),
+        (json!(2), json!(404))
+    );
+    assert_eq!(out[1], Frame::GoingAway);
+    assert_eq!(state.drain.finish(Duration::from_secs(1)).await, 0);
+    // The peer is still there, but nothing more is read.
+    assert!(in_tx.send(Ok(Frame::Text(decide.to_string()))).await.is_err() || in_tx.is_closed());
+    let (late_tx, late_rx) = tokio::sync::mpsc::channel::<Result<Frame, ()>>(4);
+    late_tx.send(Ok(Frame::Text(decide.to_string()))).await.unwrap();
+    let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<Frame>(4);
+    let stream =
+        futures_util::stream::unfold(late_rx, |mut rx| async { rx.recv().await.map(|f| (f, rx)) });
+    let sink = futures_util::sink::unfold(out_tx, |tx, frame: Frame| async move {
+        tx.send(frame).await.map_err(|_| ())?;
+        Ok::<_, ()>(tx)
+    });
+    session(state, Box::pin(sink), Box::pin(stream), 4, Duration::from_secs(60)).await;
+    assert_eq!(out_rx.recv().await, Some(Frame::GoingAway));
+    assert_eq!(out_rx.recv().await, None, "a session opened after the stop answered");
+    drop(late_tx);
+}
+
+/// `Drain::finish` gives up after its timeout and reports the sessions still open.
+#[tokio::test]
+async fn drain_finish_reports_sessions_that_stay_open() {
+    let drain = Arc::new(super::Drain::default());
+    let (guard, mut stopping) = drain.session();
+    drain.stop();
+    assert!(stopping.changed().await.is_ok() && *stopping.borrow());
+    assert_eq!(drain.finish(Duration::from_millis(50)).await, 1);
+    let waiter = {
+        let drain = Arc::clone(&drain);
+        tokio::spawn(async move { drain.finish(Duration::from_secs(5)).await })
+    };
+    tokio::time::sleep(Duration::from_millis(20)).await;
+    drop(guard);
+    assert_eq!(waiter.await.unwrap(), 0);
 }

@@ -10,7 +10,8 @@
 //! Up to `window` requests are worked on at once (answers may come out of order; `seq` pairs
 //! them); beyond that the session stops reading, so a fast client is slowed down rather than
 //! buffered without bound. The server pings every `ping_interval` and closes a connection that
-//! has not answered the previous ping.
+//! has not answered the previous ping. When the server shuts down, a session stops reading,
+//! answers the messages it has read and closes with 1001 (going away).
 //!
 //! [`session`] is written over any `Sink`/`Stream` of [`Frame`]s, so it is unit-tested with
 //! channels; [`handler`] adapts axum's WebSocket to it.
@@ -27,7 +28,7 @@ use serde_json::{Map, Value};
 use super::AppState;
 use super::allocate::{AllocateBody, allocate_one};
 use super::outcomes::{self, OutcomeBody};
-use super::problem::ApiError;
+use super::problem::{ApiError, Problem};
 
 /// A parsed message.
 enum Request {
@@ -46,8 +47,10 @@ pub enum Frame {
     Ping(Vec<u8>),
     /// A pong.
     Pong(Vec<u8>),
-    /// The peer closes.
+    /// The peer closes, or the session closes normally.
     Close,
+    /// The session closes because the server is shutting down (close code 1001).
+    GoingAway,
 }
 
 /// Answers one text message.
@@ -152,13 +155,23 @@ pub async fn session<S, R, E>(
     S: Sink<Frame> + Unpin,
     R: Stream<Item = Result<Frame, E>> + Unpin,
 {
+    let (_open, mut stopping) = state.drain.session();
     let mut in_flight = FuturesUnordered::new();
     let mut ping = tokio::time::interval(ping_interval);
     ping.reset();
     let mut awaiting_pong = false;
-    let mut reading = true;
+    let mut going_away = *stopping.borrow_and_update();
+    let mut reading = !going_away;
     loop {
+        if !reading && in_flight.is_empty() {
+            break;
+        }
         tokio::select! {
+            // Shutdown: read nothing more, answer what was read, then close with 1001.
+            _ = stopping.changed(), if !going_away => {
+                going_away = true;
+                reading = false;
+            }
             Some(reply) = in_flight.next(), if !in_flight.is_empty() => {
                 if sink.send(Frame::Text(reply)).await.is_err() {
                     return;
@@ -180,7 +193,7 @@ pub async fn session<S, R, E>(
                     Some(Ok(Frame::Pong(_))) => awaiting_pong = false,
                     Some(Ok(Frame::Ping(_))) => {}
                     // Finish the requests already received, then stop.
-                    Some(Ok(Frame::Close)) | Some(Err(_)) | None => reading = false,
+                    Some(Ok(Frame::Close | Frame::GoingAway)) | Some(Err(_)) | None => reading = false,
                 }
             }
             _ = ping.tick() => {
@@ -193,19 +206,18 @@ pub async fn session<S, R, E>(
                 }
             }
         }
-        if !reading && in_flight.is_empty() {
-            break;
-        }
     }
-    let _ = sink.send(Frame::Close).await;
+    let _ = sink.send(if going_away { Frame::GoingAway } else { Frame::Close }).await;
 }
 
 /// Allocation over a WebSocket (see the module documentation for the messages).
 #[utoipa::path(
-    get, path = "/v1/ws", tag = "allocation",
+    get, path = "/v1/ws", operation_id = "websocket", tag = "allocation",
     description = "Upgrade to a WebSocket. Send text messages {\"seq\": n, \"type\": \"allocate\", ...AllocateBody}; each is answered by {\"seq\": n, \"type\": \"decision\", ...Decision} or {\"seq\": n, \"type\": \"error\", \"problem\": Problem}. {\"seq\": n, \"type\": \"outcome\", \"decision_id\": id, \"ttd\": s, \"completion_s\"?: s} reports an outcome (as POST /v1/decisions/{id}/outcome) and is answered {\"seq\": n, \"type\": \"outcome\", ...Outcome, \"created\": bool}. Bad messages do not close the connection; up to the server's window of messages are worked on at once and answers may arrive out of order.",
+    security((), ("client_token" = [])),
     responses(
         (status = 101, description = "Switching to the WebSocket protocol"),
+        (status = 401, description = "The server requires a client token (--client-token) and the request has none or a wrong one", body = Problem, content_type = "application/problem+json"),
         (status = 400, description = "Not a WebSocket upgrade request"),
     )
 )]
@@ -228,6 +240,10 @@ async fn run(state: AppState, socket: WebSocket, window: usize, ping: Duration) 
             Frame::Ping(p) => Message::Ping(p.into()),
             Frame::Pong(p) => Message::Pong(p.into()),
             Frame::Close => Message::Close(None),
+            Frame::GoingAway => Message::Close(Some(axum::extract::ws::CloseFrame {
+                code: axum::extract::ws::close_code::AWAY,
+                reason: "the server is shutting down".into(),
+            })),
         })
     });
     let stream = stream.map(|m| {

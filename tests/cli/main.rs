@@ -244,6 +244,10 @@ fn errors_are_messages_with_status_2() {
         &["sim", "--layout", "direct:4x4", "--robots", "17"],
         "cannot place 17 robots on the 16 reachable free cells",
     );
+    check_error(
+        &["sim", "--policy", "dcmrta/Nope"],
+        "unknown policy 'dcmrta/Nope': policies/Nope.onnx does not exist; the policies in policies are dcmrta/A, dcmrta/B",
+    );
     check_error(&["sim", "--tasks", "0"], "--tasks must be at least 1");
     check_error(&["sim", "--queue", "0"], "the queue must hold at least one task");
     check_error(&["sim", "--robots", "-3"], "error:");

@@ -212,8 +212,26 @@ fn chromium() -> Option<PathBuf> {
         .find(|p| p.is_file())
 }
 
+/// Runs `check` with Chromium's path and a work directory; when Chromium is missing, says
+/// the check was skipped (or fails when `DCMRTA_REQUIRE_CHROMIUM=1`, as in CI) and returns
+/// `None`.
+pub(super) fn with_chromium<T>(check: impl FnOnce(&Path, &Path) -> T) -> Option<T> {
+    let Some(bin) = chromium() else {
+        let required = std::env::var("DCMRTA_REQUIRE_CHROMIUM").is_ok_and(|v| v == "1");
+        assert!(!required, "DCMRTA_REQUIRE_CHROMIUM=1 but chromium was not found on PATH");
+        // Written past the test harness's capture, so that the skip is seen.
+        let _ = writeln!(
+            std::io::stderr(),
+            "SKIPPED: chromium not found; install Debian's chromium to run the browser check"
+        );
+        return None;
+    };
+    let work = temp("browser.html").parent().unwrap().to_path_buf();
+    Some(check(&bin, &work))
+}
+
 /// Runs headless Chromium with `args` on a fresh profile; returns its standard output.
-fn run_chromium(bin: &Path, work: &Path, args: &[String]) -> String {
+pub(super) fn run_chromium(bin: &Path, work: &Path, args: &[String]) -> String {
     static RUNS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
     let n = RUNS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let profile = work.join(format!("profile-{n}"));
@@ -288,19 +306,12 @@ fn file_url(path: &Path, fragment: &str) -> String {
 /// breaks the page's data and checks that the error is seen.
 #[test]
 fn replay_plays_in_headless_chromium() {
-    let Some(bin) = chromium() else {
-        let required = std::env::var("DCMRTA_REQUIRE_CHROMIUM").is_ok_and(|v| v == "1");
-        assert!(!required, "DCMRTA_REQUIRE_CHROMIUM=1 but chromium was not found on PATH");
-        // Written past the test harness's capture, so that the skip is seen.
-        let _ = writeln!(
-            std::io::stderr(),
-            "SKIPPED: chromium not found; install Debian's chromium to run the browser check"
-        );
-        return;
-    };
+    with_chromium(replay_plays_in);
+}
+
+fn replay_plays_in(bin: &Path, work: &Path) {
     let started = Instant::now();
     let html = temp("browser.html");
-    let work = html.parent().unwrap().to_path_buf();
     let o = dcmrta(&[
         "sim",
         "--layout",
@@ -318,8 +329,8 @@ fn replay_plays_in_headless_chromium() {
     let url = file_url(&html, "t=20&paused");
 
     let dom = run_chromium(
-        &bin,
-        &work,
+        bin,
+        work,
         &["--virtual-time-budget=2000".into(), "--dump-dom".into(), url.clone()],
     );
     let attr = |name: &str| {
@@ -338,8 +349,8 @@ fn replay_plays_in_headless_chromium() {
     let shot = work.join("browser.png");
     let _ = std::fs::remove_file(&shot);
     run_chromium(
-        &bin,
-        &work,
+        bin,
+        work,
         &[
             "--virtual-time-budget=2000".into(),
             "--window-size=1100,1000".into(),
@@ -362,7 +373,7 @@ fn replay_plays_in_headless_chromium() {
     let page = std::fs::read_to_string(&html).unwrap();
     let broken = work.join("broken.html");
     std::fs::write(&broken, page.replacen("\"positions\":\"", "\"positions\":\"!!", 1)).unwrap();
-    let dom = run_chromium(&bin, &work, &["--dump-dom".into(), file_url(&broken, "paused")]);
+    let dom = run_chromium(bin, work, &["--dump-dom".into(), file_url(&broken, "paused")]);
     let errors = html_attribute(&dom, "data-errors").unwrap();
     assert!(!errors.is_empty(), "a broken page must record its error");
     let _ = writeln!(

@@ -871,3 +871,122 @@ fn websocket_garbage_and_oversize_frames_do_not_hurt_the_server() {
     assert_eq!(status, 200, "{d}");
     assert!(server.stop().success());
 }
+
+/// Issue 5: SIGTERM with a WebSocket open — the client's answers all arrive, then a close
+/// frame with 1001 (going away), and the server exits well before `--drain-secs`, with every
+/// answered decision in the database.
+#[test]
+fn sigterm_drains_open_websockets() {
+    use tokio_tungstenite::tungstenite::Message;
+    use tokio_tungstenite::tungstenite::protocol::frame::coding::CloseCode;
+    let dir = temp_dir("ws-drain");
+    let url = sqlite_url(&dir);
+    let server = Server::start(&url, &["--drain-secs", "30"]);
+    let pid = server.child.id().to_string();
+    let ws_url = format!("ws://{}/v1/ws", server.addr);
+    let (decided, close) = runtime().block_on(async {
+        let (mut socket, _) = tokio_tungstenite::connect_async(ws_url).await.unwrap();
+        let mut good: Value = serde_json::from_str(&allocate_body("direct")).unwrap();
+        good["type"] = json!("allocate");
+        let mut decided = Vec::new();
+        for seq in 0..5u64 {
+            good["seq"] = json!(seq);
+            socket.send(Message::text(good.to_string())).await.unwrap();
+            if let Message::Text(t) = socket.next().await.unwrap().unwrap() {
+                let reply: Value = serde_json::from_str(&t).unwrap();
+                decided.push(reply["decision_id"].as_str().unwrap().to_owned());
+            }
+        }
+        assert!(Command::new("kill").args(["-TERM", &pid]).status().unwrap().success());
+        let close = loop {
+            match tokio::time::timeout(Duration::from_secs(10), socket.next()).await {
+                Ok(Some(Ok(Message::Close(frame)))) => break frame,
+                Ok(Some(Ok(_))) => {}
+                other => panic!("no close frame: {other:?}"),
+            }
+        };
+        (decided, close)
+    });
+    let close = close.expect("a close frame with a code");
+    assert_eq!(close.code, CloseCode::Away, "{close:?}");
+    let started = std::time::Instant::now();
+    let status = {
+        let mut server = server;
+        let status = server.child.wait().unwrap();
+        std::mem::forget(server);
+        status
+    };
+    assert!(status.success(), "{status}");
+    assert!(started.elapsed() < Duration::from_secs(10), "exit took {:?}", started.elapsed());
+    let mut logged: Vec<String> =
+        runtime().block_on(logged_decisions(&url)).into_iter().map(|r| r.0).collect();
+    logged.sort();
+    let mut decided = decided;
+    decided.sort();
+    assert_eq!(logged, decided);
+}
+
+/// Issue 5: with `--client-token`, `dcmrta sim --server` needs `--token`; with it the run
+/// equals the in-process one.
+#[test]
+fn client_token_is_required_and_accepted_end_to_end() {
+    let dir = temp_dir("client-token");
+    let server = Server::start(&sqlite_url(&dir), &["--client-token", "fleet-secret"]);
+    let (status, _, body) = server.http("POST", "/v1/allocate", false, &allocate_body("direct"));
+    assert_eq!(status, 401, "{body}");
+    let ws = format!("ws://{}/v1/ws", server.addr);
+    let run = ["sim", "--layout", "A", "--robots", "4", "--tasks", "30", "--json", "--seed", "3"];
+    let refused = Command::new(env!("CARGO_BIN_EXE_dcmrta"))
+        .args(run)
+        .args(["--server", &ws])
+        .env_remove("DCMRTA_TOKEN")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(refused.status.code(), Some(2), "{err}");
+    assert!(err.contains("requires the client token") && err.contains("--token"), "{err}");
+    let remote = Command::new(env!("CARGO_BIN_EXE_dcmrta"))
+        .args(run)
+        .args(["--server", &ws, "--token", "fleet-secret"])
+        .output()
+        .unwrap();
+    assert!(remote.status.success(), "{}", String::from_utf8_lossy(&remote.stderr));
+    let local = Command::new(env!("CARGO_BIN_EXE_dcmrta")).args(run).output().unwrap();
+    let strip = |o: &std::process::Output| {
+        let mut v: Value = serde_json::from_slice(&o.stdout).unwrap();
+        v.as_object_mut().unwrap().remove("wall_time_s");
+        v
+    };
+    assert_eq!(strip(&remote)["ttd"], strip(&local)["ttd"]);
+    assert!(server.stop().success());
+}
+
+/// Issue 5: the API page renders in a browser that can reach nothing but the service: the
+/// operations of the description appear.
+#[test]
+fn api_page_renders_offline_in_chromium() {
+    let Some(dom) = super::replay::with_chromium(|bin, work| {
+        let dir = temp_dir("docs");
+        let server = Server::start(&sqlite_url(&dir), &[]);
+        let url = format!("http://{}/docs/", server.addr);
+        let dom = super::replay::run_chromium(
+            bin,
+            work,
+            &[
+                "--virtual-time-budget=10000".into(),
+                // Every host name but the service's fails to resolve: no CDN can be used.
+                "--host-resolver-rules=MAP * ~NOTFOUND , EXCLUDE 127.0.0.1".into(),
+                "--dump-dom".into(),
+                url,
+            ],
+        );
+        assert!(server.stop().success());
+        dom
+    }) else {
+        return;
+    };
+    for path in ["/v1/allocate", "/v1/ws", "/v1/experiments/{name}/report", "/healthz"] {
+        assert!(dom.contains(&format!("data-path=\"{path}\"")), "{path} not on the page");
+    }
+    assert!(dom.contains("dcmrta allocation service"), "no title on the page");
+}
