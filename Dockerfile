@@ -2,7 +2,7 @@
 # The allocation service (`dcmrta serve`) as a container image.
 #
 #   docker build -t dcmrta .
-#   docker run -p 8080:8080 -e DCMRTA_ADMIN_TOKEN=change-me dcmrta
+#   docker run -p 8080:8080 -e DCMRTA_ADMIN_TOKEN=change-me dcmrta      # API page: http://localhost:8080/docs/
 #   docker run -p 8080:8080 -e DATABASE_URL=postgres://user:pass@db/dcmrta dcmrta
 #
 # Builder and runtime are the same Debian release, so the binary's glibc matches.
@@ -35,12 +35,16 @@ USER dcmrta
 WORKDIR /var/lib/dcmrta
 # Inside the container the service must listen on all interfaces; the SQLite default lives on
 # the volume. Set DATABASE_URL to a postgres:// URL to share layouts between replicas.
+# `docker stop` waits 10 s before it kills: open WebSocket sessions get 5 of them to finish,
+# which leaves time to flush the decision log (raise both together: `docker stop -t`).
 ENV DCMRTA_LISTEN=0.0.0.0:8080 \
     DATABASE_URL=sqlite:///var/lib/dcmrta/dcmrta.db?mode=rwc \
-    DCMRTA_POLICIES_DIR=/usr/share/dcmrta/policies
+    DCMRTA_POLICIES_DIR=/usr/share/dcmrta/policies \
+    DCMRTA_DRAIN_SECS=5
 VOLUME ["/var/lib/dcmrta"]
 EXPOSE 8080
-# SIGTERM stops the server gracefully: in-flight requests finish, the decision log is flushed.
+# SIGTERM stops the server gracefully: in-flight requests finish, WebSocket sessions answer what
+# they have read and close (1001), the decision log is flushed.
 STOPSIGNAL SIGTERM
 HEALTHCHECK --interval=10s --timeout=3s --start-period=10s --retries=3 \
     CMD curl -fsS http://127.0.0.1:8080/healthz > /dev/null || exit 1

@@ -105,6 +105,9 @@ pub fn summary_counts(layout: &Layout) -> (usize, usize, usize) {
     )
 }
 
+/// Most generated (`gen:WxH`) layouts kept with their navigators.
+pub const MAX_GENERATED: usize = 16;
+
 /// Whether `name` is a built-in layout name (the parametric `direct:WxH` included).
 pub fn is_builtin(name: &str) -> bool {
     BUILTIN_NAMES.contains(&name) || name.starts_with("direct:") || name.starts_with("gen:")
@@ -186,8 +189,50 @@ impl Registry {
         Some(entry)
     }
 
-    /// The layout a request names: `direct` (with its optional size), a built-in or a
-    /// registered layout.
+    /// `direct:WxH` or `gen:WxH`, named as the CLI names them (the layout crate parses the
+    /// name, so the messages are its own). Generated layouts are built once and kept, at most
+    /// [`MAX_GENERATED`] of them; past that a request builds its own (correct, only slower).
+    fn parametric(&self, name: &str) -> Result<Arc<Entry>, ApiError> {
+        if let Some(e) = self.builtins.lock().unwrap_or_else(PoisonError::into_inner).get(name) {
+            return Ok(Arc::clone(e));
+        }
+        let layout = dcmrta_layout::builtin(name)
+            .map_err(|e| ApiError::unprocessable("unknown-layout", e.to_string()))?;
+        let (width, height) = (layout.width(), layout.height());
+        if width > MAX_SIDE || height > MAX_SIDE {
+            return Err(ApiError::unprocessable(
+                "invalid-size",
+                format!("layout {name} is outside 1×1 ..= {MAX_SIDE}×{MAX_SIDE}"),
+            ));
+        }
+        if name.starts_with("direct:") {
+            return self.resolve_direct(width, height);
+        }
+        let entry = self.grid_entry(name, layout, None);
+        let mut builtins = self.builtins.lock().unwrap_or_else(PoisonError::into_inner);
+        let generated = builtins.keys().filter(|k| k.starts_with("gen:")).count();
+        if generated < MAX_GENERATED {
+            builtins.insert(name.to_owned(), Arc::clone(&entry));
+        }
+        Ok(entry)
+    }
+
+    fn resolve_direct(&self, width: u32, height: u32) -> Result<Arc<Entry>, ApiError> {
+        if width == 0 || height == 0 || width > MAX_SIDE || height > MAX_SIDE {
+            return Err(ApiError::unprocessable(
+                "invalid-size",
+                format!("direct layout {width}×{height} is outside 1×1 ..= {MAX_SIDE}×{MAX_SIDE}"),
+            ));
+        }
+        Ok(Arc::new(Entry {
+            name: format!("direct:{width}x{height}"),
+            map: Map::Direct { width, height },
+            revision: None,
+        }))
+    }
+
+    /// The layout a request names: `direct` (with its optional size) or `direct:WxH`, a
+    /// built-in (`gen:WxH` included) or a registered layout.
     pub async fn resolve(
         &self,
         name: &str,
@@ -195,20 +240,7 @@ impl Registry {
         height: Option<u32>,
     ) -> Result<Arc<Entry>, ApiError> {
         if name == "direct" {
-            let (width, height) = (width.unwrap_or(64), height.unwrap_or(64));
-            if width == 0 || height == 0 || width > MAX_SIDE || height > MAX_SIDE {
-                return Err(ApiError::unprocessable(
-                    "invalid-size",
-                    format!(
-                        "direct layout {width}×{height} is outside 1×1 ..= {MAX_SIDE}×{MAX_SIDE}"
-                    ),
-                ));
-            }
-            return Ok(Arc::new(Entry {
-                name: format!("direct:{width}x{height}"),
-                map: Map::Direct { width, height },
-                revision: None,
-            }));
+            return self.resolve_direct(width.unwrap_or(64), height.unwrap_or(64));
         }
         if width.is_some() || height.is_some() {
             return Err(ApiError::unprocessable(
@@ -218,6 +250,9 @@ impl Registry {
         }
         if let Some(entry) = self.builtin(name) {
             return Ok(entry);
+        }
+        if name.starts_with("direct:") || name.starts_with("gen:") {
+            return self.parametric(name);
         }
         if is_builtin(name) {
             return Err(unknown_layout(name));

@@ -1644,3 +1644,36 @@ async fn drain_finish_reports_sessions_that_stay_open() {
     drop(guard);
     assert_eq!(waiter.await.unwrap(), 0);
 }
+
+/// `direct:WxH` and `gen:WxH` in requests mean what they mean on the CLI; a bad one is a 422
+/// with the layout crate's own message.
+#[tokio::test]
+async fn parametric_layout_names_are_accepted_in_requests() {
+    let (state, _writer) = state(Limits::default()).await;
+    let app = app(state);
+    let direct = with(direct_body(), "layout", json!("direct:10x10"));
+    let direct = with(with(direct, "width", Value::Null), "height", Value::Null);
+    let r = post(&app, "/v1/allocate", &direct).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    let plain = post(&app, "/v1/allocate", &direct_body()).await;
+    assert_eq!(
+        (r.body["task_id"].clone(), r.body["distances"].clone()),
+        (plain.body["task_id"].clone(), plain.body["distances"].clone())
+    );
+    let generated = dcmrta_layout::builtin("gen:32x24").unwrap();
+    let free: Vec<Cell> = generated.main_area().into_iter().step_by(7).take(4).collect();
+    let point = |c: Cell| json!({"x": c.x, "y": c.y});
+    let body = json!({
+        "layout": "gen:32x24", "policy": "mpdm", "free_robot": 1,
+        "robots": [{"id": 1, "position": point(free[0]), "remaining_time": 0}],
+        "queue": [{"id": 5, "origin": point(free[1]), "destination": point(free[2])},
+                  {"id": 6, "origin": point(free[3]), "destination": point(free[0])}],
+    });
+    let r = post(&app, "/v1/allocate", &body).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    let r = post(&app, "/v1/allocate", &with(body.clone(), "layout", json!("gen:3x"))).await;
+    assert_problem(&r, 422, "unknown-layout", "gen:WxH", "bad gen name");
+    let huge = with(with(direct_body(), "layout", json!("direct:9000x9000")), "width", Value::Null);
+    let r = post(&app, "/v1/allocate", &with(huge, "height", Value::Null)).await;
+    assert_eq!(r.status.as_u16(), 422, "{}", r.body);
+}

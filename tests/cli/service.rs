@@ -353,8 +353,8 @@ fn serve_print_openapi_is_the_committed_file() {
 }
 
 /// Issue 5: `dcmrta sim --server` drives the service over WebSocket, and for the same seed the
-/// report equals the in-process run exactly (every deterministic policy, a grid layout with
-/// A*, a direct layout, and continuous ORCA motion).
+/// report equals the in-process run exactly (every deterministic policy and a learned one, grid
+/// layouts with A* — a generated one too —, a direct layout, and continuous ORCA motion).
 #[test]
 fn sim_over_websocket_equals_in_process() {
     let dir = temp_dir("sim-parity");
@@ -367,8 +367,10 @@ fn sim_over_websocket_equals_in_process() {
         v.as_object_mut().unwrap().remove("wall_time_s");
         v
     };
-    let cases: [&[&str]; 5] = [
+    let cases: [&[&str]; 7] = [
         &["--layout", "A", "--nav", "astar", "--policy", "mpdm"],
+        &["--layout", "gen:48x40", "--nav", "astar", "--policy", "rbts"],
+        &["--layout", "E", "--nav", "astar", "--policy", "dcmrta/E"],
         &["--layout", "D", "--nav", "astar", "--policy", "rbts"],
         &["--layout", "B", "--nav", "astar", "--policy", "lookahead"],
         &["--layout", "direct:40x30", "--nav", "direct", "--policy", "rbts"],

@@ -1,0 +1,157 @@
+//! WebSocket round trip of `dcmrta serve` (issue 5's target: p50 ≤ 150 µs).
+//!
+//! Starts the release service on a free port with a fresh SQLite file, opens one WebSocket
+//! and sends the decision of `benches/service_load.sh` (layout A, a 10-task queue, 100
+//! robots): first one message at a time (each round trip timed from send to answer), then
+//! with 16 in flight (answers per second). Every answer must be a decision.
+//!
+//!   cargo bench --bench ws_roundtrip [-- POLICY [ROUND_TRIPS]]      (default: mpdm 20000)
+//!
+//! A bench binary rather than criterion: the quantity is a latency distribution over a live
+//! connection to another process, which criterion's sampling does not model.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use futures_util::{SinkExt, StreamExt};
+use tokio_tungstenite::tungstenite::Message;
+
+/// Free rows of layout A (the shelves are rows 6–7, 14–15, …, 54–55), as in service_load.sh.
+const ROWS: [u32; 10] = [1, 3, 10, 12, 18, 26, 34, 42, 50, 58];
+
+/// The allocate message without its `seq`: `{"seq":N,` is prepended.
+fn message_tail(policy: &str, fleet: u32) -> String {
+    let mut robots = vec![r#"{"id":1,"position":{"x":1,"y":1},"remaining_time":0}"#.to_owned()];
+    for i in 2..=fleet {
+        robots.push(format!(
+            r#"{{"id":{i},"position":{{"x":{},"y":{}}},"remaining_time":{}.5}}"#,
+            i % 64,
+            ROWS[(i % 10) as usize],
+            i % 17
+        ));
+    }
+    let mut queue =
+        vec![r#"{"id":100,"origin":{"x":5,"y":1},"destination":{"x":20,"y":1}}"#.to_owned()];
+    for i in 1..10u32 {
+        queue.push(format!(
+            r#"{{"id":{},"origin":{{"x":{},"y":{}}},"destination":{{"x":{},"y":{}}}}}"#,
+            100 + i,
+            i * 6 + 3,
+            ROWS[i as usize],
+            60 - i * 5,
+            ROWS[(9 - i) as usize]
+        ));
+    }
+    format!(
+        r#""type":"allocate","layout":"A","policy":"{policy}","free_robot":1,"robots":[{}],"queue":[{}]}}"#,
+        robots.join(","),
+        queue.join(",")
+    )
+}
+
+type Socket =
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+
+/// Sends `text` and waits for its answer, which must be a decision.
+async fn round_trip(socket: &mut Socket, text: String) -> Duration {
+    let started = Instant::now();
+    socket.send(Message::text(text)).await.unwrap();
+    loop {
+        match socket.next().await.unwrap().unwrap() {
+            Message::Text(t) => {
+                assert!(t.contains("\"type\":\"decision\""), "not a decision: {t}");
+                return started.elapsed();
+            }
+            Message::Ping(_) | Message::Pong(_) => {}
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+}
+
+fn percentile(sorted: &[Duration], p: f64) -> Duration {
+    let rank = ((p / 100.0) * sorted.len() as f64).ceil() as usize;
+    sorted[rank.clamp(1, sorted.len()) - 1]
+}
+
+fn micros(d: Duration) -> f64 {
+    d.as_secs_f64() * 1e6
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with("--")).collect();
+    let policy = args.first().cloned().unwrap_or_else(|| "mpdm".to_owned());
+    let rounds: usize = args.get(1).map_or(20_000, |r| r.parse().expect("ROUND_TRIPS is a number"));
+    let work = std::env::temp_dir().join(format!("dcmrta-ws-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&work).unwrap();
+    let database = format!("sqlite://{}?mode=rwc", work.join("ws.db").display());
+    let mut server = Command::new(env!("CARGO_BIN_EXE_dcmrta"))
+        .args(["serve", "--listen", "127.0.0.1:0", "--database-url", &database])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("the service starts");
+    let mut line = String::new();
+    BufReader::new(server.stdout.take().unwrap()).read_line(&mut line).unwrap();
+    let addr =
+        line.trim().strip_prefix("dcmrta serve: listening on http://").expect(&line).to_owned();
+    let tail = message_tail(&policy, 100);
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    runtime.block_on(async {
+        let (mut socket, _) =
+            tokio_tungstenite::connect_async(format!("ws://{addr}/v1/ws")).await.unwrap();
+        let mut seq = 0u64;
+        for _ in 0..500 {
+            seq += 1;
+            round_trip(&mut socket, format!("{{\"seq\":{seq},{tail}")).await;
+        }
+        let mut times = Vec::with_capacity(rounds);
+        let started = Instant::now();
+        for _ in 0..rounds {
+            seq += 1;
+            times.push(round_trip(&mut socket, format!("{{\"seq\":{seq},{tail}")).await);
+        }
+        let wall = started.elapsed();
+        times.sort_unstable();
+        println!(
+            "ws round trip, {policy}, layout A, 100 robots, 10 tasks, one at a time, {rounds} round trips: \
+             p50 {:.0} µs, p90 {:.0} µs, p99 {:.0} µs, max {:.0} µs, {:.0} round trips/s",
+            micros(percentile(&times, 50.0)),
+            micros(percentile(&times, 90.0)),
+            micros(percentile(&times, 99.0)),
+            micros(*times.last().unwrap()),
+            rounds as f64 / wall.as_secs_f64()
+        );
+        // Pipelined: keep 16 messages in flight (the server's default window) for 5 s.
+        let (mut sink, mut stream) = socket.split();
+        let window = 16;
+        let deadline = Instant::now() + Duration::from_secs(5);
+        let started = Instant::now();
+        let (mut sent, mut answered) = (0u64, 0u64);
+        while sent < window {
+            seq += 1;
+            sink.send(Message::text(format!("{{\"seq\":{seq},{tail}"))).await.unwrap();
+            sent += 1;
+        }
+        while answered < sent {
+            let Message::Text(t) = stream.next().await.unwrap().unwrap() else { continue };
+            assert!(t.contains("\"type\":\"decision\""), "not a decision: {t}");
+            answered += 1;
+            if Instant::now() < deadline {
+                seq += 1;
+                sink.send(Message::text(format!("{{\"seq\":{seq},{tail}"))).await.unwrap();
+                sent += 1;
+            }
+        }
+        println!(
+            "ws pipelined, {policy}, {window} in flight: {answered} answers in {:.1} s, {:.0} answers/s",
+            started.elapsed().as_secs_f64(),
+            answered as f64 / started.elapsed().as_secs_f64()
+        );
+        let _ = sink.send(Message::Close(None)).await;
+    });
+    let _ = Command::new("kill").args(["-TERM", &server.id().to_string()]).status();
+    let _ = server.wait();
+    let _ = std::fs::remove_dir_all(&work);
+}
