@@ -15,7 +15,8 @@ connections="${2:-16}"
 policy="${3:-mpdm}"
 fleet="${4:-100}"
 command -v wrk > /dev/null || { echo "wrk not found: apt-get install wrk" >&2; exit 2; }
-cargo build --release --quiet -p dcmrta
+# DCMRTA_NO_BUILD=1 uses target/release/dcmrta as it is (e.g. as `cargo bench` left it).
+[ -n "${DCMRTA_NO_BUILD:-}" ] || cargo build --release --quiet -p dcmrta
 work="$(mktemp -d)"
 trap 'kill "$server" 2> /dev/null || true; rm -rf "$work"' EXIT
 

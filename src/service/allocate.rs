@@ -302,7 +302,7 @@ impl Scene {
         if input.queue.is_empty() {
             return Err(ApiError::unprocessable("empty-queue", "the task queue is empty"));
         }
-        let mut seen = HashSet::new();
+        let mut seen = HashSet::with_capacity(input.robots.len().max(input.queue.len()));
         for r in input.robots {
             if u32::try_from(r.id).is_err() {
                 return Err(ApiError::unprocessable(
@@ -360,14 +360,14 @@ impl Scene {
             (None, None) => unreachable_input()?,
         };
         for r in input.robots {
-            entry.check_cell(cell(r.position), &format!("robot {} position", r.id))?;
+            entry.check_cell(cell(r.position), format_args!("robot {} position", r.id))?;
             if let Some(d) = r.destination {
-                entry.check_cell(cell(d), &format!("robot {} destination", r.id))?;
+                entry.check_cell(cell(d), format_args!("robot {} destination", r.id))?;
             }
         }
         for t in input.queue {
-            entry.check_cell(cell(t.origin), &format!("task {} origin", t.id))?;
-            entry.check_cell(cell(t.destination), &format!("task {} destination", t.id))?;
+            entry.check_cell(cell(t.origin), format_args!("task {} origin", t.id))?;
+            entry.check_cell(cell(t.destination), format_args!("task {} destination", t.id))?;
         }
         let robots = input
             .robots

@@ -176,6 +176,17 @@ pub fn problem_response(problem: &Problem) -> Response {
     response
 }
 
+/// Whether the request says its body is JSON (`application/json` or `application/*+json`),
+/// as `axum::Json` requires.
+fn json_content_type(headers: &axum::http::HeaderMap) -> bool {
+    let Some(value) = headers.get(header::CONTENT_TYPE).and_then(|v| v.to_str().ok()) else {
+        return false;
+    };
+    let essence = value.split(';').next().unwrap_or_default().trim().to_ascii_lowercase();
+    essence == "application/json"
+        || essence.strip_prefix("application/").is_some_and(|s| s.ends_with("+json"))
+}
+
 /// `axum::Json` with rejections answered as problem details.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct ApiJson<T>(pub T);
@@ -184,8 +195,25 @@ impl<S: Send + Sync, T: serde::de::DeserializeOwned> FromRequest<S> for ApiJson<
     type Rejection = ApiError;
 
     async fn from_request(request: Request, state: &S) -> Result<Self, ApiError> {
-        let axum::Json(value) = axum::Json::<T>::from_request(request, state).await?;
-        Ok(ApiJson(value))
+        if !json_content_type(request.headers()) {
+            // axum's own rejection (415), answered as a problem.
+            let axum::Json(value) = axum::Json::<T>::from_request(request, state).await?;
+            return Ok(ApiJson(value));
+        }
+        let bytes = axum::body::Bytes::from_request(request, state)
+            .await
+            .map_err(|e| ApiError::from(axum::extract::rejection::JsonRejection::from(e)))?;
+        // Plain serde_json first: axum::Json tracks the path of every field it reads
+        // (serde_path_to_error), which costs more than the decision itself on a 100-robot
+        // body. Only a body that fails is parsed again through axum::Json, for its message
+        // with the path of the bad field.
+        match serde_json::from_slice::<T>(&bytes) {
+            Ok(value) => Ok(ApiJson(value)),
+            Err(_) => {
+                let axum::Json(value) = axum::Json::<T>::from_bytes(&bytes)?;
+                Ok(ApiJson(value))
+            }
+        }
     }
 }
 

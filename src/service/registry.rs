@@ -59,8 +59,9 @@ impl Entry {
     }
 
     /// Checks that `cell` can be used as a robot position or task end: on the grid and in the
-    /// main area (so every distance between two usable cells is finite).
-    pub fn check_cell(&self, cell: Cell, what: &str) -> Result<(), ApiError> {
+    /// main area (so every distance between two usable cells is finite). `what` names the cell
+    /// in the message; it is formatted only when the cell is refused.
+    pub fn check_cell(&self, cell: Cell, what: std::fmt::Arguments<'_>) -> Result<(), ApiError> {
         let (width, height) = self.extent();
         if cell.x >= width || cell.y >= height {
             return Err(ApiError::unprocessable(

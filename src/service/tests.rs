@@ -1677,3 +1677,34 @@ async fn parametric_layout_names_are_accepted_in_requests() {
     let r = post(&app, "/v1/allocate", &with(huge, "height", Value::Null)).await;
     assert_eq!(r.status.as_u16(), 422, "{}", r.body);
 }
+
+/// The WebSocket's fast path for allocations (raw fields, one typed parse) answers exactly as
+/// the general path (a JSON tree) does; a key written with an escape takes the general path.
+#[tokio::test]
+async fn websocket_fast_and_general_paths_agree() {
+    let (state, _writer) = state(Limits::default()).await;
+    let mut message = direct_body();
+    message["seq"] = json!(9);
+    message["type"] = json!("allocate");
+    let fast = message.to_string();
+    let general = fast.replacen("\"free_robot\"", "\"\\u0066ree_robot\"", 1);
+    assert!(super::ws::fast_allocate(&fast).is_some(), "the fast path reads {fast}");
+    assert!(super::ws::fast_allocate(&general).is_none(), "an escaped key is not borrowed");
+    let strip = |text: String| {
+        let mut v: Value = serde_json::from_str(&text).unwrap();
+        assert_eq!((v["seq"].clone(), v["type"].clone()), (json!(9), json!("decision")), "{v}");
+        let fields = v.as_object_mut().unwrap();
+        fields.remove("decision_id");
+        fields.remove("latency_us");
+        v
+    };
+    let a = strip(super::ws::answer(&state, &fast).await);
+    let b = strip(super::ws::answer(&state, &general).await);
+    assert_eq!(a, b);
+    assert_eq!(a["task_id"], 8);
+    // Errors are worded by the general path whichever way the message is written.
+    let bad = fast.replacen("\"free_robot\":1", "\"free_robot\":77", 1);
+    let reply: Value = serde_json::from_str(&super::ws::answer(&state, &bad).await).unwrap();
+    assert_eq!((reply["seq"].clone(), reply["type"].clone()), (json!(9), json!("error")));
+    assert_eq!(reply["problem"]["status"], 422, "{reply}");
+}

@@ -23,6 +23,7 @@ use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::response::Response;
 use futures_util::stream::FuturesUnordered;
 use futures_util::{Sink, SinkExt, Stream, StreamExt};
+use serde_json::value::RawValue;
 use serde_json::{Map, Value};
 
 use super::AppState;
@@ -55,6 +56,24 @@ pub enum Frame {
 
 /// Answers one text message.
 pub async fn answer(state: &AppState, text: &str) -> String {
+    // The common case, a well-formed allocation, is read without building a JSON tree of the
+    // message (a 100-robot message is hundreds of small maps); anything else takes the
+    // general path, which also words every error.
+    if let Some((seq, body)) = fast_allocate(text) {
+        return match allocate_one(state, &body).await {
+            Ok(decision) => match serde_json::to_string(&decision) {
+                // `{"seq":n,"type":"decision",` + the decision's own fields.
+                Ok(json) => match json.strip_prefix('{') {
+                    Some(fields) if fields != "}" => {
+                        format!("{{\"seq\":{seq},\"type\":\"decision\",{fields}")
+                    }
+                    _ => reply(Some(seq), Err(ApiError::Internal("empty decision".to_owned()))),
+                },
+                Err(e) => reply(Some(seq), Err(ApiError::Internal(e.to_string()))),
+            },
+            Err(e) => reply(Some(seq), Err(e)),
+        };
+    }
     let (seq, result) = match parse_message(text) {
         Ok((seq, Request::Allocate(body))) => (
             seq,
@@ -72,6 +91,11 @@ pub async fn answer(state: &AppState, text: &str) -> String {
         ),
         Err((seq, e)) => (seq, Err(e)),
     };
+    reply(seq, result)
+}
+
+/// `{"seq": seq, "type": kind, ...value}` or `{"seq": seq, "type": "error", "problem": ...}`.
+fn reply(seq: Option<u64>, result: Result<(&str, Value), ApiError>) -> String {
     let mut out = Map::new();
     out.insert("seq".to_owned(), seq.map_or(Value::Null, Value::from));
     match result {
@@ -90,6 +114,66 @@ pub async fn answer(state: &AppState, text: &str) -> String {
         }
     }
     Value::Object(out).to_string()
+}
+
+/// `{"seq": n, "type": "allocate", ...body}` read into its sequence number and a typed body
+/// without a JSON tree: the fields are kept as raw JSON text, the body is reassembled from all
+/// but `seq` and `type` and parsed once. `None` for anything else, including every message
+/// with an error (the general path reports it).
+pub(super) fn fast_allocate(text: &str) -> Option<(u64, AllocateBody)> {
+    let fields: Vec<(&str, &RawValue)> = serde_json::from_str::<RawFields<'_>>(text).ok()?.0;
+    let (mut seq, mut kind) = (None, None);
+    let mut body = String::with_capacity(text.len());
+    body.push('{');
+    for (key, value) in fields {
+        match key {
+            "seq" if seq.is_none() => seq = Some(serde_json::from_str::<u64>(value.get()).ok()?),
+            "type" if kind.is_none() => kind = Some(value.get()),
+            // A repeated key: the general path decides.
+            "seq" | "type" => return None,
+            _ => {
+                if body.len() > 1 {
+                    body.push(',');
+                }
+                body.push('"');
+                body.push_str(key);
+                body.push_str("\":");
+                body.push_str(value.get());
+            }
+        }
+    }
+    body.push('}');
+    if kind? != "\"allocate\"" {
+        return None;
+    }
+    Some((seq?, serde_json::from_str(&body).ok()?))
+}
+
+/// A JSON object's members in order, values as raw JSON text (a key with an escape cannot be
+/// borrowed and fails the parse, so such a message takes the general path). serde_json has no borrowed ordered map, so this visitor is written here.
+struct RawFields<'a>(Vec<(&'a str, &'a RawValue)>);
+
+impl<'de> serde::Deserialize<'de> for RawFields<'de> {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        struct Visit;
+        impl<'de> serde::de::Visitor<'de> for Visit {
+            type Value = RawFields<'de>;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("a JSON object")
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                mut map: A,
+            ) -> Result<Self::Value, A::Error> {
+                let mut fields = Vec::new();
+                while let Some(key) = map.next_key::<&'de str>()? {
+                    fields.push((key, map.next_value::<&'de RawValue>()?));
+                }
+                Ok(RawFields(fields))
+            }
+        }
+        deserializer.deserialize_map(Visit)
+    }
 }
 
 type MessageError = (Option<u64>, ApiError);
