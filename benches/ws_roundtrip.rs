@@ -7,6 +7,8 @@
 //!
 //!   cargo bench --bench ws_roundtrip [-- POLICY [ROUND_TRIPS]]      (default: mpdm 20000)
 //!
+//! With `DCMRTA_WS_URL=ws://HOST:PORT/v1/ws` it measures that running service instead.
+//!
 //! A bench binary rather than criterion: the quantity is a latency distribution over a live
 //! connection to another process, which criterion's sampling does not model.
 
@@ -82,25 +84,38 @@ fn main() {
     let args: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with("--")).collect();
     let policy = args.first().cloned().unwrap_or_else(|| "mpdm".to_owned());
     let rounds: usize = args.get(1).map_or(20_000, |r| r.parse().expect("ROUND_TRIPS is a number"));
+    // DCMRTA_WS_URL=ws://host:port/v1/ws measures a service that is already running.
+    let external = std::env::var("DCMRTA_WS_URL").ok().filter(|u| !u.is_empty());
     let work = std::env::temp_dir().join(format!("dcmrta-ws-bench-{}", std::process::id()));
-    std::fs::create_dir_all(&work).unwrap();
-    let database = format!("sqlite://{}?mode=rwc", work.join("ws.db").display());
-    let mut server = Command::new(env!("CARGO_BIN_EXE_dcmrta"))
-        .args(["serve", "--listen", "127.0.0.1:0", "--database-url", &database])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("the service starts");
-    let mut line = String::new();
-    BufReader::new(server.stdout.take().unwrap()).read_line(&mut line).unwrap();
-    let addr =
-        line.trim().strip_prefix("dcmrta serve: listening on http://").expect(&line).to_owned();
+    let mut server = None;
+    let url = match external {
+        Some(url) => url,
+        None => {
+            std::fs::create_dir_all(&work).unwrap();
+            let database = format!("sqlite://{}?mode=rwc", work.join("ws.db").display());
+            let mut child = Command::new(env!("CARGO_BIN_EXE_dcmrta"))
+                .args(["serve", "--listen", "127.0.0.1:0", "--database-url", &database])
+                .current_dir(env!("CARGO_MANIFEST_DIR"))
+                .stdout(Stdio::piped())
+                .stderr(Stdio::null())
+                .spawn()
+                .expect("the service starts");
+            let mut line = String::new();
+            BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
+            let addr = line
+                .trim()
+                .strip_prefix("dcmrta serve: listening on http://")
+                .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
+                .to_owned();
+            server = Some(child);
+            format!("ws://{addr}/v1/ws")
+        }
+    };
     let tail = message_tail(&policy, 100);
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
     runtime.block_on(async {
         let (mut socket, _) =
-            tokio_tungstenite::connect_async(format!("ws://{addr}/v1/ws")).await.unwrap();
+            tokio_tungstenite::connect_async(url).await.unwrap();
         let mut seq = 0u64;
         for _ in 0..500 {
             seq += 1;
@@ -151,7 +166,9 @@ fn main() {
         );
         let _ = sink.send(Message::Close(None)).await;
     });
-    let _ = Command::new("kill").args(["-TERM", &server.id().to_string()]).status();
-    let _ = server.wait();
-    let _ = std::fs::remove_dir_all(&work);
+    if let Some(mut server) = server {
+        let _ = Command::new("kill").args(["-TERM", &server.id().to_string()]).status();
+        let _ = server.wait();
+        let _ = std::fs::remove_dir_all(&work);
+    }
 }

@@ -1678,8 +1678,8 @@ async fn parametric_layout_names_are_accepted_in_requests() {
     assert_eq!(r.status.as_u16(), 422, "{}", r.body);
 }
 
-/// The WebSocket's fast path for allocations (raw fields, one typed parse) answers exactly as
-/// the general path (a JSON tree) does; a key written with an escape takes the general path.
+/// The WebSocket's fast path for allocations (one typed parse) reads every field of the body
+/// and answers exactly as the general path (a JSON tree) does.
 #[tokio::test]
 async fn websocket_fast_and_general_paths_agree() {
     let (state, _writer) = state(Limits::default()).await;
@@ -1687,9 +1687,25 @@ async fn websocket_fast_and_general_paths_agree() {
     message["seq"] = json!(9);
     message["type"] = json!("allocate");
     let fast = message.to_string();
-    let general = fast.replacen("\"free_robot\"", "\"\\u0066ree_robot\"", 1);
+    // Every field of the body, set, comes through the fast path.
+    let full: super::allocate::AllocateBody = serde_json::from_value(with(
+        with(
+            with(with(direct_body(), "experiment", json!("e")), "fleet", json!("f")),
+            "seed",
+            json!(3),
+        ),
+        "width",
+        json!(12),
+    ))
+    .unwrap();
+    let mut full_message = serde_json::to_value(&full).unwrap();
+    full_message["seq"] = json!(4);
+    full_message["type"] = json!("allocate");
+    assert_eq!(super::ws::fast_allocate(&full_message.to_string()), Some((4, full)));
+    // The general path: a message the fast path does not take (a repeated key, last wins).
+    let general = fast.replacen('{', "{\"seq\":1,", 1);
     assert!(super::ws::fast_allocate(&fast).is_some(), "the fast path reads {fast}");
-    assert!(super::ws::fast_allocate(&general).is_none(), "an escaped key is not borrowed");
+    assert!(super::ws::fast_allocate(&general).is_none(), "a repeated key is refused");
     let strip = |text: String| {
         let mut v: Value = serde_json::from_str(&text).unwrap();
         assert_eq!((v["seq"].clone(), v["type"].clone()), (json!(9), json!("decision")), "{v}");

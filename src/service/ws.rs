@@ -23,7 +23,6 @@ use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::response::Response;
 use futures_util::stream::FuturesUnordered;
 use futures_util::{Sink, SinkExt, Stream, StreamExt};
-use serde_json::value::RawValue;
 use serde_json::{Map, Value};
 
 use super::AppState;
@@ -56,9 +55,9 @@ pub enum Frame {
 
 /// Answers one text message.
 pub async fn answer(state: &AppState, text: &str) -> String {
-    // The common case, a well-formed allocation, is read without building a JSON tree of the
-    // message (a 100-robot message is hundreds of small maps); anything else takes the
-    // general path, which also words every error.
+    // The common case, a well-formed allocation, is read in one typed pass, without a JSON
+    // tree of the message (a 100-robot message is hundreds of small maps); anything else
+    // takes the general path, which also words every error.
     if let Some((seq, body)) = fast_allocate(text) {
         return match allocate_one(state, &body).await {
             Ok(decision) => match serde_json::to_string(&decision) {
@@ -116,64 +115,50 @@ fn reply(seq: Option<u64>, result: Result<(&str, Value), ApiError>) -> String {
     Value::Object(out).to_string()
 }
 
-/// `{"seq": n, "type": "allocate", ...body}` read into its sequence number and a typed body
-/// without a JSON tree: the fields are kept as raw JSON text, the body is reassembled from all
-/// but `seq` and `type` and parsed once. `None` for anything else, including every message
-/// with an error (the general path reports it).
+/// `{"seq": n, "type": "allocate", ...body}` read in one typed pass; `None` for anything
+/// else, including every message with an error (the general path words it).
 pub(super) fn fast_allocate(text: &str) -> Option<(u64, AllocateBody)> {
-    let fields: Vec<(&str, &RawValue)> = serde_json::from_str::<RawFields<'_>>(text).ok()?.0;
-    let (mut seq, mut kind) = (None, None);
-    let mut body = String::with_capacity(text.len());
-    body.push('{');
-    for (key, value) in fields {
-        match key {
-            "seq" if seq.is_none() => seq = Some(serde_json::from_str::<u64>(value.get()).ok()?),
-            "type" if kind.is_none() => kind = Some(value.get()),
-            // A repeated key: the general path decides.
-            "seq" | "type" => return None,
-            _ => {
-                if body.len() > 1 {
-                    body.push(',');
-                }
-                body.push('"');
-                body.push_str(key);
-                body.push_str("\":");
-                body.push_str(value.get());
-            }
-        }
-    }
-    body.push('}');
-    if kind? != "\"allocate\"" {
-        return None;
-    }
-    Some((seq?, serde_json::from_str(&body).ok()?))
+    let m: AllocateMessage = serde_json::from_str(text).ok()?;
+    let body = AllocateBody {
+        layout: m.layout,
+        width: m.width,
+        height: m.height,
+        robots: m.robots,
+        queue: m.queue,
+        free_robot: m.free_robot,
+        policy: m.policy,
+        experiment: m.experiment,
+        fleet: m.fleet,
+        seed: m.seed,
+    };
+    Some((m.seq, body))
 }
 
-/// A JSON object's members in order, values as raw JSON text (a key with an escape cannot be
-/// borrowed and fails the parse, so such a message takes the general path). serde_json has no borrowed ordered map, so this visitor is written here.
-struct RawFields<'a>(Vec<(&'a str, &'a RawValue)>);
+/// An `allocate` message: [`AllocateBody`]'s fields with `seq` and `type`. A second struct
+/// rather than `#[serde(flatten)]`, which buffers the whole message and cannot be combined
+/// with `deny_unknown_fields`; a test checks that every field of the body comes through.
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct AllocateMessage {
+    seq: u64,
+    #[serde(rename = "type")]
+    _kind: AllocateTag,
+    layout: String,
+    width: Option<u32>,
+    height: Option<u32>,
+    robots: Vec<super::allocate::RobotBody>,
+    queue: Vec<super::allocate::TaskBody>,
+    free_robot: u64,
+    policy: Option<String>,
+    experiment: Option<String>,
+    fleet: Option<String>,
+    seed: Option<u64>,
+}
 
-impl<'de> serde::Deserialize<'de> for RawFields<'de> {
-    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
-        struct Visit;
-        impl<'de> serde::de::Visitor<'de> for Visit {
-            type Value = RawFields<'de>;
-            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-                f.write_str("a JSON object")
-            }
-            fn visit_map<A: serde::de::MapAccess<'de>>(
-                self,
-                mut map: A,
-            ) -> Result<Self::Value, A::Error> {
-                let mut fields = Vec::new();
-                while let Some(key) = map.next_key::<&'de str>()? {
-                    fields.push((key, map.next_value::<&'de RawValue>()?));
-                }
-                Ok(RawFields(fields))
-            }
-        }
-        deserializer.deserialize_map(Visit)
-    }
+#[derive(serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+enum AllocateTag {
+    Allocate,
 }
 
 type MessageError = (Option<u64>, ApiError);
