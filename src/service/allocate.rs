@@ -21,7 +21,7 @@ use super::db::DecisionRow;
 use super::experiments::{Experiment, Unit};
 use super::policies::Resolved;
 use super::problem::{ApiError, ApiJson, Problem};
-use super::registry::{Entry, now_ms};
+use super::registry::{Entry, Map, now_ms};
 
 /// Largest id accepted: 2^53 − 1, the largest integer every JSON client represents exactly.
 pub const MAX_ID: u64 = (1 << 53) - 1;
@@ -264,7 +264,27 @@ pub struct SceneInput<'a> {
     pub seed: Option<u64>,
 }
 
+/// Most robots × tasks of a request decided on the async worker itself (when every distance
+/// field it needs is cached); larger ones go to the blocking pool, where a slow decision
+/// cannot hold up other connections and the decision timeout applies.
+const INLINE_WORK: usize = 20_000;
+
 impl Scene {
+    /// Whether deciding is only cache lookups and a small policy evaluation: a direct layout,
+    /// or a grid whose distance fields to every pickup and drop of the queue are cached, and
+    /// at most [`INLINE_WORK`] robots × tasks.
+    fn is_cheap(&self) -> bool {
+        if self.robots.len().saturating_mul(self.queue.len()) > INLINE_WORK {
+            return false;
+        }
+        match &self.entry.map {
+            Map::Direct { .. } => true,
+            Map::Grid(nav) => {
+                self.queue.iter().all(|t| nav.is_cached(t.origin) && nav.is_cached(t.destination))
+            }
+        }
+    }
+
     /// Parses the common part of a request. Cheap checks come first, so a request that is
     /// wrong in several ways gets the same error whatever the database says.
     pub async fn parse(state: &AppState, input: SceneInput<'_>) -> Result<Scene, ApiError> {
@@ -557,6 +577,13 @@ async fn decide_blocking(
             state.limits.max_in_flight
         ))
     })?;
+    if scene.is_cheap() {
+        // Every distance is a cache lookup: microseconds, cheaper than the two thread
+        // hand-offs of the blocking pool (which dominate a round trip on a small VM).
+        let _permit = permit;
+        let mut rng = ChaCha8Rng::seed_from_u64(scene.seed.unwrap_or(0));
+        return order.into_iter().map(|free| scene.decide(state, free, &mut rng)).collect();
+    }
     let timeout = state.limits.decision_timeout;
     let state = state.clone();
     let task = tokio::task::spawn_blocking(move || {

@@ -114,6 +114,13 @@ impl GridNav {
         self.with_field(target, Arc::clone)
     }
 
+    /// Whether the distance field of `target` is in the cache now (without touching the
+    /// cache's recency order or its counters), i.e. whether distances to it cost a lookup
+    /// rather than a breadth-first pass.
+    pub fn is_cached(&self, target: Cell) -> bool {
+        self.lock().contains(&target)
+    }
+
     /// Cache counters; `fields` and `capacity` are exact, `hits`/`misses` are a snapshot
     /// while other threads keep querying.
     pub fn cache_stats(&self) -> CacheStats {
@@ -216,6 +223,17 @@ mod tests {
             let d = nav.distance(a, Cell::new(4, 0)).unwrap();
             assert_valid_path(nav.layout(), conn, &path, a, Cell::new(4, 0), d);
         }
+    }
+
+    #[test]
+    fn is_cached_reports_the_cache_without_filling_it() {
+        let nav = nav(&["..#..", "..#..", "....."], Connectivity::Four);
+        let to = Cell::new(4, 0);
+        assert!(!nav.is_cached(to));
+        assert_eq!(nav.cache_stats().fields, 0);
+        assert_eq!(nav.distance(Cell::new(0, 0), to), Some(8.0));
+        assert!(nav.is_cached(to));
+        assert!(!nav.is_cached(Cell::new(2, 0)), "a blocked cell has no field");
     }
 
     #[test]
