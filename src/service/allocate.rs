@@ -270,11 +270,15 @@ pub struct SceneInput<'a> {
 const INLINE_WORK: usize = 20_000;
 
 impl Scene {
-    /// Whether deciding is only cache lookups and a small policy evaluation: a direct layout,
-    /// or a grid whose distance fields to every pickup and drop of the queue are cached, and
-    /// at most [`INLINE_WORK`] robots × tasks.
+    /// Whether deciding is only cache lookups and a baseline's arithmetic: a baseline policy
+    /// (every arm of an experiment), a direct layout or a grid whose distance fields to every
+    /// pickup and drop of the queue are cached, and at most [`INLINE_WORK`] robots × tasks.
     fn is_cheap(&self) -> bool {
         if self.robots.len().saturating_mul(self.queue.len()) > INLINE_WORK {
+            return false;
+        }
+        // A learned policy's forward pass is hundreds of microseconds: the blocking pool.
+        if self.policies.iter().any(|p| p.policy.name().starts_with("dcmrta/")) {
             return false;
         }
         match &self.entry.map {
