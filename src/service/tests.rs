@@ -749,23 +749,31 @@ async fn a_database_outage_is_a_503_for_registered_layouts_only() {
     assert_eq!((r.status, r.body["database"].clone()), (StatusCode::OK, json!("unavailable")));
 }
 
-/// Drives a WebSocket session over channels.
-async fn ws_run(state: AppState, messages: Vec<Frame>, window: usize) -> Vec<Frame> {
+/// A WebSocket session over channels on its own task: frames in, frames out.
+fn spawn_session(
+    state: AppState,
+    window: usize,
+    ping: Duration,
+) -> (
+    tokio::sync::mpsc::Sender<Result<Frame, ()>>,
+    tokio::sync::mpsc::Receiver<Frame>,
+    tokio::task::JoinHandle<()>,
+) {
     let (in_tx, in_rx) = tokio::sync::mpsc::channel::<Result<Frame, ()>>(16);
-    let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<Frame>(64);
+    let (out_tx, out_rx) = tokio::sync::mpsc::channel::<Frame>(64);
     let stream =
         futures_util::stream::unfold(in_rx, |mut rx| async { rx.recv().await.map(|f| (f, rx)) });
     let sink = futures_util::sink::unfold(out_tx, |tx, frame: Frame| async move {
         tx.send(frame).await.map_err(|_| ())?;
         Ok::<_, ()>(tx)
     });
-    let task = tokio::spawn(session(
-        state,
-        Box::pin(sink),
-        Box::pin(stream),
-        window,
-        Duration::from_secs(60),
-    ));
+    let task = tokio::spawn(session(state, Box::pin(sink), Box::pin(stream), window, ping));
+    (in_tx, out_rx, task)
+}
+
+/// Drives a WebSocket session over channels.
+async fn ws_run(state: AppState, messages: Vec<Frame>, window: usize) -> Vec<Frame> {
+    let (in_tx, mut out_rx, task) = spawn_session(state, window, Duration::from_secs(60));
     for m in messages {
         in_tx.send(Ok(m)).await.unwrap();
     }
@@ -844,15 +852,8 @@ async fn websocket_session_answers_every_message_and_survives_errors() {
 #[tokio::test]
 async fn websocket_session_pings_and_closes_a_silent_peer() {
     let (state, _writer) = state(Limits::default()).await;
-    let (_in_tx, in_rx) = tokio::sync::mpsc::channel::<Result<Frame, ()>>(1);
-    let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<Frame>(8);
-    let stream =
-        futures_util::stream::unfold(in_rx, |mut rx| async { rx.recv().await.map(|f| (f, rx)) });
-    let sink = futures_util::sink::unfold(out_tx, |tx, frame: Frame| async move {
-        tx.send(frame).await.map_err(|_| ())?;
-        Ok::<_, ()>(tx)
-    });
-    session(state, Box::pin(sink), Box::pin(stream), 4, Duration::from_millis(20)).await;
+    let (_in_tx, mut out_rx, task) = spawn_session(state, 4, Duration::from_millis(20));
+    task.await.unwrap();
     assert_eq!(out_rx.recv().await, Some(Frame::Ping(b"dcmrta".to_vec())));
     assert_eq!(out_rx.recv().await, Some(Frame::Close));
 }
@@ -1568,21 +1569,7 @@ async fn the_api_page_is_served_offline() {
 async fn websocket_sessions_drain_at_shutdown() {
     let limits = Limits { outcome_wait: Duration::from_millis(600), ..Limits::default() };
     let (state, _writer) = state(limits).await;
-    let (in_tx, in_rx) = tokio::sync::mpsc::channel::<Result<Frame, ()>>(16);
-    let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<Frame>(64);
-    let stream =
-        futures_util::stream::unfold(in_rx, |mut rx| async { rx.recv().await.map(|f| (f, rx)) });
-    let sink = futures_util::sink::unfold(out_tx, |tx, frame: Frame| async move {
-        tx.send(frame).await.map_err(|_| ())?;
-        Ok::<_, ()>(tx)
-    });
-    let task = tokio::spawn(session(
-        state.clone(),
-        Box::pin(sink),
-        Box::pin(stream),
-        4,
-        Duration::from_secs(60),
-    ));
+    let (in_tx, mut out_rx, task) = spawn_session(state.clone(), 4, Duration::from_secs(60));
     let mut decide = direct_body();
     decide["seq"] = json!(1);
     decide["type"] = json!("allocate");
@@ -1613,16 +1600,10 @@ async fn websocket_sessions_drain_at_shutdown() {
     assert_eq!(state.drain.finish(Duration::from_secs(1)).await, 0);
     // The peer is still there, but nothing more is read.
     assert!(in_tx.send(Ok(Frame::Text(decide.to_string()))).await.is_err() || in_tx.is_closed());
-    let (late_tx, late_rx) = tokio::sync::mpsc::channel::<Result<Frame, ()>>(4);
-    late_tx.send(Ok(Frame::Text(decide.to_string()))).await.unwrap();
-    let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<Frame>(4);
-    let stream =
-        futures_util::stream::unfold(late_rx, |mut rx| async { rx.recv().await.map(|f| (f, rx)) });
-    let sink = futures_util::sink::unfold(out_tx, |tx, frame: Frame| async move {
-        tx.send(frame).await.map_err(|_| ())?;
-        Ok::<_, ()>(tx)
-    });
-    session(state, Box::pin(sink), Box::pin(stream), 4, Duration::from_secs(60)).await;
+    let (late_tx, mut out_rx, task) = spawn_session(state, 4, Duration::from_secs(60));
+    // Queued before the session first runs (the test runtime has one thread), yet not read.
+    let _ = late_tx.send(Ok(Frame::Text(decide.to_string()))).await;
+    task.await.unwrap();
     assert_eq!(out_rx.recv().await, Some(Frame::GoingAway));
     assert_eq!(out_rx.recv().await, None, "a session opened after the stop answered");
     drop(late_tx);
