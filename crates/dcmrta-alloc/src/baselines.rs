@@ -69,6 +69,11 @@ impl Policy for Rbts {
         "rbts"
     }
 
+    /// Every robot's distance to every pickup.
+    fn cost(&self, robots: usize, tasks: usize) -> u64 {
+        (robots as u64).saturating_add(1).saturating_mul(tasks as u64)
+    }
+
     fn choose(
         &self,
         request: &AllocationRequest<'_>,

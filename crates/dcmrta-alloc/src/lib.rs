@@ -116,6 +116,9 @@ pub enum PolicyError {
     /// A policy-specific failure (for example model inference).
     #[error("policy failed: {0}")]
     Failed(String),
+    /// The caller asked the decision to stop ([`Policy::choose_until`]).
+    #[error("the decision was stopped before it finished")]
+    Stopped,
 }
 
 /// A task-allocation policy.
@@ -130,6 +133,29 @@ pub trait Policy: Send + Sync {
         request: &AllocationRequest<'_>,
         rng: &mut dyn RngCore,
     ) -> Result<Choice, PolicyError>;
+
+    /// [`Policy::choose`], giving up with [`PolicyError::Stopped`] as soon as `stop()` says
+    /// so: a policy whose decision can be long checks it between its steps, so a caller that
+    /// no longer wants the answer (a timed-out request) gets its CPU back. The default never
+    /// checks, which suits policies that are quick.
+    fn choose_until(
+        &self,
+        request: &AllocationRequest<'_>,
+        rng: &mut dyn RngCore,
+        stop: &dyn Fn() -> bool,
+    ) -> Result<Choice, PolicyError> {
+        let _ = stop;
+        self.choose(request, rng)
+    }
+
+    /// An upper estimate of the work of one decision over `robots` robots and `tasks` queued
+    /// tasks, in elementary steps (a distance lookup, one cell update of a matching, one
+    /// multiply-add), distance fields not counted. A service bounds a request's cost with it
+    /// before any work starts. The default, `robots + tasks` lookups, fits the myopic
+    /// baselines.
+    fn cost(&self, robots: usize, tasks: usize) -> u64 {
+        (robots as u64).saturating_add(tasks as u64)
+    }
 }
 
 /// The index of the largest finite score; ties go to the lowest index (the oldest task).

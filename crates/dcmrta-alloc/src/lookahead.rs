@@ -36,15 +36,43 @@ pub struct Lookahead {
     pub others: Option<usize>,
 }
 
+impl Lookahead {
+    /// The other robots matched for a request of `robots` robots and `tasks` tasks (an upper
+    /// bound: the horizon may leave fewer).
+    pub fn matched_others(&self, robots: usize, tasks: usize) -> usize {
+        let others = robots.saturating_sub(1).min(tasks.saturating_sub(1));
+        self.others.map_or(others, |cap| cap.min(others))
+    }
+}
+
 impl Policy for Lookahead {
     fn name(&self) -> &str {
         "lookahead"
     }
 
+    /// One Kuhn–Munkres solve per task, each `O(r² c)` for `r` matched others and
+    /// `c = tasks − 1` columns, plus the cost rows.
+    fn cost(&self, robots: usize, tasks: usize) -> u64 {
+        let r = self.matched_others(robots, tasks) as u64;
+        let n = tasks as u64;
+        let solves = n.saturating_mul(r.saturating_mul(r)).saturating_mul(n.saturating_sub(1));
+        solves.saturating_add((r + 1).saturating_mul(n)).saturating_add(robots as u64)
+    }
+
     fn choose(
         &self,
         request: &AllocationRequest<'_>,
+        rng: &mut dyn RngCore,
+    ) -> Result<Choice, PolicyError> {
+        self.choose_until(request, rng, &|| false)
+    }
+
+    /// Checks `stop` before each of its matchings.
+    fn choose_until(
+        &self,
+        request: &AllocationRequest<'_>,
         _rng: &mut dyn RngCore,
+        stop: &dyn Fn() -> bool,
     ) -> Result<Choice, PolicyError> {
         if request.queue.is_empty() {
             return Err(PolicyError::EmptyQueue);
@@ -88,7 +116,10 @@ impl Policy for Lookahead {
         let scores: Vec<f64> = (0..n)
             .map(|t| {
                 if free_row[t] >= UNREACHABLE {
-                    return f64::NEG_INFINITY;
+                    return Ok(f64::NEG_INFINITY);
+                }
+                if stop() {
+                    return Err(PolicyError::Stopped);
                 }
                 let rest = if other_rows.is_empty() {
                     0
@@ -102,9 +133,9 @@ impl Policy for Lookahead {
                     .expect("rows have equal length");
                     kuhn_munkres_min(&weights).0
                 };
-                -((free_row[t] + rest) as f64) / 1000.0
+                Ok(-((free_row[t] + rest) as f64) / 1000.0)
             })
-            .collect();
+            .collect::<Result<_, _>>()?;
         let index = argmax(&scores).expect("the free robot reaches at least one task");
         Ok(Choice { index, scores })
     }
@@ -177,6 +208,38 @@ mod tests {
             &[task(0, 3), task(1, 0)],
         );
         assert_eq!((c.index, c.scores), (0, vec![-1.0, -2.0]));
+    }
+
+    /// A stop asked for ends the matchings with `Stopped`.
+    #[test]
+    fn stops_when_asked() {
+        let robots = [robot(0, 0, 0.0, None), robot(1, 5, 1.0, Some(9))];
+        let queue = [task(0, 2), task(1, 8)];
+        let req = AllocationRequest {
+            time: 0.0,
+            free_robot: 0,
+            robots: &robots,
+            queue: &queue,
+            nav: &Direct,
+            extent: (64, 64),
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let stopped = Lookahead::default().choose_until(&req, &mut rng, &|| true);
+        assert_eq!(stopped, Err(PolicyError::Stopped));
+    }
+
+    /// The cost grows with the matching: quartic without a cap, quadratic in the queue with
+    /// one.
+    #[test]
+    fn cost_follows_the_matching_size() {
+        let free = Lookahead::default();
+        assert_eq!(free.matched_others(1000, 1000), 999);
+        assert!(free.cost(1000, 1000) > 990_000_000_000);
+        let capped = Lookahead { horizon: None, others: Some(9) };
+        assert_eq!(capped.matched_others(1000, 1000), 9);
+        assert_eq!(capped.cost(1000, 1000), 1000 * 81 * 999 + 10 * 1000 + 1000);
+        assert_eq!(free.matched_others(1, 5), 0);
+        assert_eq!(free.cost(1, 1), 1 + 1);
     }
 
     /// More robots than tasks: only the soonest N − 1 others are matched.

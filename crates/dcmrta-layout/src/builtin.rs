@@ -28,7 +28,7 @@
 //! A built-in layout is named as asked: `builtin("direct:300x300")` is named
 //! `"direct:300x300"`.
 
-use crate::{CellKind, Layout, LayoutError, WarehouseParams, generate, parse_cfg};
+use crate::{CellKind, Layout, LayoutError, MAX_SIDE, WarehouseParams, generate, parse_cfg};
 
 /// The fixed built-in names. The parametric forms `direct:WxH` and `gen:WxH` (with `W` and
 /// `H` in `1..=4096`; `gen` needs at least about 8×8) are accepted by [`builtin`] too.
@@ -50,7 +50,124 @@ const SOURCES: [(&str, &str, &str); 6] = [
 /// Side of a `direct` cell in metres, that of the SBPL layouts.
 const DIRECT_CELL_SIZE_M: f64 = 0.5;
 
-/// The built-in layout `name` (see the [module documentation](self)).
+/// A built-in layout name, parsed but not built: checking a name (and its size) costs
+/// nothing, whatever size it asks for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum BuiltinSpec {
+    /// One of [`BUILTIN_NAMES`] (`direct` included: a 64×64 floor).
+    Fixed(&'static str),
+    /// `direct:WxH`: an obstacle-free `W × H` floor.
+    Direct {
+        /// Columns.
+        width: u32,
+        /// Rows.
+        height: u32,
+    },
+    /// `gen:WxH`: a generated warehouse.
+    Generated {
+        /// Columns.
+        width: u32,
+        /// Rows.
+        height: u32,
+    },
+}
+
+impl BuiltinSpec {
+    /// Parses `name`, checking the syntax and, for `direct:WxH` and `gen:WxH`, that both
+    /// sides are in `1..=MAX_SIDE` (whether a generated warehouse fits is only known when it
+    /// is built).
+    ///
+    /// # Errors
+    ///
+    /// [`LayoutError::UnknownBuiltin`] for an unknown name or a malformed `WxH`;
+    /// [`LayoutError::Dimensions`] for a size outside `1..=MAX_SIDE`.
+    pub fn parse(name: &str) -> Result<BuiltinSpec, LayoutError> {
+        if let Some(fixed) = BUILTIN_NAMES.iter().find(|n| **n == name) {
+            return Ok(BuiltinSpec::Fixed(fixed));
+        }
+        let sized = |size: &str, form: &str| -> Result<(u32, u32), LayoutError> {
+            let (w, h) = parse_size(name, size, form)?;
+            if !(1..=MAX_SIDE).contains(&w) || !(1..=MAX_SIDE).contains(&h) {
+                return Err(LayoutError::Dimensions(format!(
+                    "{w}×{h} is outside 1×1 ..= {MAX_SIDE}×{MAX_SIDE}"
+                )));
+            }
+            Ok((w, h))
+        };
+        if let Some(size) = name.strip_prefix("direct:") {
+            let (width, height) = sized(size, "direct")?;
+            return Ok(BuiltinSpec::Direct { width, height });
+        }
+        if let Some(size) = name.strip_prefix("gen:") {
+            let (width, height) = sized(size, "gen")?;
+            return Ok(BuiltinSpec::Generated { width, height });
+        }
+        Err(LayoutError::UnknownBuiltin { name: name.to_owned(), hint: accepted_names() })
+    }
+
+    /// Width and height in cells, known without building.
+    pub fn size(&self) -> (u32, u32) {
+        match *self {
+            BuiltinSpec::Fixed(name) if name.ends_with("-256") => (256, 256),
+            BuiltinSpec::Fixed(_) => (64, 64),
+            BuiltinSpec::Direct { width, height } | BuiltinSpec::Generated { width, height } => {
+                (width, height)
+            }
+        }
+    }
+
+    /// Builds the layout, named `name` (callers pass the name as asked, or
+    /// [`BuiltinSpec`]'s canonical `Display`).
+    ///
+    /// # Errors
+    ///
+    /// [`LayoutError::Dimensions`] for a generated warehouse that does not fit.
+    pub fn build(&self, name: &str) -> Result<Layout, LayoutError> {
+        match *self {
+            BuiltinSpec::Fixed("direct") => direct(name, 64, 64),
+            BuiltinSpec::Fixed(fixed) => {
+                let base = fixed.strip_suffix("-256").unwrap_or(fixed);
+                let Some(&(_, file, text)) = SOURCES.iter().find(|s| s.0 == base) else {
+                    return Err(LayoutError::UnknownBuiltin {
+                        name: name.to_owned(),
+                        hint: accepted_names(),
+                    });
+                };
+                let layout = parse_cfg(text, file)?;
+                if fixed.ends_with("-256") {
+                    layout.expand(4, name)
+                } else {
+                    Ok(layout.with_name(name))
+                }
+            }
+            BuiltinSpec::Direct { width, height } => direct(name, width, height),
+            BuiltinSpec::Generated { width, height } => {
+                Ok(generate(&WarehouseParams::for_size(width, height))?.with_name(name))
+            }
+        }
+    }
+}
+
+/// The canonical name: `gen:04096X4096` and `gen:4096x4096` are both `gen:4096x4096`.
+impl std::fmt::Display for BuiltinSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            BuiltinSpec::Fixed(name) => f.write_str(name),
+            BuiltinSpec::Direct { width, height } => write!(f, "direct:{width}x{height}"),
+            BuiltinSpec::Generated { width, height } => write!(f, "gen:{width}x{height}"),
+        }
+    }
+}
+
+impl std::str::FromStr for BuiltinSpec {
+    type Err = LayoutError;
+
+    fn from_str(name: &str) -> Result<Self, Self::Err> {
+        BuiltinSpec::parse(name)
+    }
+}
+
+/// The built-in layout `name` (see the [module documentation](self)), named as asked.
 ///
 /// # Errors
 ///
@@ -58,29 +175,16 @@ const DIRECT_CELL_SIZE_M: f64 = 0.5;
 /// what is accepted); [`LayoutError::Dimensions`] for a size outside `1..=4096` or a
 /// generated warehouse that does not fit.
 pub fn builtin(name: &str) -> Result<Layout, LayoutError> {
-    if let Some(&(_, file, text)) = SOURCES.iter().find(|s| s.0 == name) {
-        return Ok(parse_cfg(text, file)?.with_name(name));
-    }
-    if let Some(base) = name.strip_suffix("-256")
-        && let Some(&(_, file, text)) = SOURCES.iter().find(|s| s.0 == base)
-    {
-        return parse_cfg(text, file)?.expand(4, name);
-    }
-    if name == "direct" {
-        return direct(name, 64, 64);
-    }
-    if let Some(size) = name.strip_prefix("direct:") {
-        let (w, h) = parse_size(name, size, "direct")?;
-        return direct(name, w, h);
-    }
-    if let Some(size) = name.strip_prefix("gen:") {
-        let (w, h) = parse_size(name, size, "gen")?;
-        return Ok(generate(&WarehouseParams::for_size(w, h))?.with_name(name));
-    }
-    Err(LayoutError::UnknownBuiltin { name: name.to_owned(), hint: accepted_names() })
+    BuiltinSpec::parse(name)?.build(name)
 }
 
+/// An obstacle-free floor; the size is checked before anything is allocated.
 fn direct(name: &str, width: u32, height: u32) -> Result<Layout, LayoutError> {
+    if !(1..=MAX_SIDE).contains(&width) || !(1..=MAX_SIDE).contains(&height) {
+        return Err(LayoutError::Dimensions(format!(
+            "{width}×{height} is outside 1×1 ..= {MAX_SIDE}×{MAX_SIDE}"
+        )));
+    }
     let cells = vec![CellKind::Free; width as usize * height as usize];
     Ok(Layout::new(name, width, height, cells)?.with_cell_size(DIRECT_CELL_SIZE_M))
 }
@@ -93,8 +197,8 @@ fn accepted_names() -> String {
     )
 }
 
-/// Parses the `WxH` of a parametric name. Only the syntax is checked here; the range is
-/// [`Layout::new`]'s and [`generate`]'s business, so their messages stay the only ones.
+/// Parses the `WxH` of a parametric name (syntax only; [`BuiltinSpec::parse`] checks the
+/// range).
 fn parse_size(name: &str, size: &str, form: &str) -> Result<(u32, u32), LayoutError> {
     let bad = |what: String| LayoutError::UnknownBuiltin {
         name: name.to_owned(),
@@ -189,11 +293,35 @@ mod tests {
             ("direct:0x5", "0×5 is outside"),
             ("direct:5000x5", "outside"),
             ("gen:4x4", "does not fit"),
+            ("direct:100000x100000", "outside"),
+            ("direct:4294967295x4294967295", "outside"),
+            ("gen:40000x40000", "outside"),
         ] {
             match builtin(name) {
                 Err(LayoutError::Dimensions(m)) => assert!(m.contains(needle), "{name}: {m}"),
                 other => panic!("{name:?}: expected Dimensions, got {other:?}"),
             }
+        }
+    }
+
+    /// Parsing checks the size without building anything, and names one layout one way.
+    #[test]
+    fn specs_are_checked_without_building_and_canonical() {
+        let g = BuiltinSpec::parse("gen:04096X4096").unwrap();
+        assert_eq!(g, BuiltinSpec::Generated { width: 4096, height: 4096 });
+        assert_eq!(g.to_string(), "gen:4096x4096");
+        assert_eq!(g.size(), (4096, 4096));
+        assert_eq!("gen:4096x4096".parse::<BuiltinSpec>().unwrap(), g);
+        assert_eq!(BuiltinSpec::parse("direct:3X7").unwrap().to_string(), "direct:3x7");
+        assert_eq!(BuiltinSpec::parse("C-256").unwrap().size(), (256, 256));
+        assert_eq!(BuiltinSpec::parse("direct").unwrap().size(), (64, 64));
+        for name in ["direct:0x1", "direct:4097x1", "gen:1x4294967295"] {
+            assert!(matches!(BuiltinSpec::parse(name), Err(LayoutError::Dimensions(_))), "{name}");
+        }
+        for &name in BUILTIN_NAMES {
+            let spec = BuiltinSpec::parse(name).unwrap();
+            let l = spec.build(name).unwrap();
+            assert_eq!((l.width(), l.height()), spec.size(), "{name}");
         }
     }
 }

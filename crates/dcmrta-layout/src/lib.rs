@@ -50,7 +50,7 @@ pub mod movingai;
 mod text;
 
 pub use asprilo::parse_lp;
-pub use builtin::{BUILTIN_NAMES, builtin};
+pub use builtin::{BUILTIN_NAMES, BuiltinSpec, builtin};
 pub use cfg::parse_cfg;
 pub use error::{LayoutError, ParseError};
 pub use generate::{GENERATED_CELL_SIZE_M, WarehouseParams, generate};

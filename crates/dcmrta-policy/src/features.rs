@@ -71,9 +71,36 @@ fn centre(c: Cell) -> (f64, f64) {
     (f64::from(c.x) + 0.5, f64::from(c.y) + 0.5)
 }
 
+/// Work of [`encode`] for `robots` robots and `tasks` tasks, in the steps of
+/// [`Policy::cost`]: the look-ahead matching and every other robot's distance to every pickup.
+pub fn encode_cost(robots: usize, tasks: usize) -> u64 {
+    Lookahead { horizon: None, others: Some(LOOKAHEAD_OTHERS) }
+        .cost(robots, tasks)
+        .saturating_add((robots as u64).saturating_mul(tasks as u64))
+}
+
+/// Work of the network's forward pass with hidden width `hidden`: a few `H × H` layers per
+/// task and per robot.
+pub fn network_cost(hidden: usize, robots: usize, tasks: usize) -> u64 {
+    let h2 = (hidden as u64).saturating_mul(hidden as u64);
+    (robots as u64)
+        .saturating_add(tasks as u64)
+        .saturating_add(1)
+        .saturating_mul(h2.saturating_mul(4))
+}
+
 /// Computes the inputs for `request`. Fails on an empty queue, a free-robot index out of range,
 /// or a queue none of whose origins the free robot can reach.
 pub fn encode(request: &AllocationRequest<'_>) -> Result<Inputs, PolicyError> {
+    encode_until(request, &|| false)
+}
+
+/// [`encode`], giving up with [`PolicyError::Stopped`] when `stop()` says so (checked through
+/// the look-ahead matchings, the costly part).
+pub fn encode_until(
+    request: &AllocationRequest<'_>,
+    stop: &dyn Fn() -> bool,
+) -> Result<Inputs, PolicyError> {
     if request.queue.is_empty() {
         return Err(PolicyError::EmptyQueue);
     }
@@ -87,7 +114,7 @@ pub fn encode(request: &AllocationRequest<'_>) -> Result<Inputs, PolicyError> {
 
     // The look-ahead is deterministic and ignores the generator it is handed.
     let ahead = Lookahead { horizon: None, others: Some(LOOKAHEAD_OTHERS) }
-        .choose(request, &mut ChaCha8Rng::seed_from_u64(0))?
+        .choose_until(request, &mut ChaCha8Rng::seed_from_u64(0), stop)?
         .scores;
     let best = ahead.iter().copied().filter(|v| v.is_finite()).fold(f64::NEG_INFINITY, f64::max);
     let mut tasks = Vec::with_capacity(request.queue.len() * TASK_FEATURES);

@@ -80,4 +80,25 @@ impl Policy for NetworkPolicy {
         let inputs = encode(request)?;
         choice_from_probabilities(&self.net.probabilities(&inputs), &inputs.reachable)
     }
+
+    fn choose_until(
+        &self,
+        request: &AllocationRequest<'_>,
+        _rng: &mut dyn RngCore,
+        stop: &dyn Fn() -> bool,
+    ) -> Result<Choice, PolicyError> {
+        let inputs = crate::features::encode_until(request, stop)?;
+        if stop() {
+            return Err(PolicyError::Stopped);
+        }
+        choice_from_probabilities(&self.net.probabilities(&inputs), &inputs.reachable)
+    }
+
+    fn cost(&self, robots: usize, tasks: usize) -> u64 {
+        features::encode_cost(robots, tasks).saturating_add(features::network_cost(
+            self.net.hidden,
+            robots,
+            tasks,
+        ))
+    }
 }

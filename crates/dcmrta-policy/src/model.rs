@@ -250,6 +250,29 @@ impl Policy for OnnxPolicy {
         let inputs = encode(request)?;
         choice_from_probabilities(&self.probabilities(&inputs)?, &inputs.reachable)
     }
+
+    fn choose_until(
+        &self,
+        request: &AllocationRequest<'_>,
+        _rng: &mut dyn RngCore,
+        stop: &dyn Fn() -> bool,
+    ) -> Result<Choice, PolicyError> {
+        let inputs = crate::features::encode_until(request, stop)?;
+        if stop() {
+            return Err(PolicyError::Stopped);
+        }
+        choice_from_probabilities(&self.probabilities(&inputs)?, &inputs.reachable)
+    }
+
+    /// As the plain network's; a model without the hidden-width metadata is costed as the
+    /// widest shipped one (64).
+    fn cost(&self, robots: usize, tasks: usize) -> u64 {
+        crate::features::encode_cost(robots, tasks).saturating_add(crate::features::network_cost(
+            self.hidden.unwrap_or(64),
+            robots,
+            tasks,
+        ))
+    }
 }
 
 type Metadata = (Option<u32>, Option<usize>, Option<Card>);
