@@ -1,13 +1,22 @@
 #!/usr/bin/env bash
-# Load check of `POST /v1/allocate` over loopback keep-alive (issue 5's performance target):
-# starts the release service on a free port with a fresh SQLite file, drives it with wrk
-# (Debian package `wrk`) for DURATION seconds, stops it with SIGTERM and checks that every
-# decision made it into the database.
+# Load check of `POST /v1/allocate` over loopback keep-alive: starts the release service on a
+# free port with a fresh SQLite file, drives it with wrk (Debian package `wrk`) for DURATION
+# seconds, stops it with SIGTERM and checks that every answered decision is in the database.
 #
 #   benches/service_load.sh [DURATION_SECONDS] [CONNECTIONS] [POLICY] [ROBOTS]
 #
 # The body is one decision on layout A with a 10-task queue; by default MPDM and 100 robots
-# (the issue's setting: N = 10, M = 100).
+# (N = 10, M = 100).
+#
+# Environment:
+#   DCMRTA_LOG_MODE=async|sync   the decision log's mode (default async)
+#   DCMRTA_PRESEED_ROWS=N        rows written into the decision table before the run, so the
+#                                run measures a large table (e.g. 1000000)
+#   DCMRTA_NO_BUILD=1            use target/release/dcmrta as it is
+#
+# Answered decisions are the service's own count of 200 answers on /v1/allocate (the warm-up
+# request included); logged ones are the table's rows less the preseeded ones. The script fails
+# if any answered decision is missing.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 duration="${1:-10}"
@@ -20,8 +29,32 @@ command -v wrk > /dev/null || { echo "wrk not found: apt-get install wrk" >&2; e
 work="$(mktemp -d)"
 trap 'kill "$server" 2> /dev/null || true; rm -rf "$work"' EXIT
 
+mode="${DCMRTA_LOG_MODE:-async}"
+preseed="${DCMRTA_PRESEED_ROWS:-0}"
+if [ "$preseed" -gt 0 ]; then
+  # The schema comes from the service's own migrations: start it once, then fill the table
+  # with time-ordered ids (as the service writes them) older than the run.
+  target/release/dcmrta serve --listen 127.0.0.1:0 --database-url "sqlite://$work/load.db?mode=rwc" \
+    > "$work/seed.out" 2> "$work/seed.err" &
+  seeder=$!
+  for _ in $(seq 100); do grep -q "listening on" "$work/seed.out" 2> /dev/null && break; sleep 0.1; done
+  kill -TERM "$seeder"; wait "$seeder" || true
+  python3 - "$work/load.db" "$preseed" <<'PY'
+import sqlite3, sys, time
+db, n = sys.argv[1], int(sys.argv[2])
+con = sqlite3.connect(db)
+t0 = int(time.time() * 1000) - n
+rows = ((f"{t0 + i:012x}-0000-7000-8000-{i:012x}", t0 + i, "A", "mpdm", "0", 1, 1, 10, 5)
+        for i in range(n))
+con.executemany("INSERT INTO decisions (id, decided_at_ms, layout, policy, version, free_robot, "
+                "task_id, candidates, latency_us) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)", rows)
+con.commit()
+print(f"preseeded {n} decision rows")
+PY
+fi
+
 target/release/dcmrta serve --listen 127.0.0.1:0 --database-url "sqlite://$work/load.db?mode=rwc" \
-  > "$work/serve.out" 2> "$work/serve.err" &
+  --log-mode "$mode" > "$work/serve.out" 2> "$work/serve.err" &
 server=$!
 for _ in $(seq 100); do grep -q "listening on" "$work/serve.out" 2> /dev/null && break; sleep 0.1; done
 url="$(sed -n 's/.*listening on \(http:\/\/[^ ]*\).*/\1/p' "$work/serve.out" | head -1)"
@@ -49,11 +82,20 @@ done = function(summary, latency, requests)
     latency:percentile(50) / 1000, latency:percentile(99) / 1000))
 end
 LUA
+echo "log mode $mode, $connections connections, ${duration} s, policy $policy, $fleet robots"
 wrk -t1 -c"$connections" -d"${duration}s" --latency -s "$work/post.lua" "$url/v1/allocate" | tail -1
-# Status codes by route and the decision log's drop counter, from the service's own metrics.
-curl -sS "$url/metrics" | grep -E '^dcmrta_(http_requests_total\{route="/v1/allocate"|decision_log_dropped_total)'
+# Answers by status and the decision log's counters, from the service's own metrics.
+curl -sS "$url/metrics" > "$work/metrics.txt"
+grep -E '^dcmrta_(http_requests_total\{route="/v1/allocate"|decision_log_(refused|lost)_total)' "$work/metrics.txt"
+answered="$(sed -n 's/^dcmrta_http_requests_total{route="\/v1\/allocate",status="200"} //p' "$work/metrics.txt")"
 kill -TERM "$server"
 wait "$server" || true
 server=
 rows="$(python3 -c "import sqlite3,sys; print(sqlite3.connect(sys.argv[1]).execute('select count(*) from decisions').fetchone()[0])" "$work/load.db")"
-echo "decision rows in the database after SIGTERM: $rows (wrk counts completed requests only; the warm-up request and those in flight when wrk stopped are logged too)"
+logged=$((rows - preseed))
+echo "answered decisions: ${answered:-0}; logged after SIGTERM: $logged; table rows: $rows"
+if [ "$logged" -lt "${answered:-0}" ]; then
+  echo "FAIL: $((answered - logged)) answered decisions are not in the database" >&2
+  exit 1
+fi
+echo "every answered decision is in the database"

@@ -5,6 +5,8 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand};
 use dcmrta_sim::TaskMode;
 
+use crate::service::decision_log::LogMode;
+
 /// Warehouse multi-robot task allocation (DC-MRTA): simulate policies, reproduce the paper's
 /// tables, inspect layouts.
 #[derive(Debug, Parser)]
@@ -136,9 +138,28 @@ pub struct ServeArgs {
     /// Distance-field cache budget per layout, in MiB.
     #[arg(long, env = "DCMRTA_NAV_CACHE_MIB", default_value_t = 64)]
     pub nav_cache_mib: usize,
-    /// Decision log channel capacity; decisions beyond it are dropped and counted.
+    /// Most work one allocation request may ask for, in the policies' cost steps (a distance
+    /// lookup, one cell update of a matching, one multiply-add; summed over a batch); above it
+    /// the request is refused with 422 `too-expensive` before any work starts. The default
+    /// bounds the costliest accepted decision to a fraction of a second.
+    #[arg(long, env = "DCMRTA_MAX_DECISION_COST", default_value_t = crate::service::DEFAULT_MAX_DECISION_COST)]
+    pub max_decision_cost: u64,
+    /// Largest generated layout (`gen:WxH`) a request may name, in cells (W × H); built once
+    /// off the request path and kept (at most 8).
+    #[arg(long, env = "DCMRTA_MAX_GENERATED_CELLS", default_value_t = crate::service::registry::DEFAULT_MAX_GENERATED_CELLS)]
+    pub max_generated_cells: u64,
+    /// Decision log buffer, in records.
     #[arg(long, env = "DCMRTA_LOG_CAPACITY", default_value_t = 10_000)]
     pub log_capacity: usize,
+    /// When a decision is answered: `async` once its record is buffered (a crash of the
+    /// process loses at most the buffer), `sync` once its record is committed to the database
+    /// (group commit: a crash loses no answered decision).
+    #[arg(long, env = "DCMRTA_LOG_MODE", value_enum, default_value_t = LogMode::Async)]
+    pub log_mode: LogMode,
+    /// Longest a request waits, in milliseconds, for room in a full log buffer (async) or for
+    /// its commit (sync) before it is refused with 503 (its decision not made).
+    #[arg(long, env = "DCMRTA_LOG_WAIT_MS", default_value_t = 2000)]
+    pub log_wait_ms: u64,
     /// Longest an outcome waits, in milliseconds, for its decision to reach the database
     /// (decisions are logged asynchronously) before it is answered 404.
     #[arg(long, env = "DCMRTA_OUTCOME_WAIT_MS", default_value_t = 2000)]

@@ -8,7 +8,7 @@ use std::time::Duration;
 use crate::args::ServeArgs;
 use crate::error::CliError;
 use crate::service::db::Db;
-use crate::service::decision_log::DecisionLog;
+use crate::service::decision_log::{DecisionLog, LogConfig};
 use crate::service::policies::{PolicyRegistry, Shipped};
 use crate::service::registry::Registry;
 use crate::service::{AppState, Limits, app, openapi};
@@ -46,7 +46,14 @@ async fn serve(args: &ServeArgs, shipped: Shipped) -> Result<(), CliError> {
     let db = Db::connect(&args.database_url, args.db_connections.max(1))
         .await
         .map_err(|e| CliError::Usage(format!("database {}: {e}", redact(&args.database_url))))?;
-    let (log, writer) = DecisionLog::start(db.clone(), args.log_capacity);
+    let (log, writer) = DecisionLog::start(
+        db.clone(),
+        LogConfig {
+            capacity: args.log_capacity,
+            mode: args.log_mode,
+            wait: Duration::from_millis(args.log_wait_ms),
+        },
+    );
     let limits = Limits {
         max_body_bytes: args.max_body_bytes,
         max_layout_bytes: args.max_layout_bytes,
@@ -58,13 +65,17 @@ async fn serve(args: &ServeArgs, shipped: Shipped) -> Result<(), CliError> {
         max_in_flight: args.max_in_flight.max(1),
         decision_timeout: Duration::from_millis(args.decision_timeout_ms.max(1)),
         outcome_wait: Duration::from_millis(args.outcome_wait_ms),
+        max_decision_cost: args.max_decision_cost,
     };
     let state = AppState::new(
-        Arc::new(Registry::new(
-            db.clone(),
-            Duration::from_secs(args.layout_ttl_secs),
-            args.nav_cache_mib.saturating_mul(1 << 20),
-        )),
+        Arc::new(
+            Registry::new(
+                db.clone(),
+                Duration::from_secs(args.layout_ttl_secs),
+                args.nav_cache_mib.saturating_mul(1 << 20),
+            )
+            .with_max_generated_cells(args.max_generated_cells),
+        ),
         log,
         args.admin_token.as_deref().filter(|t| !t.is_empty()).map(Arc::from),
         limits,

@@ -7,9 +7,12 @@
 
 use std::collections::HashSet;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use dcmrta_alloc::{AllocationRequest, BASELINE_NAMES, Policy, RobotState, Task, baseline};
+use dcmrta_alloc::{
+    AllocationRequest, BASELINE_NAMES, Policy, PolicyError, RobotState, Task, baseline,
+};
 use dcmrta_layout::Cell;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -25,6 +28,10 @@ use super::registry::{Entry, Map, now_ms};
 
 /// Largest id accepted: 2^53 − 1, the largest integer every JSON client represents exactly.
 pub const MAX_ID: u64 = (1 << 53) - 1;
+
+/// Largest `remaining_time` accepted, in seconds (about 11.6 days): far beyond any task, and
+/// small enough that every sum and every normalised network input stays finite.
+pub const MAX_REMAINING_TIME: f64 = 1e6;
 
 /// A grid cell: `x` is the column, `y` the row (0 at the top).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
@@ -44,7 +51,7 @@ pub struct RobotBody {
     pub id: u64,
     /// Where the robot is, or for a busy robot the cell where it will become free.
     pub position: Point,
-    /// Seconds until the robot finishes its current task (0 when free); finite, ≥ 0.
+    /// Seconds until the robot finishes its current task (0 when free); 0 ..= 1e6.
     pub remaining_time: f64,
     /// The drop cell of its current task, if any.
     #[serde(default)]
@@ -262,6 +269,8 @@ pub struct SceneInput<'a> {
     pub fleet: Option<&'a str>,
     /// Seed.
     pub seed: Option<u64>,
+    /// Decisions the request asks for (free robots of a batch), for its cost.
+    pub decisions: usize,
 }
 
 /// Most robots × tasks of a request decided on the async worker itself (when every distance
@@ -270,15 +279,16 @@ pub struct SceneInput<'a> {
 const INLINE_WORK: usize = 20_000;
 
 impl Scene {
-    /// Whether deciding is only cache lookups and a baseline's arithmetic: a baseline policy
-    /// (every arm of an experiment), a direct layout or a grid whose distance fields to every
+    /// Whether deciding is only cache lookups and a little arithmetic: every arm's policy costs
+    /// at most [`INLINE_WORK`] steps ([`Policy::cost`]), a direct layout or a grid whose distance fields to every
     /// pickup and drop of the queue are cached, and at most [`INLINE_WORK`] robots × tasks.
     fn is_cheap(&self) -> bool {
         if self.robots.len().saturating_mul(self.queue.len()) > INLINE_WORK {
             return false;
         }
         // A learned policy's forward pass is hundreds of microseconds: the blocking pool.
-        if self.policies.iter().any(|p| p.policy.name().starts_with("dcmrta/")) {
+        let (robots, tasks) = (self.robots.len(), self.queue.len());
+        if self.policies.iter().any(|p| p.policy.cost(robots, tasks) > INLINE_WORK as u64) {
             return false;
         }
         match &self.entry.map {
@@ -340,11 +350,12 @@ impl Scene {
                     format!("robot id {} appears more than once", r.id),
                 ));
             }
-            if !r.remaining_time.is_finite() || r.remaining_time < 0.0 {
+            if !(0.0..=MAX_REMAINING_TIME).contains(&r.remaining_time) {
                 return Err(ApiError::unprocessable(
                     "invalid-number",
                     format!(
-                        "robot {}: remaining_time {} is not a finite number ≥ 0",
+                        "robot {}: remaining_time {} is not a number in 0 ..= {MAX_REMAINING_TIME} \
+                         seconds",
                         r.id, r.remaining_time
                     ),
                 ));
@@ -383,6 +394,27 @@ impl Scene {
             }
             (None, None) => unreachable_input()?,
         };
+        for p in &policies {
+            let cost = p
+                .policy
+                .cost(input.robots.len(), input.queue.len())
+                .saturating_mul(input.decisions as u64);
+            if cost > limits.max_decision_cost {
+                return Err(ApiError::unprocessable(
+                    "too-expensive",
+                    format!(
+                        "{} decision(s) by {} over {} robots and {} tasks would cost about {cost} \
+                         steps, more than the limit of {} (--max-decision-cost); send fewer \
+                         robots or tasks",
+                        input.decisions,
+                        p.policy.name(),
+                        input.robots.len(),
+                        input.queue.len(),
+                        limits.max_decision_cost
+                    ),
+                ));
+            }
+        }
         for r in input.robots {
             entry.check_cell(cell(r.position), format_args!("robot {} position", r.id))?;
             if let Some(d) = r.destination {
@@ -434,16 +466,20 @@ impl Scene {
         })
     }
 
-    /// Decides for the robot at `free`, removes the chosen task from the queue, marks the
-    /// robot busy until it has delivered it, and logs the decision.
+    /// Decides for the robot at `free`, removes the chosen task from the queue and marks the
+    /// robot busy until it has delivered it; returns the decision and its log record (the
+    /// caller commits the record before answering).
     pub fn decide(
         &mut self,
         state: &AppState,
         free: usize,
         rng: &mut ChaCha8Rng,
-    ) -> Result<Decision, ApiError> {
+        stop: &dyn Fn() -> bool,
+    ) -> Result<(Decision, DecisionRow), ApiError> {
         let start = Instant::now();
-        let decision_id = uuid::Uuid::new_v4().to_string();
+        // Time-ordered (UUIDv7): the log's primary-key index grows at its end instead of
+        // taking inserts all over its B-tree.
+        let decision_id = uuid::Uuid::now_v7().to_string();
         let robot = self.robots[free];
         let arm = self.experiment.as_ref().map(|e| {
             let unit = match e.unit {
@@ -464,7 +500,7 @@ impl Scene {
             nav: oracle,
             extent: self.entry.extent(),
         };
-        let choice = request_choice(policy, &request, rng)?;
+        let choice = request_choice(policy, &request, rng, stop)?;
         let mut distances = Vec::with_capacity(self.queue.len());
         for t in &self.queue {
             // Every cell was checked to lie in the main area, so both are finite.
@@ -510,7 +546,7 @@ impl Scene {
             distances,
             latency_us,
         };
-        state.log.record(DecisionRow {
+        let row = DecisionRow {
             id: decision.decision_id.clone(),
             decided_at_ms: now_ms(),
             layout: self.entry.name.clone(),
@@ -522,9 +558,9 @@ impl Scene {
             latency_us: i64::try_from(latency_us).unwrap_or(i64::MAX),
             experiment: decision.experiment.clone(),
             arm: decision.arm.clone(),
-        });
+        };
         state.metrics.decision(&decision.policy, start.elapsed());
-        Ok(decision)
+        Ok((decision, row))
     }
 }
 
@@ -532,18 +568,34 @@ fn request_choice(
     policy: &dyn Policy,
     request: &AllocationRequest<'_>,
     rng: &mut ChaCha8Rng,
+    stop: &dyn Fn() -> bool,
 ) -> Result<dcmrta_alloc::Choice, ApiError> {
-    policy
-        .choose(request, rng)
-        .map_err(|e| ApiError::Internal(format!("policy {} failed: {e}", policy.name())))
+    policy.choose_until(request, rng, stop).map_err(|e| match e {
+        PolicyError::Stopped => ApiError::Timeout("the decision was abandoned".to_owned()),
+        e => ApiError::Internal(format!("policy {} failed: {e}", policy.name())),
+    })
 }
 
 fn unreachable_input<T>() -> Result<T, ApiError> {
     Err(ApiError::Internal("neither a policy nor an experiment after parsing".to_owned()))
 }
 
+/// A permit for one request's work, or the immediate 503 when every permit is taken: the
+/// service sheds load rather than queueing it. Taken before the request is parsed, so
+/// everything a request costs (building a generated layout, distance fields, the policy)
+/// counts against `--max-in-flight`.
+fn permit(state: &AppState) -> Result<tokio::sync::OwnedSemaphorePermit, ApiError> {
+    Arc::clone(&state.in_flight).try_acquire_owned().map_err(|_| {
+        ApiError::Overloaded(format!(
+            "{} decisions are already in flight; retry shortly",
+            state.limits.max_in_flight
+        ))
+    })
+}
+
 /// One decision for `body`.
 pub async fn allocate_one(state: &AppState, body: &AllocateBody) -> Result<Decision, ApiError> {
+    let permit = permit(state)?;
     let scene = Scene::parse(
         state,
         SceneInput {
@@ -556,48 +608,97 @@ pub async fn allocate_one(state: &AppState, body: &AllocateBody) -> Result<Decis
             experiment: body.experiment.as_deref(),
             fleet: body.fleet.as_deref(),
             seed: body.seed,
+            decisions: 1,
         },
     )
     .await?;
     let free = scene.robot_index(body.free_robot)?;
-    let mut decisions = decide_blocking(state, scene, vec![free]).await?;
+    let mut decisions = decide_blocking(state, permit, scene, vec![free]).await?;
     decisions.pop().ok_or_else(|| ApiError::Internal("no decision was made".to_owned()))
 }
 
 /// Makes the decisions for the robots at `order`, in order, on the blocking pool: a distance
 /// field not yet cached costs milliseconds of CPU on a large layout, which must not stall the
 /// async workers serving other connections. One generator serves the whole sequence.
+///
+/// Past `--decision-timeout-ms` the request is answered 503 and the work is told to stop: it
+/// checks between distance fields and between decisions, and each decision's own cost was
+/// bounded by `--max-decision-cost` before it started, so abandoned work ends soon and gives
+/// its permit back.
 async fn decide_blocking(
     state: &AppState,
-    mut scene: Scene,
+    permit: tokio::sync::OwnedSemaphorePermit,
+    scene: Scene,
     order: Vec<usize>,
 ) -> Result<Vec<Decision>, ApiError> {
-    // Shed rather than queue: with every permit taken the answer is an immediate 503. The
-    // permit moves into the blocking task, so a decision that outlives its timeout still counts
-    // until it really ends.
-    let permit = Arc::clone(&state.in_flight).try_acquire_owned().map_err(|_| {
-        ApiError::Overloaded(format!(
-            "{} decisions are already in flight; retry shortly",
-            state.limits.max_in_flight
-        ))
-    })?;
+    let made = decide_all(state, permit, scene, order).await?;
+    let (decisions, rows): (Vec<Decision>, Vec<DecisionRow>) = made.into_iter().unzip();
+    // Answered only once logged as the log's mode promises (buffered, or committed).
+    state.log.commit(rows).await?;
+    Ok(decisions)
+}
+
+/// The decisions of [`decide_blocking`] with their log records, not yet logged.
+async fn decide_all(
+    state: &AppState,
+    permit: tokio::sync::OwnedSemaphorePermit,
+    mut scene: Scene,
+    order: Vec<usize>,
+) -> Result<Vec<(Decision, DecisionRow)>, ApiError> {
     if scene.is_cheap() {
         // Every distance is a cache lookup: microseconds, cheaper than the two thread
         // hand-offs of the blocking pool (which dominate a round trip on a small VM).
         let _permit = permit;
         let mut rng = ChaCha8Rng::seed_from_u64(scene.seed.unwrap_or(0));
-        return order.into_iter().map(|free| scene.decide(state, free, &mut rng)).collect();
+        return order
+            .into_iter()
+            .map(|free| scene.decide(state, free, &mut rng, &|| false))
+            .collect();
     }
     let timeout = state.limits.decision_timeout;
-    let state = state.clone();
-    let task = tokio::task::spawn_blocking(move || {
-        let _permit = permit;
-        let mut rng = ChaCha8Rng::seed_from_u64(scene.seed.unwrap_or(0));
-        order.into_iter().map(|free| scene.decide(&state, free, &mut rng)).collect()
-    });
+    let cancelled = Arc::new(AtomicBool::new(false));
+    let task = {
+        let state = state.clone();
+        let cancelled = Arc::clone(&cancelled);
+        tokio::task::spawn_blocking(move || {
+            let _permit = permit;
+            let stop = || cancelled.load(Ordering::Relaxed);
+            let stopped =
+                || stop().then(|| ApiError::Timeout("the decision was abandoned".to_owned()));
+            if let Map::Grid(nav) = &scene.entry.map {
+                for t in &scene.queue {
+                    if let Some(e) = stopped() {
+                        return Err(e);
+                    }
+                    nav.field(t.origin);
+                    nav.field(t.destination);
+                }
+            }
+            let mut rng = ChaCha8Rng::seed_from_u64(scene.seed.unwrap_or(0));
+            let mut decisions = Vec::with_capacity(order.len());
+            for free in order {
+                if let Some(e) = stopped() {
+                    return Err(e);
+                }
+                decisions.push(scene.decide(&state, free, &mut rng, &stop)?);
+            }
+            Ok(decisions)
+        })
+    };
+    // Set on every way out of here, a timeout or the client going away (the future dropped).
+    let _cancel = CancelOnDrop(cancelled);
     within(timeout, task)
         .await?
         .map_err(|e| ApiError::Internal(format!("the decision task failed: {e}")))?
+}
+
+/// Tells abandoned work to stop when dropped.
+struct CancelOnDrop(Arc<AtomicBool>);
+
+impl Drop for CancelOnDrop {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
 }
 
 /// `work`'s output, or a 503 timeout problem after `timeout`.
@@ -612,6 +713,7 @@ pub(crate) async fn within<T>(
 
 /// Decisions for every free robot of `body`, in order.
 pub async fn allocate_batch(state: &AppState, body: &BatchBody) -> Result<BatchDecision, ApiError> {
+    let permit = permit(state)?;
     let scene = Scene::parse(
         state,
         SceneInput {
@@ -624,6 +726,7 @@ pub async fn allocate_batch(state: &AppState, body: &BatchBody) -> Result<BatchD
             experiment: body.experiment.as_deref(),
             fleet: body.fleet.as_deref(),
             seed: body.seed,
+            decisions: body.free_robots.len().max(1),
         },
     )
     .await?;
@@ -651,7 +754,7 @@ pub async fn allocate_batch(state: &AppState, body: &BatchBody) -> Result<BatchD
             ),
         ));
     }
-    let decisions = decide_blocking(state, scene, order).await?;
+    let decisions = decide_blocking(state, permit, scene, order).await?;
     Ok(BatchDecision { decisions })
 }
 

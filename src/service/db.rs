@@ -16,6 +16,8 @@ use sqlx::{AnyPool, Row, SqlStr};
 #[derive(Debug, Clone)]
 pub struct Db {
     pool: AnyPool,
+    /// SQLite (else PostgreSQL): the decision log's insert differs.
+    sqlite: bool,
 }
 
 /// A registered layout as stored.
@@ -129,6 +131,25 @@ fn experiment_row(r: &sqlx::any::AnyRow) -> Result<StoredExperiment, sqlx::Error
     })
 }
 
+/// Binds one decision's 11 columns in table order.
+fn bind_decision<'q>(
+    query: sqlx::query::Query<'q, sqlx::Any, sqlx::any::AnyArguments>,
+    r: &DecisionRow,
+) -> sqlx::query::Query<'q, sqlx::Any, sqlx::any::AnyArguments> {
+    query
+        .bind(r.id.clone())
+        .bind(r.decided_at_ms)
+        .bind(r.layout.clone())
+        .bind(r.policy.clone())
+        .bind(r.version.clone())
+        .bind(r.free_robot)
+        .bind(r.task_id)
+        .bind(r.candidates)
+        .bind(r.latency_us)
+        .bind(r.experiment.clone())
+        .bind(r.arm.clone())
+}
+
 fn migrator(url: &str) -> Migrator {
     let migrations: [(&'static str, &'static str); 3] = if url.starts_with("postgres") {
         [
@@ -176,7 +197,7 @@ impl Db {
             // makes the decision log's batched commits cheaper; the mode is kept in the file.
             sqlx::query("PRAGMA journal_mode = WAL").execute(&pool).await?;
         }
-        Ok(Db { pool })
+        Ok(Db { pool, sqlite: !url.starts_with("postgres") })
     }
 
     /// The pool, for modules that own their tables' queries (`policies`).
@@ -278,16 +299,31 @@ impl Db {
         Ok(done.rows_affected() > 0)
     }
 
-    /// Inserts decisions in one transaction (statements of up to 100 rows): all or none.
+    /// Inserts decisions in one transaction: all or none.
+    ///
+    /// SQLite: one prepared single-row statement with `?` placeholders, run per row. Its
+    /// binding looks every parameter's name up by a linear scan of the statement's names, so
+    /// a many-row statement with `$N` parameters costs quadratically (it took a third of the
+    /// process's CPU under load); anonymous `?` parameters have no names, and one small
+    /// statement is prepared once per connection. PostgreSQL: statements of up to 100 rows,
+    /// one round trip each.
     pub async fn insert_decisions(&self, rows: &[DecisionRow]) -> Result<(), sqlx::Error> {
         const COLUMNS: usize = 11;
+        const INSERT: &str = "INSERT INTO decisions (id, decided_at_ms, layout, policy, version, \
+                              free_robot, task_id, candidates, latency_us, experiment, arm) VALUES ";
         let mut tx = self.pool.begin().await?;
-        // Full chunks reuse one prepared statement; 900 parameters is far below the limits.
+        if self.sqlite {
+            let sql = format!("{INSERT}(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
+            for r in rows {
+                bind_decision(sqlx::query(sqlx::AssertSqlSafe(sql.clone())), r)
+                    .execute(&mut *tx)
+                    .await?;
+            }
+            return tx.commit().await;
+        }
+        // Full chunks reuse one prepared statement; 1100 parameters is far below the limits.
         for chunk in rows.chunks(100) {
-            let mut sql = String::from(
-                "INSERT INTO decisions (id, decided_at_ms, layout, policy, version, free_robot, \
-                 task_id, candidates, latency_us, experiment, arm) VALUES ",
-            );
+            let mut sql = String::from(INSERT);
             for i in 0..chunk.len() {
                 if i > 0 {
                     sql.push_str(", ");
@@ -303,18 +339,7 @@ impl Db {
             }
             let mut query = sqlx::query(sqlx::AssertSqlSafe(sql));
             for r in chunk {
-                query = query
-                    .bind(r.id.clone())
-                    .bind(r.decided_at_ms)
-                    .bind(r.layout.clone())
-                    .bind(r.policy.clone())
-                    .bind(r.version.clone())
-                    .bind(r.free_robot)
-                    .bind(r.task_id)
-                    .bind(r.candidates)
-                    .bind(r.latency_us)
-                    .bind(r.experiment.clone())
-                    .bind(r.arm.clone());
+                query = bind_decision(query, r);
             }
             query.execute(&mut *tx).await?;
         }

@@ -244,17 +244,7 @@ pub fn arm_index(arms: &[Arm], hash: u64) -> usize {
 }
 
 fn check_name(name: &str) -> Result<(), ApiError> {
-    let ok_char = |c: char| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.');
-    if name.is_empty() || name.len() > 64 || !name.chars().all(ok_char) {
-        return Err(ApiError::unprocessable(
-            "invalid-experiment-name",
-            format!(
-                "experiment name {name:?} must be 1 to 64 characters of letters, digits, '_', \
-                 '-' and '.'"
-            ),
-        ));
-    }
-    Ok(())
+    super::names::check(name, "experiment name", "invalid-experiment-name")
 }
 
 impl NewExperiment {

@@ -11,7 +11,7 @@
 //!   (`unmatched` for unknown paths) and status code;
 //! - `dcmrta_decision_seconds{policy}` — histogram of the time to decide;
 //! - `dcmrta_ws_sessions` (open now) and `dcmrta_ws_sessions_total` (opened);
-//! - `dcmrta_decision_log_pending`, `_written_total`, `_dropped_total`, `_lost_total` — the
+//! - `dcmrta_decision_log_pending`, `_written_total`, `_refused_total`, `_lost_total` — the
 //!   decision log's buffer depth and counters;
 //! - `dcmrta_db_errors_total` — failed database operations (requests answered 503 and failed
 //!   decision-log writes).
@@ -155,10 +155,10 @@ impl Metrics {
                 log.written.to_string(),
             ),
             (
-                "dcmrta_decision_log_dropped_total",
+                "dcmrta_decision_log_refused_total",
                 "counter",
-                "Decisions dropped because the log buffer was full.",
-                log.dropped.to_string(),
+                "Decisions refused with 503 because the log could not take them in time.",
+                log.refused.to_string(),
             ),
             (
                 "dcmrta_decision_log_lost_total",

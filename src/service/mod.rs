@@ -13,6 +13,7 @@ pub mod decision_log;
 pub mod experiments;
 pub mod layouts;
 pub mod metrics;
+pub mod names;
 pub mod openapi;
 pub mod outcomes;
 pub mod policies;
@@ -70,7 +71,13 @@ pub struct Limits {
     /// Longest an outcome waits for its decision to reach the database before it is answered
     /// 404 (decisions are logged asynchronously, by this replica or another).
     pub outcome_wait: Duration,
+    /// Most work one request may ask for, in [`dcmrta_alloc::Policy::cost`] steps (summed
+    /// over a batch's decisions); above it the request is refused with 422 before any work.
+    pub max_decision_cost: u64,
 }
+
+/// Default of `--max-decision-cost`.
+pub const DEFAULT_MAX_DECISION_COST: u64 = 200_000_000;
 
 impl Default for Limits {
     fn default() -> Self {
@@ -85,6 +92,7 @@ impl Default for Limits {
             max_in_flight: 64,
             decision_timeout: Duration::from_secs(5),
             outcome_wait: Duration::from_secs(2),
+            max_decision_cost: DEFAULT_MAX_DECISION_COST,
         }
     }
 }
@@ -256,8 +264,10 @@ pub struct Health {
 pub struct LogStatsBody {
     /// Decisions written to the database.
     pub written: u64,
-    /// Decisions dropped because the log's channel was full.
-    pub dropped: u64,
+    /// Decisions refused with 503 (not made, not answered) because the log could not take
+    /// them within `--log-wait-ms`: its buffer stayed full (async) or the commit did not come
+    /// (sync). No answered decision is ever dropped.
+    pub refused: u64,
     /// Decisions waiting to be written.
     pub pending: u64,
     /// Failed insert attempts (each retried).
@@ -270,7 +280,7 @@ impl From<LogStats> for LogStatsBody {
     fn from(s: LogStats) -> Self {
         LogStatsBody {
             written: s.written,
-            dropped: s.dropped,
+            refused: s.refused,
             pending: s.pending,
             failed_attempts: s.failed_attempts,
             lost: s.lost,
@@ -332,6 +342,17 @@ pub async fn readyz(State(state): State<AppState>) -> Result<ApiJson<Ready>, Api
     Ok(ApiJson(Ready { status: "ready".to_owned(), database: "ok".to_owned(), policies }))
 }
 
+/// Swagger UI answers a file it does not have with a bare 404; every error of the service is
+/// problem JSON, so this one is too.
+async fn docs_not_found(request: Request, next: Next) -> Response {
+    let path = request.uri().path().to_owned();
+    let response = next.run(request).await;
+    if response.status() == axum::http::StatusCode::NOT_FOUND {
+        return ApiError::NotFound(format!("no API page file at {path}")).into_response();
+    }
+    response
+}
+
 /// The service's routes.
 pub fn app(state: AppState) -> Router {
     let body_limit = DefaultBodyLimit::max(state.limits.max_body_bytes);
@@ -367,7 +388,7 @@ pub fn app(state: AppState) -> Router {
         .route("/readyz", get(readyz))
         .route("/metrics", get(metrics::serve))
         .route("/openapi.json", get(openapi::serve))
-        .merge(docs)
+        .merge(Router::from(docs).layer(axum::middleware::from_fn(docs_not_found)))
         .fallback(problem::not_found)
         .method_not_allowed_fallback(problem::method_not_allowed)
         .route_layer(axum::middleware::from_fn_with_state(state.clone(), metrics::mark_route))

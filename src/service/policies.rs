@@ -282,8 +282,8 @@ impl PolicyRegistry {
                 "unknown-policy",
                 format!(
                     "bad policy '{spec}': expected {LEARNED_PREFIX}<name> or \
-                     {LEARNED_PREFIX}<name>@<version>, names and versions being 1 to 64 \
-                     letters, digits, '_', '-' and '.'"
+                     {LEARNED_PREFIX}<name>@<version>, names and versions being {}",
+                    super::names::RULE
                 ),
             ));
         }
@@ -376,7 +376,13 @@ impl PolicyRegistry {
                 })
         });
         let mut listed = self.listed.lock().unwrap_or_else(PoisonError::into_inner);
-        listed.insert(name.to_owned(), Listed { versions, checked: Instant::now() });
+        // Only names the database holds are kept: a miss is not remembered, so requests
+        // naming ever new unknown policies cannot grow the cache (each costs one lookup).
+        if versions.is_empty() {
+            listed.remove(name);
+        } else {
+            listed.insert(name.to_owned(), Listed { versions, checked: Instant::now() });
+        }
     }
 
     fn forget(&self, name: &str) {
@@ -701,25 +707,10 @@ fn baseline_info(name: &str) -> PolicyInfo {
     }
 }
 
-fn name_chars(s: &str) -> bool {
-    !s.is_empty()
-        && s.len() <= 64
-        && s.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.'))
-}
-
-/// Checks a learned policy's bare name: 1–64 of `A–Z a–z 0–9 _ - .`, no leading `.` (the
-/// name is also a file stem in the policies directory).
+/// Checks a learned policy's bare name by the service's one name rule (the name is also a
+/// file stem in the policies directory).
 pub fn check_name(name: &str) -> Result<(), ApiError> {
-    if !name_chars(name) || name.starts_with('.') {
-        return Err(ApiError::unprocessable(
-            "invalid-policy-name",
-            format!(
-                "policy name {name:?} must be 1 to 64 letters, digits, '_', '-' and '.', not \
-                 starting with '.'"
-            ),
-        ));
-    }
-    Ok(())
+    super::names::check(name, "policy name", "invalid-policy-name")
 }
 
 /// [`check_name`], and not a baseline's name (`GET /v1/policies/mpdm` must stay unambiguous).
@@ -732,15 +723,9 @@ fn check_new_name(name: &str) -> Result<(), ApiError> {
     check_name(name)
 }
 
-/// Checks a version: 1–64 of `A–Z a–z 0–9 _ - .`.
+/// Checks a version by the service's one name rule.
 pub fn check_version(version: &str) -> Result<(), ApiError> {
-    if !name_chars(version) {
-        return Err(ApiError::unprocessable(
-            "invalid-policy-version",
-            format!("policy version {version:?} must be 1 to 64 letters, digits, '_', '-' and '.'"),
-        ));
-    }
-    Ok(())
+    super::names::check(version, "policy version", "invalid-policy-version")
 }
 
 /// Natural order of versions: runs of digits compare as numbers (`2 < 10`), other runs as

@@ -20,7 +20,7 @@ use serde_json::{Value, json};
 use tower::ServiceExt;
 
 use super::db::Db;
-use super::decision_log::{DecisionLog, LogWriter};
+use super::decision_log::{DecisionLog, LogConfig, LogWriter};
 use super::policies::{PolicyRegistry, Shipped, natural_cmp};
 use super::registry::Registry;
 use super::{AppState, Limits, app};
@@ -30,7 +30,7 @@ const TOKEN: &str = "policy-admin-token";
 /// A replica over `url` with the shipped policies of `dir` (none if `None`).
 async fn replica(url: &str, ttl: Duration, dir: Option<&Path>) -> (Router, LogWriter) {
     let db = Db::connect(url, 2).await.unwrap();
-    let (log, writer) = DecisionLog::start(db.clone(), 1000);
+    let (log, writer) = DecisionLog::start(db.clone(), LogConfig::default());
     let shipped = dir.map_or_else(|| Ok(Shipped::default()), Shipped::load_dir).unwrap();
     let limits = Limits { max_policy_bytes: 1 << 20, ..Limits::default() };
     let state = AppState::new(
@@ -291,7 +291,7 @@ async fn registry_round_trip(url: &str) {
         &upload(&a, "/v1/policies/.hidden", &m1).await,
         422,
         "invalid-policy-name",
-        "not starting with '.'",
+        "beginning with a letter or a digit",
         "bad name",
     );
     check_problem(

@@ -12,7 +12,7 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
-use dcmrta_layout::{BUILTIN_NAMES, Cell, CellKind, Layout, LayoutError, MAX_SIDE};
+use dcmrta_layout::{BUILTIN_NAMES, BuiltinSpec, Cell, CellKind, Layout, LayoutError, MAX_SIDE};
 use dcmrta_nav::{Connectivity, Direct, DistanceOracle, GridNav};
 
 use super::db::{Db, StoredLayout};
@@ -106,32 +106,28 @@ pub fn summary_counts(layout: &Layout) -> (usize, usize, usize) {
     )
 }
 
-/// Most generated (`gen:WxH`) layouts kept with their navigators.
-pub const MAX_GENERATED: usize = 16;
+/// Most generated (`gen:WxH`) layouts kept with their navigators (least recently used
+/// first out): each holds its grid and a distance-field cache of up to `--nav-cache-mib`.
+pub const MAX_GENERATED: usize = 8;
 
-/// Whether `name` is a built-in layout name (the parametric `direct:WxH` included).
+/// Default of `--max-generated-cells`: the largest `gen:WxH` a request may name, W × H
+/// (1024 × 1024 builds in a fraction of a second and takes a few MB).
+pub const DEFAULT_MAX_GENERATED_CELLS: u64 = 1 << 20;
+
+/// Whether `name` is a built-in layout name (the parametric `direct:WxH` and `gen:WxH`
+/// included, whatever their size).
 pub fn is_builtin(name: &str) -> bool {
     BUILTIN_NAMES.contains(&name) || name.starts_with("direct:") || name.starts_with("gen:")
 }
 
-/// Checks a name for registration: 1–64 characters of `A–Z a–z 0–9 _ - .`, not a built-in.
+/// Checks a name for registration: the service's name rule, and not a built-in.
 pub fn check_new_name(name: &str) -> Result<(), ApiError> {
     if is_builtin(name) {
         return Err(ApiError::Conflict(format!(
             "'{name}' is a built-in layout; built-ins cannot be replaced or deleted"
         )));
     }
-    let ok_char = |c: char| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.');
-    if name.is_empty() || name.len() > 64 || !name.chars().all(ok_char) {
-        return Err(ApiError::unprocessable(
-            "invalid-layout-name",
-            format!(
-                "layout name {name:?} must be 1 to 64 characters of letters, digits, '_', '-' \
-                 and '.'"
-            ),
-        ));
-    }
-    Ok(())
+    super::names::check(name, "layout name", "invalid-layout-name")
 }
 
 struct Cached {
@@ -144,7 +140,10 @@ pub struct Registry {
     db: Db,
     ttl: Duration,
     cache_bytes: usize,
-    builtins: Mutex<HashMap<String, Arc<Entry>>>,
+    max_generated_cells: u64,
+    builtins: Mutex<HashMap<&'static str, Arc<Entry>>>,
+    /// Generated layouts by canonical name (`gen:64x64`), least recently used first out.
+    generated: Mutex<lru::LruCache<String, Arc<Entry>>>,
     registered: Mutex<HashMap<String, Cached>>,
 }
 
@@ -155,9 +154,19 @@ impl Registry {
             db,
             ttl,
             cache_bytes,
+            max_generated_cells: DEFAULT_MAX_GENERATED_CELLS,
             builtins: Mutex::new(HashMap::new()),
+            generated: Mutex::new(lru::LruCache::new(
+                std::num::NonZeroUsize::new(MAX_GENERATED).unwrap_or(std::num::NonZeroUsize::MIN),
+            )),
             registered: Mutex::new(HashMap::new()),
         }
+    }
+
+    /// This registry refusing `gen:WxH` names with W × H above `cells`.
+    pub fn with_max_generated_cells(mut self, cells: u64) -> Self {
+        self.max_generated_cells = cells;
+        self
     }
 
     /// How long a cached registered layout (or experiment) is used before it is re-checked.
@@ -175,61 +184,70 @@ impl Registry {
         Arc::new(Entry { name: name.to_owned(), map: Map::Grid(Arc::new(nav)), revision })
     }
 
-    /// The built-in layout `name` (not `direct`), built once.
+    /// The fixed built-in layout `name` (`direct` not included), built once. These are
+    /// compiled in and at most 256 × 256, so building one on first use is cheap.
     pub fn builtin(&self, name: &str) -> Option<Arc<Entry>> {
-        if !BUILTIN_NAMES.contains(&name) {
+        let Ok(BuiltinSpec::Fixed(fixed)) = BuiltinSpec::parse(name) else {
+            return None;
+        };
+        if fixed == "direct" {
             return None;
         }
         let mut builtins = self.builtins.lock().unwrap_or_else(PoisonError::into_inner);
-        if let Some(e) = builtins.get(name) {
+        if let Some(e) = builtins.get(fixed) {
             return Some(Arc::clone(e));
         }
-        let layout = dcmrta_layout::builtin(name).ok()?;
-        let entry = self.grid_entry(name, layout, None);
-        builtins.insert(name.to_owned(), Arc::clone(&entry));
+        let layout = BuiltinSpec::Fixed(fixed).build(fixed).ok()?;
+        let entry = self.grid_entry(fixed, layout, None);
+        builtins.insert(fixed, Arc::clone(&entry));
         Some(entry)
     }
 
-    /// `direct:WxH` or `gen:WxH`, named as the CLI names them (the layout crate parses the
-    /// name, so the messages are its own). Generated layouts are built once and kept, at most
-    /// [`MAX_GENERATED`] of them; past that a request builds its own (correct, only slower).
-    fn parametric(&self, name: &str) -> Result<Arc<Entry>, ApiError> {
-        if let Some(e) = self.builtins.lock().unwrap_or_else(PoisonError::into_inner).get(name) {
+    /// `direct:WxH` or `gen:WxH`, named as the CLI names them; the size is checked before
+    /// anything is built. A `direct` floor is only its bounds. A generated layout is built on
+    /// the blocking pool (never on an async worker) once, and kept under its canonical name
+    /// (`gen:0064X64` is `gen:64x64`), at most [`MAX_GENERATED`] of them.
+    async fn parametric(&self, name: &str) -> Result<Arc<Entry>, ApiError> {
+        let spec = BuiltinSpec::parse(name).map_err(|e| match e {
+            LayoutError::Dimensions(m) => {
+                ApiError::unprocessable("invalid-size", format!("layout {name}: {m}"))
+            }
+            other => ApiError::unprocessable("unknown-layout", other.to_string()),
+        })?;
+        let (width, height) = spec.size();
+        match spec {
+            BuiltinSpec::Direct { .. } => return Ok(direct_entry(width, height)),
+            BuiltinSpec::Generated { .. } => {}
+            BuiltinSpec::Fixed(_) => return Err(unknown_layout(name)),
+        }
+        let cells = u64::from(width) * u64::from(height);
+        if cells > self.max_generated_cells {
+            return Err(ApiError::unprocessable(
+                "layout-too-large",
+                format!(
+                    "layout {name} has {cells} cells; generated layouts in requests are limited                      to {} cells (--max-generated-cells)",
+                    self.max_generated_cells
+                ),
+            ));
+        }
+        let canonical = spec.to_string();
+        if let Some(e) =
+            self.generated.lock().unwrap_or_else(PoisonError::into_inner).get(&canonical)
+        {
             return Ok(Arc::clone(e));
         }
-        let layout = dcmrta_layout::builtin(name)
-            .map_err(|e| ApiError::unprocessable("unknown-layout", e.to_string()))?;
-        let (width, height) = (layout.width(), layout.height());
-        if width > MAX_SIDE || height > MAX_SIDE {
-            return Err(ApiError::unprocessable(
-                "invalid-size",
-                format!("layout {name} is outside 1×1 ..= {MAX_SIDE}×{MAX_SIDE}"),
-            ));
-        }
-        if name.starts_with("direct:") {
-            return self.resolve_direct(width, height);
-        }
-        let entry = self.grid_entry(name, layout, None);
-        let mut builtins = self.builtins.lock().unwrap_or_else(PoisonError::into_inner);
-        let generated = builtins.keys().filter(|k| k.starts_with("gen:")).count();
-        if generated < MAX_GENERATED {
-            builtins.insert(name.to_owned(), Arc::clone(&entry));
-        }
-        Ok(entry)
-    }
-
-    fn resolve_direct(&self, width: u32, height: u32) -> Result<Arc<Entry>, ApiError> {
-        if width == 0 || height == 0 || width > MAX_SIDE || height > MAX_SIDE {
-            return Err(ApiError::unprocessable(
-                "invalid-size",
-                format!("direct layout {width}×{height} is outside 1×1 ..= {MAX_SIDE}×{MAX_SIDE}"),
-            ));
-        }
-        Ok(Arc::new(Entry {
-            name: format!("direct:{width}x{height}"),
-            map: Map::Direct { width, height },
-            revision: None,
-        }))
+        let built = {
+            let canonical = canonical.clone();
+            tokio::task::spawn_blocking(move || spec.build(&canonical))
+        };
+        let layout = built
+            .await
+            .map_err(|e| ApiError::Internal(format!("building layout {canonical} failed: {e}")))?
+            .map_err(|e| ApiError::unprocessable("invalid-size", format!("layout {name}: {e}")))?;
+        let entry = self.grid_entry(&canonical, layout, None);
+        let mut generated = self.generated.lock().unwrap_or_else(PoisonError::into_inner);
+        // Another request may have built it meanwhile: keep the first, so one cache serves all.
+        Ok(Arc::clone(generated.get_or_insert(canonical, || entry)))
     }
 
     /// The layout a request names: `direct` (with its optional size) or `direct:WxH`, a
@@ -241,7 +259,16 @@ impl Registry {
         height: Option<u32>,
     ) -> Result<Arc<Entry>, ApiError> {
         if name == "direct" {
-            return self.resolve_direct(width.unwrap_or(64), height.unwrap_or(64));
+            let (width, height) = (width.unwrap_or(64), height.unwrap_or(64));
+            if width == 0 || height == 0 || width > MAX_SIDE || height > MAX_SIDE {
+                return Err(ApiError::unprocessable(
+                    "invalid-size",
+                    format!(
+                        "direct layout {width}×{height} is outside 1×1 ..= {MAX_SIDE}×{MAX_SIDE}"
+                    ),
+                ));
+            }
+            return Ok(direct_entry(width, height));
         }
         if width.is_some() || height.is_some() {
             return Err(ApiError::unprocessable(
@@ -253,7 +280,7 @@ impl Registry {
             return Ok(entry);
         }
         if name.starts_with("direct:") || name.starts_with("gen:") {
-            return self.parametric(name);
+            return self.parametric(name).await;
         }
         if is_builtin(name) {
             return Err(unknown_layout(name));
@@ -345,6 +372,15 @@ pub fn parse_upload(source: &str) -> Result<Layout, ApiError> {
     dcmrta_layout::parse(source, "<request body>").map_err(|e| match e {
         LayoutError::Parse(p) => ApiError::BadLayout(p.to_string()),
         other => ApiError::unprocessable("invalid-layout", other.to_string()),
+    })
+}
+
+/// The obstacle-free `width × height` floor (sides already checked): only its bounds.
+fn direct_entry(width: u32, height: u32) -> Arc<Entry> {
+    Arc::new(Entry {
+        name: format!("direct:{width}x{height}"),
+        map: Map::Direct { width, height },
+        revision: None,
     })
 }
 

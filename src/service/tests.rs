@@ -14,7 +14,7 @@ use serde_json::{Value, json};
 use tower::ServiceExt;
 
 use super::db::{Db, DecisionRow};
-use super::decision_log::{DecisionLog, LogWriter};
+use super::decision_log::{DecisionLog, LogConfig, LogMode, LogWriter};
 use super::registry::Registry;
 use super::ws::{Frame, session};
 use super::{AppState, Limits, app};
@@ -27,7 +27,7 @@ const ISLAND_MAP: &str = "type octile\nheight 3\nwidth 5\nmap\n...@.\n...@.\n...
 
 async fn state(limits: Limits) -> (AppState, LogWriter) {
     let db = Db::connect("sqlite::memory:", 1).await.unwrap();
-    let (log, writer) = DecisionLog::start(db.clone(), 1000);
+    let (log, writer) = DecisionLog::start(db.clone(), LogConfig::default());
     let state = AppState::new(
         Arc::new(Registry::new(db, Duration::from_secs(5), 8 << 20)),
         log,
@@ -277,7 +277,7 @@ async fn bad_requests_are_problem_details() {
             with(ok.clone(), "robots", json!([robot(1, 0, 0, -1.0)])),
             422,
             "invalid-number",
-            "robot 1: remaining_time -1 is not a finite number ≥ 0",
+            "robot 1: remaining_time -1 is not a number in 0 ..= 1000000 seconds",
         ),
         (
             "fractional cell",
@@ -564,7 +564,7 @@ async fn layout_registry_round_trip_and_admin_auth() {
             ISLAND_MAP.to_owned(),
             422,
             "invalid-layout-name",
-            "must be 1 to 64 characters",
+            "must be 1 to 64 letters, digits",
         ),
         (
             "syntax",
@@ -647,47 +647,8 @@ async fn decisions_are_logged_and_flushed_at_shutdown() {
     assert_eq!(state.log.stats().written, 5);
 }
 
-#[tokio::test]
-async fn a_full_log_drops_and_counts_and_never_blocks() {
-    let db = Db::connect("sqlite::memory:", 1).await.unwrap();
-    // A closed pool fails every insert, as an unreachable database does.
-    db.close().await;
-    let (log, writer) = DecisionLog::start(db, 1);
-    let row = |i: usize| DecisionRow {
-        id: format!("d{i}"),
-        decided_at_ms: 0,
-        layout: "A".into(),
-        policy: "mpdm".into(),
-        version: "0".into(),
-        free_robot: 1,
-        task_id: 1,
-        candidates: 1,
-        latency_us: 1,
-        experiment: None,
-        arm: None,
-    };
-    let accepted = (0..5).filter(|&i| log.record(row(i))).count();
-    let stats = log.stats();
-    assert_eq!(accepted, 1, "the channel holds one record");
-    assert_eq!(stats.dropped, 4);
-    writer.shutdown().await;
-    let stats = log.stats();
-    assert_eq!((stats.written, stats.lost), (0, 1), "{stats:?}");
-    assert!(stats.failed_attempts >= 3, "{stats:?}");
-}
-
-/// Regression for issue 5's "retrying while the database is unavailable": inserts fail while
-/// the table is gone and succeed, without losing a record, once it is back.
-#[tokio::test]
-async fn the_log_retries_until_the_database_is_back() {
-    let db = Db::connect("sqlite::memory:", 1).await.unwrap();
-    let (log, writer) = DecisionLog::start(db.clone(), 100);
-    let rename = |from: &'static str, to: &'static str| {
-        let db = db.clone();
-        async move { db.execute_for_tests(&format!("ALTER TABLE {from} RENAME TO {to}")).await }
-    };
-    rename("decisions", "decisions_away").await;
-    let row = |i: usize| DecisionRow {
+fn log_row(i: usize) -> DecisionRow {
+    DecisionRow {
         id: format!("d{i}"),
         decided_at_ms: i as i64,
         layout: "A".into(),
@@ -699,9 +660,70 @@ async fn the_log_retries_until_the_database_is_back() {
         latency_us: 1,
         experiment: None,
         arm: None,
+    }
+}
+
+/// A full buffer refuses (503, counted) after the configured wait instead of dropping
+/// anything it acknowledged; a request's records go in all or none.
+#[tokio::test]
+async fn a_full_log_refuses_after_its_wait_and_drops_nothing() {
+    let db = Db::connect("sqlite::memory:", 1).await.unwrap();
+    // A closed pool fails every insert, as an unreachable database does.
+    db.close().await;
+    let config = LogConfig { capacity: 2, wait: Duration::from_millis(50), ..LogConfig::default() };
+    let (log, writer) = DecisionLog::start(db, config);
+    log.commit(vec![log_row(0)]).await.unwrap();
+    // The writer holds the first record (retrying); the buffer takes two more.
+    tokio::time::sleep(Duration::from_millis(30)).await;
+    log.commit(vec![log_row(1), log_row(2)]).await.unwrap();
+    let started = std::time::Instant::now();
+    let refused = log.commit(vec![log_row(3), log_row(4)]).await.unwrap_err();
+    assert!(started.elapsed() >= Duration::from_millis(45), "{:?}", started.elapsed());
+    assert!(refused.problem().kind.ends_with("/overloaded"), "{refused:?}");
+    assert!(refused.problem().detail.contains("the decision was not made"), "{refused:?}");
+    let stats = log.stats();
+    assert_eq!((stats.refused, stats.pending), (2, 2), "{stats:?}");
+    writer.shutdown().await;
+    let stats = log.stats();
+    assert_eq!((stats.written, stats.lost), (0, 3), "{stats:?}");
+    assert!(stats.failed_attempts >= 3, "{stats:?}");
+}
+
+/// In `sync` mode a commit returns only once the row is in the database, and a database
+/// that does not answer makes it a 503 after the wait, never an acknowledgement.
+#[tokio::test]
+async fn sync_commits_are_durable_before_they_return() {
+    let db = Db::connect("sqlite::memory:", 1).await.unwrap();
+    let config = LogConfig { mode: LogMode::Sync, ..LogConfig::default() };
+    let (log, writer) = DecisionLog::start(db.clone(), config);
+    for i in 0..20 {
+        log.commit(vec![log_row(2 * i), log_row(2 * i + 1)]).await.unwrap();
+        assert_eq!(db.decisions(1000).await.unwrap().len(), 2 * i + 2);
+    }
+    db.execute_for_tests("ALTER TABLE decisions RENAME TO decisions_away").await;
+    let config = LogConfig { mode: LogMode::Sync, wait: Duration::from_millis(200), capacity: 10 };
+    let (failing, failing_writer) = DecisionLog::start(db.clone(), config);
+    let e = failing.commit(vec![log_row(100)]).await.unwrap_err();
+    assert!(e.problem().kind.ends_with("/overloaded"), "{e:?}");
+    assert_eq!(failing.stats().refused, 1);
+    db.execute_for_tests("ALTER TABLE decisions_away RENAME TO decisions").await;
+    failing_writer.shutdown().await;
+    writer.shutdown().await;
+}
+
+/// Regression for issue 5's "retrying while the database is unavailable": inserts fail while
+/// the table is gone and succeed, without losing a record, once it is back.
+#[tokio::test]
+async fn the_log_retries_until_the_database_is_back() {
+    let db = Db::connect("sqlite::memory:", 1).await.unwrap();
+    let (log, writer) = DecisionLog::start(db.clone(), LogConfig::default());
+    let rename = |from: &'static str, to: &'static str| {
+        let db = db.clone();
+        async move { db.execute_for_tests(&format!("ALTER TABLE {from} RENAME TO {to}")).await }
     };
+    rename("decisions", "decisions_away").await;
     for i in 0..3 {
-        assert!(log.record(row(i)));
+        log.commit(vec![log_row(i)]).await.unwrap();
     }
     let mut failed = false;
     for _ in 0..100 {
@@ -726,7 +748,7 @@ async fn the_log_retries_until_the_database_is_back() {
     writer.shutdown().await;
     let ids: Vec<String> = db.decisions(10).await.unwrap().into_iter().map(|r| r.id).collect();
     assert_eq!(ids, vec!["d0", "d1", "d2"]);
-    assert_eq!((log.stats().dropped, log.stats().lost), (0, 0));
+    assert_eq!((log.stats().refused, log.stats().lost), (0, 0));
 }
 
 /// With the database gone, built-in layouts still allocate, registered ones are a 503, and
@@ -1236,7 +1258,7 @@ async fn readiness_metrics_and_request_ids() {
         "dcmrta_decision_seconds_count{policy=\"mpdm\"} 1",
         "dcmrta_decision_seconds_bucket{policy=\"mpdm\",le=\"+Inf\"} 1",
         "dcmrta_ws_sessions 0",
-        "dcmrta_decision_log_dropped_total 0",
+        "dcmrta_decision_log_refused_total 0",
         "# TYPE dcmrta_db_errors_total counter",
     ] {
         assert!(text.lines().any(|l| l == line), "missing {line:?} in\n{text}");

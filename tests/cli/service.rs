@@ -8,6 +8,8 @@ use std::path::PathBuf;
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::Duration;
 
+mod hostile;
+
 use futures_util::{SinkExt, StreamExt};
 use serde_json::{Value, json};
 use sqlx::Row;
@@ -600,7 +602,7 @@ fn postgres_outage_buffers_decisions_until_recovery() {
     assert_eq!(status, 503, "{problem}");
     let (_, health) = server.json("GET", "/healthz", false, "");
     assert_eq!(health["database"], "unavailable");
-    assert_eq!(health["decision_log"]["dropped"], 0);
+    assert_eq!(health["decision_log"]["refused"], 0);
     proxy.restore();
     let mut health = Value::Null;
     for _ in 0..150 {
@@ -751,7 +753,7 @@ fn load_run_has_no_5xx_and_drops_no_decision_record() {
     let errors: Vec<&u16> = statuses.iter().filter(|&&s| s >= 500).collect();
     assert!(errors.is_empty(), "{} 5xx answers", errors.len());
     assert!(statuses.iter().all(|&s| s == 200), "every request was valid: {statuses:?}");
-    assert_eq!(health["decision_log"]["dropped"], 0, "{health}");
+    assert_eq!(health["decision_log"]["refused"], 0, "{health}");
     let mut logged: Vec<String> =
         runtime().block_on(logged_decisions(&url)).into_iter().map(|r| r.0).collect();
     logged.sort();

@@ -1,0 +1,281 @@
+//! Hostile input and decision denial against a real server: every case is answered with a
+//! precise problem, costs nothing that outlives it, and leaves the server answering at once.
+
+use std::time::Instant;
+
+use dcmrta_alloc::{Lookahead, Policy};
+
+use super::*;
+
+/// The resident set of process `pid`, in KiB.
+fn rss_kib(pid: u32) -> u64 {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .expect("VmRSS in /proc/PID/status")
+}
+
+/// How long `/healthz` takes: the best of three tries, so one scheduler hiccup of this shared
+/// machine is not taken for a server that is busy.
+fn healthz_latency(server: &Server) -> Duration {
+    (0..3)
+        .map(|_| {
+            let started = Instant::now();
+            let (status, _) = server.json("GET", "/healthz", false, "");
+            assert_eq!(status, 200);
+            started.elapsed()
+        })
+        .min()
+        .unwrap()
+}
+
+/// Cells requests may use on `layout`: its main area (every cell of a 64×64 floor for the
+/// `direct` and `gen` forms), spread out so that consecutive robots and tasks are far apart.
+fn usable_cells(layout: &str) -> Vec<(u32, u32)> {
+    // The refused forms never get as far as the cells.
+    let mut cells: Vec<(u32, u32)> = if layout.starts_with("direct") || layout.starts_with("gen:") {
+        (0..64).flat_map(|y| (0..64).map(move |x| (x, y))).collect()
+    } else {
+        let l = dcmrta_layout::builtin(layout).unwrap();
+        l.main_area().iter().map(|c| (c.x, c.y)).collect()
+    };
+    // A fixed stride through the cells, coprime with their number.
+    let n = cells.len();
+    let stride = (1..).map(|k| 97 * k + 1).find(|s| gcd(*s, n) == 1).unwrap();
+    cells = (0..n).map(|i| cells[(i * stride) % n]).collect();
+    cells
+}
+
+fn gcd(a: usize, b: usize) -> usize {
+    if b == 0 { a } else { gcd(b, a % b) }
+}
+
+/// An allocation over `robots` robots and `tasks` tasks on `layout`, every robot but the
+/// free one with `remaining` seconds left.
+fn body(layout: &str, policy: &str, robots: usize, tasks: usize, remaining: f64) -> String {
+    let cells = usable_cells(layout);
+    let at = |i: usize| {
+        let (x, y) = cells[i % cells.len()];
+        json!({"x": x, "y": y})
+    };
+    let robots: Vec<Value> = (0..robots)
+        .map(|i| {
+            json!({
+                "id": i, "position": at(i),
+                "remaining_time": if i == 0 { 0.0 } else { remaining }
+            })
+        })
+        .collect();
+    let queue: Vec<Value> = (0..tasks)
+        .map(|i| json!({"id": 1000 + i, "origin": at(3 * i + 1), "destination": at(3 * i + 2)}))
+        .collect();
+    json!({"layout": layout, "robots": robots, "queue": queue, "free_robot": 0, "policy": policy})
+        .to_string()
+}
+
+/// Method, path, whether to send the admin token, body.
+type Request = (&'static str, String, bool, String);
+
+fn slug(problem: &Value) -> &str {
+    problem["type"].as_str().and_then(|t| t.rsplit('/').next()).unwrap_or_default()
+}
+
+/// The most tasks of a `lookahead` request over `robots` robots that `--max-decision-cost`
+/// `limit` accepts: the costliest accepted lookahead decision.
+fn largest_accepted_lookahead(robots: usize, limit: u64) -> usize {
+    (1..=1000).take_while(|&n| Lookahead::default().cost(robots, n) <= limit).last().unwrap()
+}
+
+#[test]
+fn hostile_inputs_are_refused_precisely_and_cost_nothing_lasting() {
+    let dir = temp_dir("hostile");
+    let server = Server::start(&sqlite_url(&dir), &[]);
+    let pid = server.child.id();
+    // Warm up: the first decision loads what every later one shares.
+    let (status, d) =
+        server.json("POST", "/v1/allocate", false, &body("direct", "mpdm", 3, 3, 1.0));
+    assert_eq!(status, 200, "{d}");
+    let rss_before = rss_kib(pid);
+    let allocate = |layout: &str, policy: &str, robots, tasks, remaining| {
+        ("POST", "/v1/allocate".to_owned(), false, body(layout, policy, robots, tasks, remaining))
+    };
+    let lookahead_max = largest_accepted_lookahead(1000, 200_000_000);
+    #[rustfmt::skip]
+    let cases: Vec<(Request, u16, &str)> = vec![
+        // Sizes are checked before anything is built.
+        (allocate("direct:100000x100000", "mpdm", 2, 2, 1.0), 422, "invalid-size"),
+        (allocate("direct:40000x40000", "mpdm", 2, 2, 1.0), 422, "invalid-size"),
+        (allocate("direct:4294967295x4294967295", "mpdm", 2, 2, 1.0), 422, "invalid-size"),
+        (allocate("direct:99999999999x1", "mpdm", 2, 2, 1.0), 422, "unknown-layout"),
+        (allocate("direct:0x64", "mpdm", 2, 2, 1.0), 422, "invalid-size"),
+        // A valid large direct floor is only its bounds: answered, and cheap.
+        (allocate("direct:4096x4096", "mpdm", 2, 2, 1.0), 200, ""),
+        (allocate("direct:4096X4096", "rbts", 2, 2, 1.0), 200, ""),
+        // Generated layouts are capped by area (and aliases are one name).
+        (allocate("gen:4096x4096", "mpdm", 2, 2, 1.0), 422, "layout-too-large"),
+        (allocate("gen:04096x4096", "mpdm", 2, 2, 1.0), 422, "layout-too-large"),
+        (allocate("gen:4096X4096", "mpdm", 2, 2, 1.0), 422, "layout-too-large"),
+        (allocate("gen:1x1", "mpdm", 2, 2, 1.0), 422, "invalid-size"),
+        (allocate("gen:4097x1", "mpdm", 2, 2, 1.0), 422, "invalid-size"),
+        // Policies' costs are bounded before they start.
+        (allocate("direct", "lookahead", 1000, 1000, 1.0), 422, "too-expensive"),
+        (allocate("direct", "lookahead", 1000, lookahead_max + 1, 1.0), 422, "too-expensive"),
+        // Every accepted number stays finite through the network.
+        (allocate("direct", "dcmrta/A", 5, 5, 1e308), 422, "invalid-number"),
+        (allocate("direct", "mpdm", 5, 5, 1e308), 422, "invalid-number"),
+        (allocate("direct", "mpdm", 5, 5, 1e6 + 1.0), 422, "invalid-number"),
+        (allocate("direct", "dcmrta/A", 5, 5, 1e6), 200, ""),
+        (allocate("direct", "lookahead", 5, 5, 1e6), 200, ""),
+        // Names by one rule: no '.', '..' or hidden names anywhere.
+        (("PUT", "/v1/layouts/..".to_owned(), true, SMALL_MAP.to_owned()), 422, "invalid-layout-name"),
+        (("PUT", "/v1/layouts/.".to_owned(), true, SMALL_MAP.to_owned()), 422, "invalid-layout-name"),
+        (("PUT", "/v1/layouts/%2E%2E".to_owned(), true, SMALL_MAP.to_owned()), 422, "invalid-layout-name"),
+        (("PUT", "/v1/layouts/.hidden".to_owned(), true, SMALL_MAP.to_owned()), 422, "invalid-layout-name"),
+        (("PUT", "/v1/policies/..".to_owned(), true, "x".to_owned()), 422, "invalid-policy-name"),
+        (("POST", "/v1/experiments".to_owned(), true,
+          json!({"name": "..", "unit": "robot", "arms": [{"policy": "mpdm"}, {"policy": "rbts"}]}).to_string()),
+         422, "invalid-experiment-name"),
+        // Every error body is problem JSON, the API page's files included.
+        (("GET", "/docs/no-such-file.js".to_owned(), false, String::new()), 404, "not-found"),
+    ];
+    for ((method, path, auth, body), status, expected) in &cases {
+        let (got, content_type, text) = server.http(method, path, *auth, body);
+        let shown = format!("{method} {path} {}", &body[..body.len().min(120)]);
+        assert_eq!(got, *status, "{shown}: {text}");
+        if !expected.is_empty() {
+            assert_eq!(content_type, "application/problem+json", "{shown}: {text}");
+            let problem: Value = serde_json::from_str(&text).unwrap();
+            assert_eq!(slug(&problem), *expected, "{shown}: {text}");
+        } else {
+            let decision: Value = serde_json::from_str(&text).unwrap();
+            assert!(decision["scores"].as_array().is_some_and(|s| !s.is_empty()), "{text}");
+        }
+        let latency = healthz_latency(&server);
+        assert!(latency < Duration::from_millis(100), "{shown}: /healthz took {latency:?}");
+    }
+    // Unknown learned policies are not remembered.
+    for i in 0..3000 {
+        let (status, p) = server.json(
+            "POST",
+            "/v1/allocate",
+            false,
+            &body("direct", &format!("dcmrta/no-such-policy-{i}"), 2, 2, 1.0),
+        );
+        assert_eq!((status, slug(&p)), (422, "unknown-policy"), "{p}");
+    }
+    let grown_mib = rss_kib(pid).saturating_sub(rss_before) / 1024;
+    assert!(grown_mib < 64, "RSS grew by {grown_mib} MiB over the hostile inputs");
+    assert!(server.stop().success());
+}
+
+/// The costliest accepted decision of every policy, 100 of them at once: the service sheds
+/// what is over its in-flight limit, times out what runs too long and stops that work, so a
+/// cheap decision right afterwards is answered within a second.
+#[test]
+fn worst_case_decisions_cannot_deny_service() {
+    let dir = temp_dir("denial");
+    let server =
+        Server::start(&sqlite_url(&dir), &["--decision-timeout-ms", "2000", "--log-mode", "sync"]);
+    let lookahead_max = largest_accepted_lookahead(1000, 200_000_000);
+    let worst = [
+        body("direct", "lookahead", 1000, lookahead_max, 1.0),
+        body("direct", "dcmrta/A", 1000, 1000, 1.0),
+        body("C-256", "dcmrta/general", 1000, 1000, 1.0),
+        body("A", "rbts", 1000, 1000, 1.0),
+        body("C-256", "lookahead", 1000, lookahead_max, 1.0),
+    ];
+    let started = Instant::now();
+    let answers: Vec<(u16, Value)> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..100)
+            .map(|i| {
+                let body = &worst[i % worst.len()];
+                let addr = server.addr.clone();
+                scope.spawn(move || {
+                    try_json(&addr, "POST", "/v1/allocate", body).expect("an answer, not a reset")
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let took = started.elapsed();
+    let mut by_status = std::collections::BTreeMap::<(u16, String), usize>::new();
+    for (status, v) in &answers {
+        let kind = if *status == 200 { String::new() } else { slug(v).to_owned() };
+        *by_status.entry((*status, kind)).or_default() += 1;
+    }
+    println!("100 worst-case decisions in {took:?}: {by_status:?}");
+    for (status, kind) in by_status.keys() {
+        assert!(
+            *status == 200 || (*status == 503 && (kind == "overloaded" || kind == "timeout")),
+            "unexpected answer {status} {kind}: {by_status:?}"
+        );
+    }
+    let started = Instant::now();
+    let (status, d) = server.json("POST", "/v1/allocate", false, &allocate_body("direct"));
+    let cheap = started.elapsed();
+    assert_eq!(status, 200, "{d}");
+    assert!(cheap < Duration::from_secs(1), "an MPDM decision afterwards took {cheap:?}");
+    assert!(server.stop().success());
+}
+
+/// SIGKILL in `sync` mode while clients allocate: every decision a client got an answer
+/// for is in the database.
+fn sigkill_in_sync_mode_loses_no_answered_decision(url: &str) {
+    let server = Server::start(url, &["--log-mode", "sync"]);
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let answered: Vec<String> = std::thread::scope(|scope| {
+        let clients: Vec<_> = (0..4)
+            .map(|_| {
+                let addr = server.addr.clone();
+                let stop = &stop;
+                scope.spawn(move || {
+                    let mut ids = Vec::new();
+                    let body = allocate_body("direct");
+                    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                        match try_json(&addr, "POST", "/v1/allocate", &body) {
+                            Some((200, d)) => {
+                                ids.push(d["decision_id"].as_str().unwrap().to_owned())
+                            }
+                            Some((status, p)) => panic!("{status} {p}"),
+                            None => break, // the server is gone
+                        }
+                    }
+                    ids
+                })
+            })
+            .collect();
+        std::thread::sleep(Duration::from_millis(1500));
+        let pid = server.child.id().to_string();
+        assert!(Command::new("kill").args(["-KILL", &pid]).status().unwrap().success());
+        std::thread::sleep(Duration::from_millis(200));
+        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        clients.into_iter().flat_map(|c| c.join().unwrap()).collect()
+    });
+    drop(server);
+    assert!(answered.len() > 50, "only {} decisions answered before the kill", answered.len());
+    let logged: std::collections::HashSet<String> =
+        runtime().block_on(logged_decisions(url)).into_iter().map(|r| r.0).collect();
+    let missing: Vec<&String> = answered.iter().filter(|id| !logged.contains(*id)).collect();
+    println!(
+        "sync mode: {} answered before SIGKILL, {} logged, {} missing",
+        answered.len(),
+        logged.len(),
+        missing.len()
+    );
+    assert!(missing.is_empty(), "{} answered decisions are not in the database", missing.len());
+}
+
+#[test]
+fn sigkill_in_sync_mode_loses_no_answered_decision_sqlite() {
+    let dir = temp_dir("sigkill");
+    sigkill_in_sync_mode_loses_no_answered_decision(&sqlite_url(&dir));
+}
+
+#[test]
+fn sigkill_in_sync_mode_loses_no_answered_decision_postgres() {
+    let Some((url, _guard)) = fresh_postgres() else { return };
+    sigkill_in_sync_mode_loses_no_answered_decision(&url);
+}
