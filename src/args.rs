@@ -119,6 +119,18 @@ pub struct ServeArgs {
     /// Longest a decision may take, in milliseconds, before the request gets 503 (`timeout`).
     #[arg(long, env = "DCMRTA_DECISION_TIMEOUT_MS", default_value_t = 5000)]
     pub decision_timeout_ms: u64,
+    /// Longest a connection may take, in milliseconds, to send a complete request head,
+    /// counted from the accept and, on a keep-alive connection, from the end of the previous
+    /// response (so it is also how long an idle keep-alive connection stays open); a slower
+    /// connection is closed without an answer.
+    #[arg(long, env = "DCMRTA_HEADER_TIMEOUT_MS", default_value_t = 10_000,
+          value_parser = clap::value_parser!(u64).range(1..))]
+    pub header_timeout_ms: u64,
+    /// Most TCP connections open at once, WebSocket sessions included; one more is answered
+    /// 503 (`too-many-connections`) and closed at once. Keep it below the process's file limit.
+    #[arg(long, env = "DCMRTA_MAX_CONNECTIONS", default_value_t = 512,
+          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+    pub max_connections: usize,
     /// Requests worked on at once per WebSocket connection.
     #[arg(long, env = "DCMRTA_WS_WINDOW", default_value_t = 16)]
     pub ws_window: usize,

@@ -11,6 +11,7 @@ use crate::service::db::Db;
 use crate::service::decision_log::DecisionLog;
 use crate::service::policies::{PolicyRegistry, Shipped};
 use crate::service::registry::Registry;
+use crate::service::server::{self, ConnectionLimits};
 use crate::service::{AppState, Limits, app, openapi};
 
 /// Runs the service until it is told to stop.
@@ -95,7 +96,11 @@ async fn serve(args: &ServeArgs, shipped: Shipped) -> Result<(), CliError> {
             drain.stop();
         }
     };
-    let served = axum::serve(listener, app(state)).with_graceful_shutdown(stop).await;
+    let connections = ConnectionLimits {
+        header_timeout: Duration::from_millis(args.header_timeout_ms),
+        max_connections: args.max_connections,
+    };
+    server::serve(listener, app(state), connections, stop).await;
     let still_open = drain.finish(Duration::from_secs(args.drain_secs)).await;
     if still_open > 0 {
         tracing::warn!(
@@ -106,7 +111,7 @@ async fn serve(args: &ServeArgs, shipped: Shipped) -> Result<(), CliError> {
     tracing::info!("flushing the decision log");
     writer.shutdown().await;
     db.close().await;
-    served.map_err(|e| CliError::Usage(format!("server failed: {e}")))
+    Ok(())
 }
 
 /// Structured logs on standard error: `RUST_LOG` filters (default `info`), `format` is `text`

@@ -18,6 +18,7 @@ pub mod outcomes;
 pub mod policies;
 pub mod problem;
 pub mod registry;
+pub mod server;
 pub mod stats;
 pub mod ws;
 

@@ -23,7 +23,7 @@ use super::{Health, LogStatsBody, Ready};
 #[openapi(
     info(
         title = "dcmrta allocation service",
-        description = "Warehouse multi-robot task allocation (DC-MRTA): which queued task a free robot takes next. Errors are RFC 9457 problem details. WebSocket: GET /v1/ws with messages {seq, type: \"allocate\", ...AllocateBody} answered by {seq, type: \"decision\", ...Decision} or {seq, type: \"error\", problem}; {seq, type: \"outcome\", decision_id, ttd} reports an outcome. Allocation and outcomes require the client token (Authorization: Bearer) only when the server was started with one. The interactive page is GET /docs/. A/B experiments: POST /v1/experiments, then name the experiment instead of a policy in allocation requests; report outcomes; GET /v1/experiments/{name}/report.",
+        description = "Warehouse multi-robot task allocation (DC-MRTA): which queued task a free robot takes next. Errors are RFC 9457 problem details. WebSocket: GET /v1/ws with messages {seq, type: \"allocate\", ...AllocateBody} answered by {seq, type: \"decision\", ...Decision} or {seq, type: \"error\", problem}; {seq, type: \"outcome\", decision_id, ttd} reports an outcome. Allocation and outcomes require the client token (Authorization: Bearer) only when the server was started with one. The interactive page is GET /docs/. A connection beyond the server's limit (--max-connections) is answered 503 (type .../too-many-connections, Retry-After: 1) and closed before any request is read. A/B experiments: POST /v1/experiments, then name the experiment instead of a policy in allocation requests; report outcomes; GET /v1/experiments/{name}/report.",
         license(name = "MIT")
     ),
     paths(

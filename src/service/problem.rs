@@ -64,6 +64,9 @@ pub enum ApiError {
     Overloaded(String),
     /// The decision took longer than the configured timeout (503).
     Timeout(String),
+    /// The server has as many connections open as it allows (503); written by the accept
+    /// loop, before any request is read.
+    TooManyConnections(String),
     /// A bug or an unexpected server-side failure (500); the detail is logged, not sent.
     Internal(String),
 }
@@ -87,9 +90,10 @@ impl ApiError {
             ApiError::Unauthorized(_) => StatusCode::UNAUTHORIZED,
             ApiError::Conflict(_) => StatusCode::CONFLICT,
             ApiError::MethodNotAllowed(_) => StatusCode::METHOD_NOT_ALLOWED,
-            ApiError::Unavailable(_) | ApiError::Overloaded(_) | ApiError::Timeout(_) => {
-                StatusCode::SERVICE_UNAVAILABLE
-            }
+            ApiError::Unavailable(_)
+            | ApiError::Overloaded(_)
+            | ApiError::Timeout(_)
+            | ApiError::TooManyConnections(_) => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -111,6 +115,7 @@ impl ApiError {
             ApiError::Unavailable(_) => ("unavailable", "Service unavailable"),
             ApiError::Overloaded(_) => ("overloaded", "Service overloaded"),
             ApiError::Timeout(_) => ("timeout", "Decision timed out"),
+            ApiError::TooManyConnections(_) => ("too-many-connections", "Too many connections"),
             ApiError::Internal(_) => ("internal", "Internal server error"),
         }
     }
@@ -132,7 +137,8 @@ impl ApiError {
             | ApiError::MethodNotAllowed(d)
             | ApiError::Unavailable(d)
             | ApiError::Overloaded(d)
-            | ApiError::Timeout(d) => d.clone(),
+            | ApiError::Timeout(d)
+            | ApiError::TooManyConnections(d) => d.clone(),
         };
         Problem {
             kind: format!("https://dcmrta.invalid/problems/{slug}"),

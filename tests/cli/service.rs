@@ -992,3 +992,124 @@ fn api_page_renders_offline_in_chromium() {
     }
     assert!(dom.contains("dcmrta allocation service"), "no title on the page");
 }
+
+// ---- Slow and surplus clients: timeouts and limits of the accept loop. ----
+
+/// Reads one HTTP/1.1 response (head and `Content-Length` body) from a keep-alive connection;
+/// returns the status line's code, the head in lower case and the body.
+fn read_response(stream: &mut TcpStream) -> (u16, String, String) {
+    let mut raw = Vec::new();
+    let mut byte = [0u8; 1];
+    while !raw.ends_with(b"\r\n\r\n") {
+        assert_eq!(stream.read(&mut byte).unwrap(), 1, "the connection closed mid-head: {raw:?}");
+        raw.push(byte[0]);
+    }
+    let head = String::from_utf8(raw).unwrap().to_ascii_lowercase();
+    let length: usize = head
+        .lines()
+        .find_map(|l| l.strip_prefix("content-length: "))
+        .map_or(0, |v| v.trim().parse().unwrap());
+    let mut body = vec![0u8; length];
+    stream.read_exact(&mut body).unwrap();
+    let status = head.split(' ').nth(1).unwrap().parse().unwrap();
+    (status, head, String::from_utf8(body).unwrap())
+}
+
+/// Waits until the server closes `stream` or `deadline` passes; returns what was read before
+/// the close, or `None` if the connection is still open at the deadline.
+fn read_until_closed(stream: &mut TcpStream, deadline: std::time::Instant) -> Option<Vec<u8>> {
+    let mut got = Vec::new();
+    let mut buf = [0u8; 4096];
+    loop {
+        let left = deadline.saturating_duration_since(std::time::Instant::now());
+        if left.is_zero() {
+            return None;
+        }
+        stream.set_read_timeout(Some(left)).unwrap();
+        match stream.read(&mut buf) {
+            Ok(0) => return Some(got),
+            Ok(n) => got.extend_from_slice(&buf[..n]),
+            Err(e) if e.kind() == std::io::ErrorKind::ConnectionReset => return Some(got),
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                return None;
+            }
+            Err(e) => panic!("read failed: {e}"),
+        }
+    }
+}
+
+/// The header-read timeout also bounds the idle time of a keep-alive connection: requests on
+/// one connection are answered while the gaps stay under it, and the connection is closed
+/// that long after its last response.
+#[test]
+fn an_idle_keep_alive_connection_is_closed_after_the_header_timeout() {
+    let dir = temp_dir("keep-alive");
+    let timeout = Duration::from_millis(1500);
+    let server = Server::start(&sqlite_url(&dir), &["--header-timeout-ms", "1500"]);
+    let mut stream = TcpStream::connect(&server.addr).unwrap();
+    stream.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    for _ in 0..3 {
+        write!(stream, "GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n").unwrap();
+        let (status, head, _) = read_response(&mut stream);
+        assert_eq!(status, 200, "{head}");
+        std::thread::sleep(Duration::from_millis(300));
+    }
+    write!(stream, "GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n").unwrap();
+    assert_eq!(read_response(&mut stream).0, 200);
+    let answered = std::time::Instant::now();
+    let got = read_until_closed(&mut stream, answered + timeout + Duration::from_secs(4))
+        .expect("the idle connection is closed");
+    let idle = answered.elapsed();
+    assert!(got.is_empty(), "closed without an answer: {}", String::from_utf8_lossy(&got));
+    assert!(idle >= timeout - Duration::from_millis(50), "closed after only {idle:?}");
+    println!("an idle keep-alive connection was closed {idle:?} after its last response");
+    assert!(server.stop().success());
+}
+
+/// With `--max-connections 4` and four connections open, a fifth is answered at once with a
+/// 503 problem and closed; the four are still served, and once they close the server accepts
+/// again.
+#[test]
+fn a_connection_beyond_the_limit_gets_503_and_the_server_recovers() {
+    let dir = temp_dir("max-connections");
+    let server = Server::start(&sqlite_url(&dir), &["--max-connections", "4"]);
+    let mut held: Vec<TcpStream> =
+        (0..4).map(|_| TcpStream::connect(&server.addr).unwrap()).collect();
+    // The fifth: the answer comes without a request (none is read), then the close.
+    let mut extra = TcpStream::connect(&server.addr).unwrap();
+    let got = read_until_closed(&mut extra, std::time::Instant::now() + Duration::from_secs(5))
+        .expect("the surplus connection is closed at once");
+    let text = String::from_utf8(got).unwrap();
+    let (head, body) = text.split_once("\r\n\r\n").unwrap();
+    assert!(head.starts_with("HTTP/1.1 503 Service Unavailable\r\n"), "{head}");
+    for line in ["content-type: application/problem+json", "retry-after: 1", "connection: close"] {
+        assert!(head.lines().any(|l| l == line), "no {line:?} in {head}");
+    }
+    let problem: Value = serde_json::from_str(body).unwrap();
+    assert_eq!(
+        problem["type"], "https://dcmrta.invalid/problems/too-many-connections",
+        "{problem}"
+    );
+    assert_eq!(problem["status"], 503);
+    // The connections already open are served.
+    write!(held[0], "GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n").unwrap();
+    held[0].set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    assert_eq!(read_response(&mut held[0]).0, 200);
+    drop(held);
+    // The server notices the closes on its own time: bounded retries.
+    let mut status = None;
+    for _ in 0..50 {
+        status = try_json(&server.addr, "GET", "/healthz", "").map(|(s, _)| s);
+        if status == Some(200) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert_eq!(status, Some(200), "the server accepts again once connections close");
+    assert!(server.stop().success());
+}
