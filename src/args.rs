@@ -126,6 +126,11 @@ pub struct ServeArgs {
     #[arg(long, env = "DCMRTA_HEADER_TIMEOUT_MS", default_value_t = 10_000,
           value_parser = clap::value_parser!(u64).range(1..))]
     pub header_timeout_ms: u64,
+    /// Longest a request body may take to arrive in full, in milliseconds from the end of the
+    /// request head; a slower one is answered 408 (`body-timeout`) and its connection closed.
+    #[arg(long, env = "DCMRTA_BODY_TIMEOUT_MS", default_value_t = 10_000,
+          value_parser = clap::value_parser!(u64).range(1..))]
+    pub body_timeout_ms: u64,
     /// Most TCP connections open at once, WebSocket sessions included; one more is answered
     /// 503 (`too-many-connections`) and closed at once. Keep it below the process's file limit.
     #[arg(long, env = "DCMRTA_MAX_CONNECTIONS", default_value_t = 512,

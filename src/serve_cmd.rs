@@ -59,6 +59,7 @@ async fn serve(args: &ServeArgs, shipped: Shipped) -> Result<(), CliError> {
         max_in_flight: args.max_in_flight.max(1),
         decision_timeout: Duration::from_millis(args.decision_timeout_ms.max(1)),
         outcome_wait: Duration::from_millis(args.outcome_wait_ms),
+        body_timeout: Duration::from_millis(args.body_timeout_ms),
     };
     let state = AppState::new(
         Arc::new(Registry::new(

@@ -217,6 +217,8 @@ pub async fn put(
                 "the layout is larger than the limit of {} bytes",
                 state.limits.max_layout_bytes
             ))
+        } else if let Some(timeout) = ApiError::body_timeout(&e) {
+            timeout
         } else {
             ApiError::BadLayout(format!("the body is not UTF-8 text: {}", e.body_text()))
         }

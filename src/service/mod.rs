@@ -71,6 +71,9 @@ pub struct Limits {
     /// Longest an outcome waits for its decision to reach the database before it is answered
     /// 404 (decisions are logged asynchronously, by this replica or another).
     pub outcome_wait: Duration,
+    /// Longest a request body may take to arrive in full, from the end of the request head;
+    /// a slower one is answered 408 (`body-timeout`).
+    pub body_timeout: Duration,
 }
 
 impl Default for Limits {
@@ -86,6 +89,7 @@ impl Default for Limits {
             max_in_flight: 64,
             decision_timeout: Duration::from_secs(5),
             outcome_wait: Duration::from_secs(2),
+            body_timeout: Duration::from_secs(10),
         }
     }
 }
@@ -377,6 +381,11 @@ pub fn app(state: AppState) -> Router {
         .layer(tower_http::catch_panic::CatchPanicLayer::custom(|_| {
             problem::ApiError::Internal("a handler panicked".to_owned()).into_response()
         }))
+        // Every body must arrive in full within the body timeout of its request head.
+        .layer(axum::middleware::map_request_with_state(
+            state.limits.body_timeout,
+            server::body_deadline,
+        ))
         // Outermost, so that every answer (unknown paths and caught panics included) is counted
         // and carries a request id.
         .layer(axum::middleware::from_fn_with_state(state, metrics::track))

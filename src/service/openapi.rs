@@ -4,6 +4,7 @@
 
 use axum::response::{IntoResponse, Response};
 use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
+use utoipa::openapi::{Content, Ref, ResponseBuilder};
 use utoipa::{Modify, OpenApi};
 
 use super::allocate::{
@@ -15,7 +16,7 @@ use super::experiments::{
 use super::layouts::{LayoutDetail, LayoutInfo, LayoutList};
 use super::outcomes::{Outcome, OutcomeBody};
 use super::policies::{OnnxModel, PolicyInfo, PolicyList, PolicyUpload, PolicyVersion};
-use super::problem::Problem;
+use super::problem::{PROBLEM_JSON, Problem};
 use super::{Health, LogStatsBody, Ready};
 
 /// The API description.
@@ -55,7 +56,7 @@ use super::{Health, LogStatsBody, Ready};
         NewExperiment, Arm, Unit, Experiment, ExperimentList, Report, ArmReport, Comparison,
         OutcomeBody, Outcome, PolicyList, PolicyInfo, PolicyVersion, PolicyUpload, OnnxModel
     )),
-    modifiers(&BearerTokens)
+    modifiers(&BearerTokens, &BodyTimeouts)
 )]
 pub struct ApiDoc;
 
@@ -69,6 +70,35 @@ impl Modify for BearerTokens {
                 name,
                 SecurityScheme::Http(HttpBuilder::new().scheme(HttpAuthScheme::Bearer).build()),
             );
+        }
+    }
+}
+
+/// Every operation that takes a body can be answered 408 when the body is too slow to arrive
+/// (`--body-timeout-ms`, enforced for every route by one layer of the router, so it is added
+/// here rather than repeated in each handler's annotation).
+struct BodyTimeouts;
+
+impl Modify for BodyTimeouts {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        let response = ResponseBuilder::new()
+            .description(
+                "The body did not arrive in full within the server's body timeout \
+                 (--body-timeout-ms); the connection is closed after this answer",
+            )
+            .content(PROBLEM_JSON, Content::new(Some(Ref::from_schema_name("Problem"))))
+            .build();
+        for item in openapi.paths.paths.values_mut() {
+            let operations = [&mut item.post, &mut item.put, &mut item.patch, &mut item.delete];
+            for operation in operations.into_iter().flatten() {
+                if operation.request_body.is_some() {
+                    operation
+                        .responses
+                        .responses
+                        .entry("408".to_owned())
+                        .or_insert_with(|| response.clone().into());
+                }
+            }
         }
     }
 }

@@ -960,6 +960,8 @@ pub async fn put(
                 "the model is larger than the limit of {} bytes",
                 state.limits.max_policy_bytes
             ))
+        } else if let Some(timeout) = ApiError::body_timeout(&e) {
+            timeout
         } else {
             ApiError::MalformedJson(format!("the body could not be read: {}", e.body_text()))
         }

@@ -12,6 +12,8 @@ use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+use super::server::BodyTimeout;
+
 /// An RFC 9457 problem details object (`application/problem+json`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct Problem {
@@ -64,6 +66,8 @@ pub enum ApiError {
     Overloaded(String),
     /// The decision took longer than the configured timeout (503).
     Timeout(String),
+    /// The request body did not arrive in full within the server's body timeout (408).
+    BodyTimeout(String),
     /// The server has as many connections open as it allows (503); written by the accept
     /// loop, before any request is read.
     TooManyConnections(String),
@@ -90,6 +94,7 @@ impl ApiError {
             ApiError::Unauthorized(_) => StatusCode::UNAUTHORIZED,
             ApiError::Conflict(_) => StatusCode::CONFLICT,
             ApiError::MethodNotAllowed(_) => StatusCode::METHOD_NOT_ALLOWED,
+            ApiError::BodyTimeout(_) => StatusCode::REQUEST_TIMEOUT,
             ApiError::Unavailable(_)
             | ApiError::Overloaded(_)
             | ApiError::Timeout(_)
@@ -115,6 +120,7 @@ impl ApiError {
             ApiError::Unavailable(_) => ("unavailable", "Service unavailable"),
             ApiError::Overloaded(_) => ("overloaded", "Service overloaded"),
             ApiError::Timeout(_) => ("timeout", "Decision timed out"),
+            ApiError::BodyTimeout(_) => ("body-timeout", "Request body timed out"),
             ApiError::TooManyConnections(_) => ("too-many-connections", "Too many connections"),
             ApiError::Internal(_) => ("internal", "Internal server error"),
         }
@@ -138,6 +144,7 @@ impl ApiError {
             | ApiError::Unavailable(d)
             | ApiError::Overloaded(d)
             | ApiError::Timeout(d)
+            | ApiError::BodyTimeout(d)
             | ApiError::TooManyConnections(d) => d.clone(),
         };
         Problem {
@@ -149,8 +156,32 @@ impl ApiError {
     }
 }
 
+impl ApiError {
+    /// The 408 for a body read that failed because the body's deadline passed (see
+    /// [`super::server::DeadlineBody`]); `None` for any other failure. `rejection` is whatever
+    /// reading the body returned (a `BytesRejection`, a `StringRejection`, …): the
+    /// [`BodyTimeout`] is looked for along its chain of sources.
+    pub fn body_timeout(rejection: &(dyn std::error::Error + 'static)) -> Option<ApiError> {
+        let mut error = Some(rejection);
+        while let Some(e) = error {
+            if let Some(BodyTimeout(after)) = e.downcast_ref::<BodyTimeout>() {
+                return Some(ApiError::BodyTimeout(format!(
+                    "the request body did not arrive in full within {} ms of the request head \
+                     (the server's body timeout)",
+                    after.as_millis()
+                )));
+            }
+            error = e.source();
+        }
+        None
+    }
+}
+
 impl From<JsonRejection> for ApiError {
     fn from(rejection: JsonRejection) -> Self {
+        if let Some(timeout) = ApiError::body_timeout(&rejection) {
+            return timeout;
+        }
         match rejection {
             JsonRejection::JsonSyntaxError(e) => ApiError::MalformedJson(e.body_text()),
             JsonRejection::JsonDataError(e) => ApiError::InvalidBody(e.body_text()),
@@ -170,7 +201,13 @@ impl IntoResponse for ApiError {
         if let ApiError::Internal(cause) = &self {
             tracing::error!(cause = %cause, "internal error");
         }
-        problem_response(&self.problem())
+        let mut response = problem_response(&self.problem());
+        if matches!(self, ApiError::BodyTimeout(_)) {
+            // The rest of the body may still be on its way: the connection cannot carry
+            // another request, and hyper closes it after this answer.
+            response.headers_mut().insert(header::CONNECTION, HeaderValue::from_static("close"));
+        }
+        response
     }
 }
 

@@ -12,6 +12,8 @@
 //!   not complete in time is closed without an answer. So it also bounds the idle time between
 //!   keep-alive requests: an idle keep-alive connection is closed that long after its last
 //!   response, and there is no separate idle timeout.
+//! - a **request-body deadline** (`--body-timeout-ms`): [`body_deadline`], a layer of the router
+//!   (see [`DeadlineBody`]).
 //! - a **connection limit** (`--max-connections`): one semaphore permit per open TCP
 //!   connection, held by the socket itself, so an upgraded WebSocket connection keeps counting
 //!   until it closes. A connection beyond the limit is answered at once by [`reject`] and
@@ -27,6 +29,8 @@ use std::task::{Context, Poll};
 use std::time::{Duration, Instant};
 
 use axum::Router;
+use axum::body::{Body, Bytes, HttpBody};
+use axum::extract::{Request, State};
 use hyper::server::conn::http1;
 use hyper_util::rt::{TokioIo, TokioTimer};
 use hyper_util::service::TowerToHyperService;
@@ -232,4 +236,67 @@ impl AsyncWrite for Counted {
     fn poll_shutdown(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<std::io::Result<()>> {
         Pin::new(&mut self.stream).poll_shutdown(cx)
     }
+}
+
+/// Reading a request body failed because it had not arrived in full by its deadline.
+#[derive(Debug, Clone, Copy, thiserror::Error)]
+#[error("the request body did not arrive in full within {} ms", .0.as_millis())]
+pub struct BodyTimeout(pub Duration);
+
+/// A request body that fails with [`BodyTimeout`] once its deadline has passed.
+///
+/// Written here because tower-http's `RequestBodyTimeoutLayer` restarts its timer after every
+/// chunk: it bounds the gap between chunks, not the whole body, so a client sending a byte
+/// every few seconds would hold the connection for as long as it likes.
+pub struct DeadlineBody {
+    body: Body,
+    deadline: tokio::time::Instant,
+    timeout: Duration,
+    sleep: Option<Pin<Box<tokio::time::Sleep>>>,
+}
+
+impl DeadlineBody {
+    /// `body`, to be received in full within `timeout` from now.
+    pub fn new(body: Body, timeout: Duration) -> Self {
+        DeadlineBody { body, deadline: tokio::time::Instant::now() + timeout, timeout, sleep: None }
+    }
+}
+
+impl HttpBody for DeadlineBody {
+    type Data = Bytes;
+    type Error = axum::Error;
+
+    fn poll_frame(
+        mut self: Pin<&mut Self>,
+        cx: &mut Context<'_>,
+    ) -> Poll<Option<Result<http_body::Frame<Bytes>, axum::Error>>> {
+        let this = &mut *self;
+        // What has arrived is delivered even after the deadline; only waiting past it fails.
+        if let Poll::Ready(frame) = Pin::new(&mut this.body).poll_frame(cx) {
+            return Poll::Ready(frame);
+        }
+        let deadline = this.deadline;
+        let sleep = this.sleep.get_or_insert_with(|| Box::pin(tokio::time::sleep_until(deadline)));
+        match sleep.as_mut().poll(cx) {
+            Poll::Ready(()) => Poll::Ready(Some(Err(axum::Error::new(BodyTimeout(this.timeout))))),
+            Poll::Pending => Poll::Pending,
+        }
+    }
+
+    fn is_end_stream(&self) -> bool {
+        self.body.is_end_stream()
+    }
+
+    fn size_hint(&self) -> http_body::SizeHint {
+        self.body.size_hint()
+    }
+}
+
+/// Middleware: the request's body must arrive in full within `timeout` of the request head.
+/// Requests without a body (GET, WebSocket upgrades) are passed through untouched.
+pub async fn body_deadline(State(timeout): State<Duration>, request: Request) -> Request {
+    if request.body().is_end_stream() {
+        return request;
+    }
+    request.map(|body| Body::new(DeadlineBody::new(body, timeout)))
 }

@@ -1705,3 +1705,40 @@ async fn websocket_fast_and_general_paths_agree() {
     assert_eq!((reply["seq"].clone(), reply["type"].clone()), (json!(9), json!("error")));
     assert_eq!(reply["problem"]["status"], 422, "{reply}");
 }
+
+/// A body that sends its first ten bytes and then nothing, never ending.
+fn stalled_body() -> Body {
+    use futures_util::StreamExt;
+    let first = futures_util::stream::iter([Ok::<_, std::io::Error>(
+        axum::body::Bytes::from_static(b"{\"layout\":"),
+    )]);
+    Body::from_stream(first.chain(futures_util::stream::pending()))
+}
+
+/// A body that does not arrive in full within the body timeout is answered 408 as a problem,
+/// on the JSON routes and on the layout and policy uploads, which read their bodies themselves.
+#[tokio::test]
+async fn a_stalled_body_is_answered_408_after_the_body_timeout() {
+    let limits = Limits { body_timeout: Duration::from_millis(200), ..Limits::default() };
+    let (state, _writer) = state(limits).await;
+    let app = app(state);
+    let bearer = bearer();
+    let cases = [
+        ("POST", "/v1/allocate", None),
+        ("POST", "/v1/experiments", Some(bearer.as_str())),
+        ("PUT", "/v1/layouts/slow", Some(bearer.as_str())),
+        ("PUT", "/v1/policies/slow", Some(bearer.as_str())),
+    ];
+    for (method, uri, auth) in cases {
+        let reply = tokio::time::timeout(
+            Duration::from_secs(10),
+            call(&app, method, uri, auth, stalled_body()),
+        )
+        .await
+        .unwrap_or_else(|_| panic!("{method} {uri}: no answer"));
+        assert_problem(&reply, 408, "body-timeout", "within 200 ms", &format!("{method} {uri}"));
+    }
+    // A body that arrives in time is unaffected.
+    let r = post(&app, "/v1/allocate", &direct_body()).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+}

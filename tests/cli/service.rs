@@ -1043,6 +1043,76 @@ fn read_until_closed(stream: &mut TcpStream, deadline: std::time::Instant) -> Op
     }
 }
 
+/// `/healthz` on a new connection, answered within `within` (the read timeout).
+fn healthz_within(addr: &str, within: Duration) -> u16 {
+    let mut stream = TcpStream::connect(addr).unwrap();
+    stream.set_read_timeout(Some(within)).unwrap();
+    write!(stream, "GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n").unwrap();
+    read_response(&mut stream).0
+}
+
+/// 200 connections stalled in their request head and 100 stalled in a body announced as 10^12
+/// bytes (10 sent): `/healthz` answers throughout, every stalled connection is closed by the
+/// server — the first without an answer, the second with a 408 problem — no earlier than the
+/// timeout and within it plus a generous margin.
+#[test]
+fn stalled_heads_and_bodies_are_cut_off_while_the_server_keeps_answering() {
+    let dir = temp_dir("slow-clients");
+    let timeout = Duration::from_millis(500);
+    let server = Server::start(
+        &sqlite_url(&dir),
+        &["--header-timeout-ms", "500", "--body-timeout-ms", "500", "--max-connections", "330"],
+    );
+    let (heads, bodies) = (200, 100);
+    let mut stalled = Vec::new();
+    for i in 0..heads + bodies {
+        let mut stream = TcpStream::connect(&server.addr).unwrap();
+        let opened = std::time::Instant::now();
+        if i < heads {
+            write!(stream, "GET /healthz HTTP/1.1\r\nHost: x\r\n").unwrap();
+        } else {
+            write!(
+                stream,
+                "POST /v1/allocate HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n\
+                 Content-Length: 1000000000000\r\n\r\n{{\"layout\":"
+            )
+            .unwrap();
+        }
+        stalled.push((stream, opened, i < heads));
+    }
+    for _ in 0..3 {
+        assert_eq!(healthz_within(&server.addr, Duration::from_secs(2)), 200);
+        std::thread::sleep(Duration::from_millis(150));
+    }
+    let margin = Duration::from_secs(4);
+    let mut slowest = Duration::ZERO;
+    for (n, (mut stream, opened, head)) in stalled.into_iter().enumerate() {
+        let got = read_until_closed(&mut stream, opened + timeout + margin).unwrap_or_else(|| {
+            panic!("connection {n} still open {:?} after opening", timeout + margin)
+        });
+        let took = opened.elapsed();
+        assert!(
+            took >= timeout - Duration::from_millis(50),
+            "connection {n} closed after {took:?}"
+        );
+        slowest = slowest.max(took);
+        let text = String::from_utf8_lossy(&got);
+        if head {
+            assert!(got.is_empty(), "a stalled head is closed without an answer: {text}");
+        } else {
+            assert!(text.starts_with("HTTP/1.1 408 "), "connection {n}: {text}");
+            assert!(text.contains("application/problem+json"), "{text}");
+            assert!(text.contains("problems/body-timeout"), "{text}");
+        }
+    }
+    println!(
+        "the last of {} stalled connections was seen closed {slowest:?} after opening",
+        heads + bodies
+    );
+    assert_eq!(healthz_within(&server.addr, Duration::from_secs(2)), 200);
+    assert!(server.stop().success());
+}
+
 /// The header-read timeout also bounds the idle time of a keep-alive connection: requests on
 /// one connection are answered while the gaps stay under it, and the connection is closed
 /// that long after its last response.
