@@ -136,6 +136,11 @@ pub struct ServeArgs {
     #[arg(long, env = "DCMRTA_MAX_CONNECTIONS", default_value_t = 512,
           value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     pub max_connections: usize,
+    /// Most WebSocket sessions open at once; one more upgrade is answered 503
+    /// (`too-many-sessions`).
+    #[arg(long, env = "DCMRTA_MAX_WS_SESSIONS", default_value_t = 256,
+          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+    pub max_ws_sessions: usize,
     /// Requests worked on at once per WebSocket connection.
     #[arg(long, env = "DCMRTA_WS_WINDOW", default_value_t = 16)]
     pub ws_window: usize,

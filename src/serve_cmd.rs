@@ -60,6 +60,7 @@ async fn serve(args: &ServeArgs, shipped: Shipped) -> Result<(), CliError> {
         decision_timeout: Duration::from_millis(args.decision_timeout_ms.max(1)),
         outcome_wait: Duration::from_millis(args.outcome_wait_ms),
         body_timeout: Duration::from_millis(args.body_timeout_ms),
+        max_ws_sessions: args.max_ws_sessions,
     };
     let state = AppState::new(
         Arc::new(Registry::new(

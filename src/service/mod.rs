@@ -74,6 +74,9 @@ pub struct Limits {
     /// Longest a request body may take to arrive in full, from the end of the request head;
     /// a slower one is answered 408 (`body-timeout`).
     pub body_timeout: Duration,
+    /// Most WebSocket sessions open at once; an upgrade beyond it is answered 503
+    /// (`too-many-sessions`).
+    pub max_ws_sessions: usize,
 }
 
 impl Default for Limits {
@@ -90,6 +93,7 @@ impl Default for Limits {
             decision_timeout: Duration::from_secs(5),
             outcome_wait: Duration::from_secs(2),
             body_timeout: Duration::from_secs(10),
+            max_ws_sessions: 256,
         }
     }
 }
@@ -118,6 +122,9 @@ pub struct AppState {
     pub policies: Arc<PolicyRegistry>,
     /// Open WebSocket sessions, asked to finish at shutdown.
     pub drain: Arc<Drain>,
+    /// Permits for WebSocket sessions (`limits.max_ws_sessions` of them), each held by its
+    /// session from the upgrade to the close.
+    pub ws_sessions: Arc<tokio::sync::Semaphore>,
 }
 
 impl AppState {
@@ -129,6 +136,9 @@ impl AppState {
         limits: Limits,
     ) -> Self {
         let in_flight = Arc::new(tokio::sync::Semaphore::new(limits.max_in_flight));
+        let ws_sessions = Arc::new(tokio::sync::Semaphore::new(
+            limits.max_ws_sessions.min(tokio::sync::Semaphore::MAX_PERMITS),
+        ));
         let experiments = Arc::new(ExperimentCache::new(registry.ttl()));
         let policies = Arc::new(PolicyRegistry::new(
             registry.db().clone(),
@@ -146,6 +156,7 @@ impl AppState {
             metrics: Arc::new(Metrics::default()),
             policies,
             drain: Arc::new(Drain::default()),
+            ws_sessions,
         }
     }
 

@@ -68,6 +68,8 @@ pub enum ApiError {
     Timeout(String),
     /// The request body did not arrive in full within the server's body timeout (408).
     BodyTimeout(String),
+    /// The server has as many WebSocket sessions open as it allows (503).
+    TooManySessions(String),
     /// The server has as many connections open as it allows (503); written by the accept
     /// loop, before any request is read.
     TooManyConnections(String),
@@ -98,6 +100,7 @@ impl ApiError {
             ApiError::Unavailable(_)
             | ApiError::Overloaded(_)
             | ApiError::Timeout(_)
+            | ApiError::TooManySessions(_)
             | ApiError::TooManyConnections(_) => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
@@ -121,6 +124,7 @@ impl ApiError {
             ApiError::Overloaded(_) => ("overloaded", "Service overloaded"),
             ApiError::Timeout(_) => ("timeout", "Decision timed out"),
             ApiError::BodyTimeout(_) => ("body-timeout", "Request body timed out"),
+            ApiError::TooManySessions(_) => ("too-many-sessions", "Too many WebSocket sessions"),
             ApiError::TooManyConnections(_) => ("too-many-connections", "Too many connections"),
             ApiError::Internal(_) => ("internal", "Internal server error"),
         }
@@ -145,6 +149,7 @@ impl ApiError {
             | ApiError::Overloaded(d)
             | ApiError::Timeout(d)
             | ApiError::BodyTimeout(d)
+            | ApiError::TooManySessions(d)
             | ApiError::TooManyConnections(d) => d.clone(),
         };
         Problem {

@@ -11,16 +11,20 @@
 //! them); beyond that the session stops reading, so a fast client is slowed down rather than
 //! buffered without bound. The server pings every `ping_interval` and closes a connection that
 //! has not answered the previous ping. When the server shuts down, a session stops reading,
-//! answers the messages it has read and closes with 1001 (going away).
+//! answers the messages it has read and closes with 1001 (going away). At most
+//! `max_ws_sessions` sessions are open at once; an upgrade beyond that is answered 503
+//! (`too-many-sessions`) without upgrading.
 //!
 //! [`session`] is written over any `Sink`/`Stream` of [`Frame`]s, so it is unit-tested with
 //! channels; [`handler`] adapts axum's WebSocket to it.
 
+use std::sync::Arc;
 use std::time::Duration;
 
 use axum::extract::State;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
-use axum::response::Response;
+use axum::http::header;
+use axum::response::{IntoResponse, Response};
 use futures_util::stream::FuturesUnordered;
 use futures_util::{Sink, SinkExt, Stream, StreamExt};
 use serde_json::{Map, Value};
@@ -288,18 +292,41 @@ pub async fn session<S, R, E>(
         (status = 101, description = "Switching to the WebSocket protocol"),
         (status = 401, description = "The server requires a client token (--client-token) and the request has none or a wrong one", body = Problem, content_type = "application/problem+json"),
         (status = 400, description = "Not a WebSocket upgrade request"),
+        (status = 503, description = "The server has as many WebSocket sessions open as it allows (--max-ws-sessions); retry after the Retry-After seconds", body = Problem, content_type = "application/problem+json"),
     )
 )]
 pub async fn handler(State(state): State<AppState>, upgrade: WebSocketUpgrade) -> Response {
+    // The slot is taken before upgrading, so a burst of upgrades cannot overshoot the limit;
+    // it is given back when the session ends (or when the upgrade never completes).
+    let Ok(slot) = Arc::clone(&state.ws_sessions).try_acquire_owned() else {
+        let e = ApiError::TooManySessions(format!(
+            "the server has {} WebSocket sessions open, its limit; retry shortly",
+            state.limits.max_ws_sessions
+        ));
+        return ([(header::RETRY_AFTER, "1")], e).into_response();
+    };
     let window = state.limits.ws_window;
     let ping = state.limits.ws_ping_interval;
     upgrade
         .max_message_size(state.limits.max_body_bytes)
-        .on_upgrade(move |socket| run(state, socket, window, ping))
+        // The read buffer is allocated in full when the session opens (128 KiB by default, so
+        // 1000 idle sessions would hold 125 MiB of it); a message larger than it is still read whole, in
+        // several reads, up to `max_message_size`. The write buffer only batches frames before
+        // they are written, and every answer is flushed at once anyway.
+        .read_buffer_size(WS_BUFFER_BYTES)
+        .write_buffer_size(WS_BUFFER_BYTES)
+        .on_upgrade(move |socket| async move {
+            run(state, socket, window, ping).await;
+            drop(slot);
+        })
 }
 
+/// Read and write buffer of a WebSocket session: a typical allocation message (tens of robots
+/// and tasks) fits in one read.
+const WS_BUFFER_BYTES: usize = 8 << 10;
+
 async fn run(state: AppState, socket: WebSocket, window: usize, ping: Duration) {
-    let metrics = std::sync::Arc::clone(&state.metrics);
+    let metrics = Arc::clone(&state.metrics);
     let _open = metrics.ws_session();
     let (sink, stream) = socket.split();
     let sink = sink.with(|frame: Frame| async move {

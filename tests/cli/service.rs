@@ -1183,3 +1183,41 @@ fn a_connection_beyond_the_limit_gets_503_and_the_server_recovers() {
     assert_eq!(status, Some(200), "the server accepts again once connections close");
     assert!(server.stop().success());
 }
+
+/// With `--max-ws-sessions 2`, a third upgrade is answered 503 (`too-many-sessions`) without
+/// upgrading; once a session closes, a new one is accepted.
+#[test]
+fn a_websocket_session_beyond_the_limit_gets_503() {
+    use tokio_tungstenite::tungstenite::Error as WsError;
+    let dir = temp_dir("max-ws");
+    let server = Server::start(&sqlite_url(&dir), &["--max-ws-sessions", "2"]);
+    let url = format!("ws://{}/v1/ws", server.addr);
+    runtime().block_on(async {
+        let (mut first, _) = tokio_tungstenite::connect_async(&url).await.unwrap();
+        let (_second, _) = tokio_tungstenite::connect_async(&url).await.unwrap();
+        let refused = tokio_tungstenite::connect_async(&url).await;
+        let Err(WsError::Http(response)) = refused else {
+            panic!("the third upgrade was not refused: {refused:?}");
+        };
+        assert_eq!(response.status().as_u16(), 503);
+        assert_eq!(response.headers()["content-type"], "application/problem+json");
+        assert_eq!(response.headers()["retry-after"], "1");
+        let problem: Value = serde_json::from_slice(response.body().as_deref().unwrap()).unwrap();
+        assert_eq!(
+            problem["type"], "https://dcmrta.invalid/problems/too-many-sessions",
+            "{problem}"
+        );
+        first.close(None).await.unwrap();
+        while let Some(Ok(_)) = first.next().await {}
+        let mut reopened = None;
+        for _ in 0..50 {
+            if let Ok((socket, _)) = tokio_tungstenite::connect_async(&url).await {
+                reopened = Some(socket);
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+        assert!(reopened.is_some(), "a session is accepted again after one closed");
+    });
+    assert!(server.stop().success());
+}
