@@ -19,6 +19,7 @@ pub mod outcomes;
 pub mod policies;
 pub mod problem;
 pub mod registry;
+pub mod server;
 pub mod stats;
 pub mod ws;
 
@@ -74,6 +75,12 @@ pub struct Limits {
     /// Most work one request may ask for, in [`dcmrta_alloc::Policy::cost`] steps (summed
     /// over a batch's decisions); above it the request is refused with 422 before any work.
     pub max_decision_cost: u64,
+    /// Longest a request body may take to arrive in full, from the end of the request head;
+    /// a slower one is answered 408 (`body-timeout`).
+    pub body_timeout: Duration,
+    /// Most WebSocket sessions open at once; an upgrade beyond it is answered 503
+    /// (`too-many-sessions`).
+    pub max_ws_sessions: usize,
 }
 
 /// Default of `--max-decision-cost`.
@@ -93,6 +100,8 @@ impl Default for Limits {
             decision_timeout: Duration::from_secs(5),
             outcome_wait: Duration::from_secs(2),
             max_decision_cost: DEFAULT_MAX_DECISION_COST,
+            body_timeout: Duration::from_secs(10),
+            max_ws_sessions: 256,
         }
     }
 }
@@ -121,6 +130,9 @@ pub struct AppState {
     pub policies: Arc<PolicyRegistry>,
     /// Open WebSocket sessions, asked to finish at shutdown.
     pub drain: Arc<Drain>,
+    /// Permits for WebSocket sessions (`limits.max_ws_sessions` of them), each held by its
+    /// session from the upgrade to the close.
+    pub ws_sessions: Arc<tokio::sync::Semaphore>,
 }
 
 impl AppState {
@@ -132,6 +144,9 @@ impl AppState {
         limits: Limits,
     ) -> Self {
         let in_flight = Arc::new(tokio::sync::Semaphore::new(limits.max_in_flight));
+        let ws_sessions = Arc::new(tokio::sync::Semaphore::new(
+            limits.max_ws_sessions.min(tokio::sync::Semaphore::MAX_PERMITS),
+        ));
         let experiments = Arc::new(ExperimentCache::new(registry.ttl()));
         let policies = Arc::new(PolicyRegistry::new(
             registry.db().clone(),
@@ -149,6 +164,7 @@ impl AppState {
             metrics: Arc::new(Metrics::default()),
             policies,
             drain: Arc::new(Drain::default()),
+            ws_sessions,
         }
     }
 
@@ -397,6 +413,11 @@ pub fn app(state: AppState) -> Router {
         .layer(tower_http::catch_panic::CatchPanicLayer::custom(|_| {
             problem::ApiError::Internal("a handler panicked".to_owned()).into_response()
         }))
+        // Every body must arrive in full within the body timeout of its request head.
+        .layer(axum::middleware::map_request_with_state(
+            state.limits.body_timeout,
+            server::body_deadline,
+        ))
         // Outermost, so that every answer (unknown paths and caught panics included) is counted
         // and carries a request id.
         .layer(axum::middleware::from_fn_with_state(state, metrics::track))

@@ -4,6 +4,7 @@
 
 use axum::response::{IntoResponse, Response};
 use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
+use utoipa::openapi::{Content, Ref, ResponseBuilder};
 use utoipa::{Modify, OpenApi};
 
 use super::allocate::{
@@ -15,7 +16,7 @@ use super::experiments::{
 use super::layouts::{LayoutDetail, LayoutInfo, LayoutList};
 use super::outcomes::{Outcome, OutcomeBody};
 use super::policies::{OnnxModel, PolicyInfo, PolicyList, PolicyUpload, PolicyVersion};
-use super::problem::Problem;
+use super::problem::{PROBLEM_JSON, Problem};
 use super::{Health, LogStatsBody, Ready};
 
 /// The API description.
@@ -23,7 +24,7 @@ use super::{Health, LogStatsBody, Ready};
 #[openapi(
     info(
         title = "dcmrta allocation service",
-        description = "Warehouse multi-robot task allocation (DC-MRTA): which queued task a free robot takes next. Errors are RFC 9457 problem details. WebSocket: GET /v1/ws with messages {seq, type: \"allocate\", ...AllocateBody} answered by {seq, type: \"decision\", ...Decision} or {seq, type: \"error\", problem}; {seq, type: \"outcome\", decision_id, ttd} reports an outcome. Allocation and outcomes require the client token (Authorization: Bearer) only when the server was started with one. The interactive page is GET /docs/. A/B experiments: POST /v1/experiments, then name the experiment instead of a policy in allocation requests; report outcomes; GET /v1/experiments/{name}/report.",
+        description = "Warehouse multi-robot task allocation (DC-MRTA): which queued task a free robot takes next. Errors are RFC 9457 problem details. WebSocket: GET /v1/ws with messages {seq, type: \"allocate\", ...AllocateBody} answered by {seq, type: \"decision\", ...Decision} or {seq, type: \"error\", problem}; {seq, type: \"outcome\", decision_id, ttd} reports an outcome. Allocation and outcomes require the client token (Authorization: Bearer) only when the server was started with one. The interactive page is GET /docs/. A connection beyond the server's limit (--max-connections) is answered 503 (type .../too-many-connections, Retry-After: 1) and closed before any request is read. A/B experiments: POST /v1/experiments, then name the experiment instead of a policy in allocation requests; report outcomes; GET /v1/experiments/{name}/report.",
         license(name = "MIT")
     ),
     paths(
@@ -55,7 +56,7 @@ use super::{Health, LogStatsBody, Ready};
         NewExperiment, Arm, Unit, Experiment, ExperimentList, Report, ArmReport, Comparison,
         OutcomeBody, Outcome, PolicyList, PolicyInfo, PolicyVersion, PolicyUpload, OnnxModel
     )),
-    modifiers(&BearerTokens)
+    modifiers(&BearerTokens, &BodyTimeouts)
 )]
 pub struct ApiDoc;
 
@@ -69,6 +70,35 @@ impl Modify for BearerTokens {
                 name,
                 SecurityScheme::Http(HttpBuilder::new().scheme(HttpAuthScheme::Bearer).build()),
             );
+        }
+    }
+}
+
+/// Every operation that takes a body can be answered 408 when the body is too slow to arrive
+/// (`--body-timeout-ms`, enforced for every route by one layer of the router, so it is added
+/// here rather than repeated in each handler's annotation).
+struct BodyTimeouts;
+
+impl Modify for BodyTimeouts {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        let response = ResponseBuilder::new()
+            .description(
+                "The body did not arrive in full within the server's body timeout \
+                 (--body-timeout-ms); the connection is closed after this answer",
+            )
+            .content(PROBLEM_JSON, Content::new(Some(Ref::from_schema_name("Problem"))))
+            .build();
+        for item in openapi.paths.paths.values_mut() {
+            let operations = [&mut item.post, &mut item.put, &mut item.patch, &mut item.delete];
+            for operation in operations.into_iter().flatten() {
+                if operation.request_body.is_some() {
+                    operation
+                        .responses
+                        .responses
+                        .entry("408".to_owned())
+                        .or_insert_with(|| response.clone().into());
+                }
+            }
         }
     }
 }
