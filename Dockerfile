@@ -5,9 +5,14 @@
 #   docker run -p 8080:8080 -e DCMRTA_ADMIN_TOKEN=change-me dcmrta      # API page: http://localhost:8080/docs/
 #   docker run -p 8080:8080 -e DATABASE_URL=postgres://user:pass@db/dcmrta dcmrta
 #
-# Builder and runtime are the same Debian release, so the binary's glibc matches.
+# Builder and runtime are the same Debian release, so the binary's glibc matches. Either base can
+# be replaced at build time (a mirror, a pinned digest, an image made locally from Debian's
+# packages, as benches/container_check.sh does where no registry is reachable):
+#   docker build --build-arg RUST_IMAGE=... --build-arg DEBIAN_IMAGE=... -t dcmrta .
+ARG RUST_IMAGE=rust:1.95-bookworm
+ARG DEBIAN_IMAGE=debian:bookworm-slim
 
-FROM rust:1.95-bookworm AS builder
+FROM ${RUST_IMAGE} AS builder
 WORKDIR /src
 COPY . .
 # Cache mounts keep the registry and the target directory between builds; the binary is copied
@@ -17,12 +22,13 @@ RUN --mount=type=cache,target=/usr/local/cargo/registry \
     cargo build --release --locked --bin dcmrta \
  && cp target/release/dcmrta /usr/local/bin/dcmrta
 
-FROM debian:bookworm-slim
+FROM ${DEBIAN_IMAGE}
 # curl only for the HEALTHCHECK; ca-certificates for TLS-terminating proxies' certificates.
 RUN apt-get update \
  && apt-get install -y --no-install-recommends ca-certificates curl \
  && rm -rf /var/lib/apt/lists/* \
- && useradd --system --uid 10001 --user-group --home-dir /var/lib/dcmrta --create-home dcmrta
+ && groupadd --system --gid 10001 dcmrta \
+ && useradd --system --uid 10001 --gid 10001 --home-dir /var/lib/dcmrta --create-home dcmrta
 COPY --from=builder /usr/local/bin/dcmrta /usr/local/bin/dcmrta
 # The migrations are compiled into the binary and applied at start; the SQL ships alongside
 # for operators who want to read or apply it themselves.

@@ -221,10 +221,9 @@ fn worst_case_decisions_cannot_deny_service() {
     assert!(server.stop().success());
 }
 
-/// SIGKILL in `sync` mode while clients allocate: every decision a client got an answer
-/// for is in the database.
-fn sigkill_in_sync_mode_loses_no_answered_decision(url: &str) {
-    let server = Server::start(url, &["--log-mode", "sync"]);
+/// SIGKILL while 4 clients allocate; returns (answered, missing from the database).
+fn sigkill_under_load(url: &str, mode: &str) -> (usize, usize) {
+    let server = Server::start(url, &["--log-mode", mode]);
     let stop = std::sync::atomic::AtomicBool::new(false);
     let answered: Vec<String> = std::thread::scope(|scope| {
         let clients: Vec<_> = (0..4)
@@ -258,14 +257,29 @@ fn sigkill_in_sync_mode_loses_no_answered_decision(url: &str) {
     assert!(answered.len() > 50, "only {} decisions answered before the kill", answered.len());
     let logged: std::collections::HashSet<String> =
         runtime().block_on(logged_decisions(url)).into_iter().map(|r| r.0).collect();
-    let missing: Vec<&String> = answered.iter().filter(|id| !logged.contains(*id)).collect();
+    let missing = answered.iter().filter(|id| !logged.contains(*id)).count();
     println!(
-        "sync mode: {} answered before SIGKILL, {} logged, {} missing",
+        "{mode} mode: {} answered before SIGKILL, {} logged, {missing} missing",
         answered.len(),
-        logged.len(),
-        missing.len()
+        logged.len()
     );
-    assert!(missing.is_empty(), "{} answered decisions are not in the database", missing.len());
+    (answered.len(), missing)
+}
+
+/// SIGKILL in `sync` mode while clients allocate: every decision a client got an answer
+/// for is in the database.
+fn sigkill_in_sync_mode_loses_no_answered_decision(url: &str) {
+    let (_, missing) = sigkill_under_load(url, "sync");
+    assert_eq!(missing, 0, "answered decisions are not in the database");
+}
+
+/// In `async` mode a SIGKILL loses at most what was buffered: the log's capacity plus one
+/// batch (the bound the README states); the test prints how many it lost.
+#[test]
+fn sigkill_in_async_mode_loses_at_most_the_buffer() {
+    let dir = temp_dir("sigkill-async");
+    let (_, missing) = sigkill_under_load(&sqlite_url(&dir), "async");
+    assert!(missing <= 10_000 + 2000, "{missing} answered decisions lost");
 }
 
 #[test]
