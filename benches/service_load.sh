@@ -13,6 +13,8 @@
 #   DCMRTA_PRESEED_ROWS=N        rows written into the decision table before the run, so the
 #                                run measures a large table (e.g. 1000000)
 #   DCMRTA_NO_BUILD=1            use target/release/dcmrta as it is
+#   DCMRTA_BIN=PATH              run this binary instead (e.g. another commit's build, to
+#                                compare; with DCMRTA_LOG_MODE= empty no --log-mode is passed)
 #
 # Answered decisions are the service's own count of 200 answers on /v1/allocate (the warm-up
 # request included); logged ones are the table's rows less the preseeded ones. The script fails
@@ -29,12 +31,15 @@ command -v wrk > /dev/null || { echo "wrk not found: apt-get install wrk" >&2; e
 work="$(mktemp -d)"
 trap 'kill "$server" 2> /dev/null || true; rm -rf "$work"' EXIT
 
-mode="${DCMRTA_LOG_MODE:-async}"
+mode="${DCMRTA_LOG_MODE-async}"
+bin="${DCMRTA_BIN:-target/release/dcmrta}"
+mode_args=()
+[ -z "$mode" ] || mode_args=(--log-mode "$mode")
 preseed="${DCMRTA_PRESEED_ROWS:-0}"
 if [ "$preseed" -gt 0 ]; then
   # The schema comes from the service's own migrations: start it once, then fill the table
   # with time-ordered ids (as the service writes them) older than the run.
-  target/release/dcmrta serve --listen 127.0.0.1:0 --database-url "sqlite://$work/load.db?mode=rwc" \
+  "$bin" serve --listen 127.0.0.1:0 --database-url "sqlite://$work/load.db?mode=rwc" \
     > "$work/seed.out" 2> "$work/seed.err" &
   seeder=$!
   for _ in $(seq 100); do grep -q "listening on" "$work/seed.out" 2> /dev/null && break; sleep 0.1; done
@@ -53,8 +58,8 @@ print(f"preseeded {n} decision rows")
 PY
 fi
 
-target/release/dcmrta serve --listen 127.0.0.1:0 --database-url "sqlite://$work/load.db?mode=rwc" \
-  --log-mode "$mode" > "$work/serve.out" 2> "$work/serve.err" &
+"$bin" serve --listen 127.0.0.1:0 --database-url "sqlite://$work/load.db?mode=rwc" \
+  "${mode_args[@]}" > "$work/serve.out" 2> "$work/serve.err" &
 server=$!
 for _ in $(seq 100); do grep -q "listening on" "$work/serve.out" 2> /dev/null && break; sleep 0.1; done
 url="$(sed -n 's/.*listening on \(http:\/\/[^ ]*\).*/\1/p' "$work/serve.out" | head -1)"
@@ -82,11 +87,11 @@ done = function(summary, latency, requests)
     latency:percentile(50) / 1000, latency:percentile(99) / 1000))
 end
 LUA
-echo "log mode $mode, $connections connections, ${duration} s, policy $policy, $fleet robots"
+echo "$bin, log mode ${mode:-default}, $connections connections, ${duration} s, policy $policy, $fleet robots"
 wrk -t1 -c"$connections" -d"${duration}s" --latency -s "$work/post.lua" "$url/v1/allocate" | tail -1
 # Answers by status and the decision log's counters, from the service's own metrics.
 curl -sS "$url/metrics" > "$work/metrics.txt"
-grep -E '^dcmrta_(http_requests_total\{route="/v1/allocate"|decision_log_(refused|lost)_total)' "$work/metrics.txt"
+grep -E '^dcmrta_(http_requests_total\{route="/v1/allocate"|decision_log_(refused|dropped|lost)_total)' "$work/metrics.txt"
 answered="$(sed -n 's/^dcmrta_http_requests_total{route="\/v1\/allocate",status="200"} //p' "$work/metrics.txt")"
 kill -TERM "$server"
 wait "$server" || true

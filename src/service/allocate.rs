@@ -478,8 +478,12 @@ impl Scene {
     ) -> Result<(Decision, DecisionRow), ApiError> {
         let start = Instant::now();
         // Time-ordered (UUIDv7): the log's primary-key index grows at its end instead of
-        // taking inserts all over its B-tree.
-        let decision_id = uuid::Uuid::now_v7().to_string();
+        // taking inserts all over its B-tree. Without a shared context: `now_v7`'s counter sits
+        // behind a process-wide mutex, and a worker preempted while holding it stalled the
+        // others (p99 doubled under load); millisecond order is all the index needs.
+        let decision_id =
+            uuid::Uuid::new_v7(uuid::Timestamp::now(uuid::timestamp::context::NoContext))
+                .to_string();
         let robot = self.robots[free];
         let arm = self.experiment.as_ref().map(|e| {
             let unit = match e.unit {

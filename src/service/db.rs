@@ -299,41 +299,32 @@ impl Db {
         Ok(done.rows_affected() > 0)
     }
 
-    /// Inserts decisions in one transaction: all or none.
+    /// Inserts decisions in one transaction (statements of up to 100 rows): all or none.
     ///
-    /// SQLite: one prepared single-row statement with `?` placeholders, run per row. Its
-    /// binding looks every parameter's name up by a linear scan of the statement's names, so
-    /// a many-row statement with `$N` parameters costs quadratically (it took a third of the
-    /// process's CPU under load); anonymous `?` parameters have no names, and one small
-    /// statement is prepared once per connection. PostgreSQL: statements of up to 100 rows,
-    /// one round trip each.
+    /// On SQLite the placeholders are anonymous `?`: binding looks each parameter's name up
+    /// by a linear scan of the statement's names, so a 1100-parameter statement with `$N`
+    /// names costs quadratically (it took a third of the process's CPU under load), while `?`
+    /// parameters have no names to scan. PostgreSQL numbers them `$N`. Full chunks reuse one
+    /// prepared statement per connection.
     pub async fn insert_decisions(&self, rows: &[DecisionRow]) -> Result<(), sqlx::Error> {
         const COLUMNS: usize = 11;
-        const INSERT: &str = "INSERT INTO decisions (id, decided_at_ms, layout, policy, version, \
-                              free_robot, task_id, candidates, latency_us, experiment, arm) VALUES ";
         let mut tx = self.pool.begin().await?;
-        if self.sqlite {
-            let sql = format!("{INSERT}(?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)");
-            for r in rows {
-                bind_decision(sqlx::query(sqlx::AssertSqlSafe(sql.clone())), r)
-                    .execute(&mut *tx)
-                    .await?;
-            }
-            return tx.commit().await;
-        }
-        // Full chunks reuse one prepared statement; 1100 parameters is far below the limits.
         for chunk in rows.chunks(100) {
-            let mut sql = String::from(INSERT);
+            let mut sql = String::from(
+                "INSERT INTO decisions (id, decided_at_ms, layout, policy, version, free_robot, \
+                 task_id, candidates, latency_us, experiment, arm) VALUES ",
+            );
             for i in 0..chunk.len() {
-                if i > 0 {
-                    sql.push_str(", ");
-                }
-                sql.push('(');
+                sql.push_str(if i == 0 { "(" } else { ", (" });
                 for c in 0..COLUMNS {
                     if c > 0 {
                         sql.push_str(", ");
                     }
-                    sql.push_str(&format!("${}", i * COLUMNS + c + 1));
+                    if self.sqlite {
+                        sql.push('?');
+                    } else {
+                        sql.push_str(&format!("${}", i * COLUMNS + c + 1));
+                    }
                 }
                 sql.push(')');
             }
