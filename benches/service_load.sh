@@ -13,6 +13,9 @@
 #   DCMRTA_PRESEED_ROWS=N        rows written into the decision table before the run, so the
 #                                run measures a large table (e.g. 1000000)
 #   DCMRTA_NO_BUILD=1            use target/release/dcmrta as it is
+#   DCMRTA_PG_URL=postgres://...  run against a fresh database created on this PostgreSQL
+#                                server (and dropped afterwards) instead of a SQLite file; psql
+#                                must reach it
 #   DCMRTA_BIN=PATH              run this binary instead (e.g. another commit's build, to
 #                                compare; with DCMRTA_LOG_MODE= empty no --log-mode is passed)
 #
@@ -31,6 +34,21 @@ command -v wrk > /dev/null || { echo "wrk not found: apt-get install wrk" >&2; e
 work="$(mktemp -d)"
 trap 'kill "$server" 2> /dev/null || true; rm -rf "$work"' EXIT
 
+db_url="sqlite://$work/load.db?mode=rwc"
+pg_base="${DCMRTA_PG_URL:-}"
+if [ -n "$pg_base" ]; then
+  pg_db="dcmrta_load_$$"
+  psql -q "$pg_base" -c "CREATE DATABASE $pg_db"
+  db_url="${pg_base%/*}/$pg_db"
+  trap 'kill "$server" 2> /dev/null || true; psql -q "$pg_base" -c "DROP DATABASE IF EXISTS $pg_db WITH (FORCE)" || true; rm -rf "$work"' EXIT
+fi
+count_rows() {
+  if [ -n "$pg_base" ]; then
+    psql -tA "$db_url" -c 'SELECT count(*) FROM decisions'
+  else
+    python3 -c "import sqlite3,sys; print(sqlite3.connect(sys.argv[1]).execute('select count(*) from decisions').fetchone()[0])" "$work/load.db"
+  fi
+}
 mode="${DCMRTA_LOG_MODE-async}"
 bin="${DCMRTA_BIN:-target/release/dcmrta}"
 mode_args=()
@@ -39,12 +57,19 @@ preseed="${DCMRTA_PRESEED_ROWS:-0}"
 if [ "$preseed" -gt 0 ]; then
   # The schema comes from the service's own migrations: start it once, then fill the table
   # with time-ordered ids (as the service writes them) older than the run.
-  "$bin" serve --listen 127.0.0.1:0 --database-url "sqlite://$work/load.db?mode=rwc" \
+  "$bin" serve --listen 127.0.0.1:0 --database-url "$db_url" \
     > "$work/seed.out" 2> "$work/seed.err" &
   seeder=$!
   for _ in $(seq 100); do grep -q "listening on" "$work/seed.out" 2> /dev/null && break; sleep 0.1; done
   kill -TERM "$seeder"; wait "$seeder" || true
-  python3 - "$work/load.db" "$preseed" <<'PY'
+  if [ -n "$pg_base" ]; then
+    psql -q "$db_url" -c "INSERT INTO decisions (id, decided_at_ms, layout, policy, version, \
+      free_robot, task_id, candidates, latency_us) SELECT lpad(to_hex(g), 12, '0') || \
+      '-0000-7000-8000-' || lpad(to_hex(g), 12, '0'), g, 'A', 'mpdm', '0', 1, 1, 10, 5 \
+      FROM generate_series(1, $preseed) AS g"
+    echo "preseeded $preseed decision rows"
+  else
+    python3 - "$work/load.db" "$preseed" <<'PY'
 import sqlite3, sys, time
 db, n = sys.argv[1], int(sys.argv[2])
 con = sqlite3.connect(db)
@@ -56,9 +81,9 @@ con.executemany("INSERT INTO decisions (id, decided_at_ms, layout, policy, versi
 con.commit()
 print(f"preseeded {n} decision rows")
 PY
+  fi
 fi
-
-"$bin" serve --listen 127.0.0.1:0 --database-url "sqlite://$work/load.db?mode=rwc" \
+"$bin" serve --listen 127.0.0.1:0 --database-url "$db_url" \
   "${mode_args[@]}" > "$work/serve.out" 2> "$work/serve.err" &
 server=$!
 for _ in $(seq 100); do grep -q "listening on" "$work/serve.out" 2> /dev/null && break; sleep 0.1; done
@@ -96,7 +121,7 @@ answered="$(sed -n 's/^dcmrta_http_requests_total{route="\/v1\/allocate",status=
 kill -TERM "$server"
 wait "$server" || true
 server=
-rows="$(python3 -c "import sqlite3,sys; print(sqlite3.connect(sys.argv[1]).execute('select count(*) from decisions').fetchone()[0])" "$work/load.db")"
+rows="$(count_rows)"
 logged=$((rows - preseed))
 echo "answered decisions: ${answered:-0}; logged after SIGTERM: $logged; table rows: $rows"
 if [ "$logged" -lt "${answered:-0}" ]; then

@@ -11,8 +11,9 @@
 //!   each batch's transaction, so the cost is latency (one commit), not one commit per
 //!   decision.
 //!
-//! One background task takes records in batches of up to [`BATCH`] and writes each batch in
-//! one transaction, retrying with backoff while the database is unavailable (requests in
+//! One background task takes records in batches of up to [`BATCH`] (in `async` mode at most
+//! one write every 5 ms, gathering what arrived meanwhile) and writes each batch in one
+//! transaction, retrying with backoff while the database is unavailable (requests in
 //! `sync` mode then time out with 503, never a false acknowledgement); on shutdown it drains
 //! the buffer and makes a last, bounded number of attempts, counting what it gives up as
 //! `lost`.
@@ -33,6 +34,8 @@ use super::problem::ApiError;
 pub const BATCH: usize = 2000;
 /// Attempts per batch after shutdown was asked for.
 const FINAL_ATTEMPTS: u32 = 3;
+/// In `async` mode, the least time from the start of one write to the next.
+const ASYNC_LINGER: Duration = Duration::from_millis(5);
 /// Shortest interval between two warnings about refused decisions.
 const WARN_EVERY: Duration = Duration::from_secs(10);
 
@@ -126,7 +129,16 @@ impl DecisionLog {
         let (tx, rx) = mpsc::channel(config.capacity);
         let (stop, stop_rx) = watch::channel(false);
         let counters = Arc::new(Counters::default());
-        let handle = tokio::spawn(write_loop(db, rx, stop_rx, Arc::clone(&counters)));
+        // Async: gather records for a few milliseconds between writes, so a writer faster than
+        // the request rate does not wake (and commit) for every few records; each wake-up is
+        // two thread hand-offs, which cost the request path more CPU than the writes
+        // themselves. Sync: no pause; requests wait for the commit, and records arriving while
+        // one commits form the next group anyway.
+        let linger = match config.mode {
+            LogMode::Async => ASYNC_LINGER,
+            LogMode::Sync => Duration::ZERO,
+        };
+        let handle = tokio::spawn(write_loop(db, rx, stop_rx, Arc::clone(&counters), linger));
         let log = DecisionLog { tx, config, counters, started: Instant::now() };
         (log, LogWriter { stop, handle })
     }
@@ -232,9 +244,17 @@ async fn write_loop(
     mut rx: mpsc::Receiver<Entry>,
     mut stop: watch::Receiver<bool>,
     counters: Arc<Counters>,
+    linger: Duration,
 ) {
     let mut batch = Vec::with_capacity(BATCH);
+    let mut last_write = tokio::time::Instant::now();
     loop {
+        if !linger.is_zero() && !*stop.borrow() {
+            tokio::select! {
+                _ = tokio::time::sleep_until(last_write + linger) => {}
+                _ = stop.changed() => {}
+            }
+        }
         // The flag itself, not only its change: a change seen inside `write_batch` (while it
         // waited out a backoff) must still stop the loop.
         let stopping = *stop.borrow()
@@ -254,6 +274,7 @@ async fn write_loop(
             }
             return;
         }
+        last_write = tokio::time::Instant::now();
         write_batch(&db, std::mem::take(&mut batch), &counters, &mut stop).await;
         batch.reserve(BATCH);
     }
