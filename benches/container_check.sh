@@ -269,8 +269,11 @@ call() {
   local method=$1 path=$2 body=${3:-} out
   out="$(mktemp)"
   if [ -n "$body" ]; then
+    # From a file: a large body (1000 robots and tasks) is longer than one argument may be.
+    printf '%s' "$body" > "$out.body"
     CODE="$(curl -s -o "$out" -w '%{http_code} %{content_type}' --max-time 30 -X "$method" \
-      -H 'content-type: application/json' --data-binary "$body" "$BASE_URL$path" || echo "000 -")"
+      -H 'content-type: application/json' --data-binary "@$out.body" "$BASE_URL$path" || echo "000 -")"
+    rm -f "$out.body"
   else
     CODE="$(curl -s -o "$out" -w '%{http_code} %{content_type}' --max-time 30 -X "$method" "$BASE_URL$path" || echo "000 -")"
   fi
