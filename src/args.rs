@@ -114,8 +114,9 @@ pub struct ServeArgs {
     /// Most queued tasks in one request.
     #[arg(long, env = "DCMRTA_MAX_TASKS", default_value_t = 1000)]
     pub max_tasks: usize,
-    /// Decisions computed at once, over all connections; beyond that requests are answered
-    /// with 503 (`overloaded`) at once instead of queueing.
+    /// Allocation requests worked on at once, over all connections, from parsing to the
+    /// answer; beyond that requests are answered with 503 (`overloaded`) at once instead of
+    /// queueing.
     #[arg(long, env = "DCMRTA_MAX_IN_FLIGHT", default_value_t = 64)]
     pub max_in_flight: usize,
     /// Longest a decision may take, in milliseconds, before the request gets 503 (`timeout`).

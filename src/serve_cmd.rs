@@ -63,7 +63,8 @@ async fn serve(args: &ServeArgs, shipped: Shipped) -> Result<(), CliError> {
         max_tasks: args.max_tasks,
         ws_window: args.ws_window.max(1),
         ws_ping_interval: Duration::from_secs(args.ws_ping_secs.max(1)),
-        max_in_flight: args.max_in_flight.max(1),
+        // Above tokio's largest semaphore the limit is no limit; clamped rather than a panic.
+        max_in_flight: args.max_in_flight.clamp(1, tokio::sync::Semaphore::MAX_PERMITS),
         decision_timeout: Duration::from_millis(args.decision_timeout_ms.max(1)),
         outcome_wait: Duration::from_millis(args.outcome_wait_ms),
         max_decision_cost: args.max_decision_cost,

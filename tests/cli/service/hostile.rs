@@ -293,3 +293,14 @@ fn sigkill_in_sync_mode_loses_no_answered_decision_postgres() {
     let Some((url, _guard)) = fresh_postgres() else { return };
     sigkill_in_sync_mode_loses_no_answered_decision(&url);
 }
+
+/// Limits beyond what the runtime can represent are clamped, not a panic at start.
+#[test]
+fn absurd_limit_flags_start_a_working_server() {
+    let dir = temp_dir("absurd-flags");
+    let max = u64::MAX.to_string();
+    let server = Server::start(&sqlite_url(&dir), &["--max-in-flight", &max]);
+    let (status, d) = server.json("POST", "/v1/allocate", false, &allocate_body("direct"));
+    assert_eq!(status, 200, "{d}");
+    assert!(server.stop().success());
+}
