@@ -75,10 +75,9 @@ impl Policy for NetworkPolicy {
     fn choose(
         &self,
         request: &AllocationRequest<'_>,
-        _rng: &mut dyn RngCore,
+        rng: &mut dyn RngCore,
     ) -> Result<Choice, PolicyError> {
-        let inputs = encode(request)?;
-        choice_from_probabilities(&self.net.probabilities(&inputs), &inputs.reachable)
+        self.choose_until(request, rng, &|| false)
     }
 
     fn choose_until(
@@ -87,18 +86,30 @@ impl Policy for NetworkPolicy {
         _rng: &mut dyn RngCore,
         stop: &dyn Fn() -> bool,
     ) -> Result<Choice, PolicyError> {
-        let inputs = crate::features::encode_until(request, stop)?;
-        if stop() {
-            return Err(PolicyError::Stopped);
-        }
-        choice_from_probabilities(&self.net.probabilities(&inputs), &inputs.reachable)
+        choose_learned(request, stop, |inputs| Ok(self.net.probabilities(inputs)))
     }
 
     fn cost(&self, robots: usize, tasks: usize) -> u64 {
-        features::encode_cost(robots, tasks).saturating_add(features::network_cost(
-            self.net.hidden,
-            robots,
-            tasks,
-        ))
+        learned_cost(self.net.hidden, robots, tasks)
     }
+}
+
+/// A learned policy's decision: the features (giving up when `stop` says so), then the task
+/// probabilities `forward` computes from them, then the choice.
+pub(crate) fn choose_learned(
+    request: &AllocationRequest<'_>,
+    stop: &dyn Fn() -> bool,
+    forward: impl FnOnce(&Inputs) -> Result<Vec<f32>, PolicyError>,
+) -> Result<Choice, PolicyError> {
+    let inputs = features::encode_until(request, stop)?;
+    if stop() {
+        return Err(PolicyError::Stopped);
+    }
+    choice_from_probabilities(&forward(&inputs)?, &inputs.reachable)
+}
+
+/// A learned policy's [`Policy::cost`]: its features and a network of hidden width `hidden`.
+pub(crate) fn learned_cost(hidden: usize, robots: usize, tasks: usize) -> u64 {
+    features::encode_cost(robots, tasks)
+        .saturating_add(features::network_cost(hidden, robots, tasks))
 }

@@ -29,8 +29,7 @@ use tract_onnx::prelude::{
 };
 
 use crate::card::Card;
-use crate::choice_from_probabilities;
-use crate::features::{FREE_FEATURES, Inputs, ROBOT_FEATURES, TASK_FEATURES, encode};
+use crate::features::{FREE_FEATURES, Inputs, ROBOT_FEATURES, TASK_FEATURES};
 use crate::net::masked_softmax;
 use crate::onnx::{
     FORMAT_VERSION, INPUT_FREE, INPUT_ROBOTS, INPUT_TASKS, META_CARD, META_FORMAT, META_HIDDEN,
@@ -245,10 +244,9 @@ impl Policy for OnnxPolicy {
     fn choose(
         &self,
         request: &AllocationRequest<'_>,
-        _rng: &mut dyn RngCore,
+        rng: &mut dyn RngCore,
     ) -> Result<Choice, PolicyError> {
-        let inputs = encode(request)?;
-        choice_from_probabilities(&self.probabilities(&inputs)?, &inputs.reachable)
+        self.choose_until(request, rng, &|| false)
     }
 
     fn choose_until(
@@ -257,21 +255,13 @@ impl Policy for OnnxPolicy {
         _rng: &mut dyn RngCore,
         stop: &dyn Fn() -> bool,
     ) -> Result<Choice, PolicyError> {
-        let inputs = crate::features::encode_until(request, stop)?;
-        if stop() {
-            return Err(PolicyError::Stopped);
-        }
-        choice_from_probabilities(&self.probabilities(&inputs)?, &inputs.reachable)
+        crate::choose_learned(request, stop, |inputs| Ok(self.probabilities(inputs)?))
     }
 
     /// As the plain network's; a model without the hidden-width metadata is costed as the
     /// widest shipped one (64).
     fn cost(&self, robots: usize, tasks: usize) -> u64 {
-        crate::features::encode_cost(robots, tasks).saturating_add(crate::features::network_cost(
-            self.hidden.unwrap_or(64),
-            robots,
-            tasks,
-        ))
+        crate::learned_cost(self.hidden.unwrap_or(64), robots, tasks)
     }
 }
 
