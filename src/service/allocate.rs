@@ -273,15 +273,17 @@ pub struct SceneInput<'a> {
     pub decisions: usize,
 }
 
-/// Most robots × tasks of a request decided on the async worker itself (when every distance
-/// field it needs is cached); larger ones go to the blocking pool, where a slow decision
+/// Most robots × tasks (and most [`Policy::cost`] steps) of a request decided on the async
+/// worker itself (when every distance field it needs is cached); larger ones go to the
+/// blocking pool, where a slow decision
 /// cannot hold up other connections and the decision timeout applies.
 const INLINE_WORK: usize = 20_000;
 
 impl Scene {
-    /// Whether deciding is only cache lookups and a little arithmetic: every arm's policy costs
-    /// at most [`INLINE_WORK`] steps ([`Policy::cost`]), a direct layout or a grid whose distance fields to every
-    /// pickup and drop of the queue are cached, and at most [`INLINE_WORK`] robots × tasks.
+    /// Whether deciding is only cache lookups and a little arithmetic: every arm's policy
+    /// costs at most [`INLINE_WORK`] steps ([`Policy::cost`]), at most [`INLINE_WORK`] robots
+    /// × tasks, and a direct layout or a grid whose distance fields to every pickup and drop of
+    /// the queue are cached.
     fn is_cheap(&self) -> bool {
         if self.robots.len().saturating_mul(self.queue.len()) > INLINE_WORK {
             return false;
@@ -575,7 +577,7 @@ fn request_choice(
     stop: &dyn Fn() -> bool,
 ) -> Result<dcmrta_alloc::Choice, ApiError> {
     policy.choose_until(request, rng, stop).map_err(|e| match e {
-        PolicyError::Stopped => ApiError::Timeout("the decision was abandoned".to_owned()),
+        PolicyError::Stopped => abandoned(),
         e => ApiError::Internal(format!("policy {} failed: {e}", policy.name())),
     })
 }
@@ -621,14 +623,8 @@ pub async fn allocate_one(state: &AppState, body: &AllocateBody) -> Result<Decis
     decisions.pop().ok_or_else(|| ApiError::Internal("no decision was made".to_owned()))
 }
 
-/// Makes the decisions for the robots at `order`, in order, on the blocking pool: a distance
-/// field not yet cached costs milliseconds of CPU on a large layout, which must not stall the
-/// async workers serving other connections. One generator serves the whole sequence.
-///
-/// Past `--decision-timeout-ms` the request is answered 503 and the work is told to stop: it
-/// checks between distance fields and between decisions, and each decision's own cost was
-/// bounded by `--max-decision-cost` before it started, so abandoned work ends soon and gives
-/// its permit back.
+/// Makes the decisions for the robots at `order`, in order ([`decide_all`]), and logs them
+/// before they are answered.
 async fn decide_blocking(
     state: &AppState,
     permit: tokio::sync::OwnedSemaphorePermit,
@@ -642,7 +638,15 @@ async fn decide_blocking(
     Ok(decisions)
 }
 
-/// The decisions of [`decide_blocking`] with their log records, not yet logged.
+/// The decisions for the robots at `order` with their log records, not yet logged. Cheap ones
+/// ([`Scene::is_cheap`]) are made here; the others on the blocking pool: a distance field not
+/// yet cached costs milliseconds of CPU on a large layout, which must not stall the async
+/// workers serving other connections. One generator serves the whole sequence.
+///
+/// Past `--decision-timeout-ms` the request is answered 503 and the work is told to stop: it
+/// checks between distance fields, between decisions and inside a policy's long steps
+/// ([`Policy::choose_until`]), and each decision's cost was bounded by `--max-decision-cost`
+/// before it started, so abandoned work ends soon and gives its permit back.
 async fn decide_all(
     state: &AppState,
     permit: tokio::sync::OwnedSemaphorePermit,
@@ -667,8 +671,7 @@ async fn decide_all(
         tokio::task::spawn_blocking(move || {
             let _permit = permit;
             let stop = || cancelled.load(Ordering::Relaxed);
-            let stopped =
-                || stop().then(|| ApiError::Timeout("the decision was abandoned".to_owned()));
+            let stopped = || stop().then(abandoned);
             if let Map::Grid(nav) = &scene.entry.map {
                 for t in &scene.queue {
                     if let Some(e) = stopped() {
@@ -694,6 +697,11 @@ async fn decide_all(
     within(timeout, task)
         .await?
         .map_err(|e| ApiError::Internal(format!("the decision task failed: {e}")))?
+}
+
+/// What abandoned work returns; nobody reads it (the request was already answered 503).
+fn abandoned() -> ApiError {
+    ApiError::Timeout("the decision was abandoned".to_owned())
 }
 
 /// Tells abandoned work to stop when dropped.

@@ -31,7 +31,7 @@ use super::db::{Db, DecisionRow};
 use super::problem::ApiError;
 
 /// Largest batch written in one transaction.
-pub const BATCH: usize = 2000;
+const BATCH: usize = 2000;
 /// Attempts per batch after shutdown was asked for.
 const FINAL_ATTEMPTS: u32 = 3;
 /// In `async` mode, the least time from the start of one write to the next.

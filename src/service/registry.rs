@@ -260,14 +260,14 @@ impl Registry {
     ) -> Result<Arc<Entry>, ApiError> {
         if name == "direct" {
             let (width, height) = (width.unwrap_or(64), height.unwrap_or(64));
-            if width == 0 || height == 0 || width > MAX_SIDE || height > MAX_SIDE {
-                return Err(ApiError::unprocessable(
+            dcmrta_layout::check_size(width, height).map_err(|_| {
+                ApiError::unprocessable(
                     "invalid-size",
                     format!(
                         "direct layout {width}×{height} is outside 1×1 ..= {MAX_SIDE}×{MAX_SIDE}"
                     ),
-                ));
-            }
+                )
+            })?;
             return Ok(direct_entry(width, height));
         }
         if width.is_some() || height.is_some() {

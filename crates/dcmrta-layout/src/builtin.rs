@@ -28,7 +28,7 @@
 //! A built-in layout is named as asked: `builtin("direct:300x300")` is named
 //! `"direct:300x300"`.
 
-use crate::{CellKind, Layout, LayoutError, MAX_SIDE, WarehouseParams, generate, parse_cfg};
+use crate::{CellKind, Layout, LayoutError, WarehouseParams, check_size, generate, parse_cfg};
 
 /// The fixed built-in names. The parametric forms `direct:WxH` and `gen:WxH` (with `W` and
 /// `H` in `1..=4096`; `gen` needs at least about 8×8) are accepted by [`builtin`] too.
@@ -74,7 +74,7 @@ pub enum BuiltinSpec {
 
 impl BuiltinSpec {
     /// Parses `name`, checking the syntax and, for `direct:WxH` and `gen:WxH`, that both
-    /// sides are in `1..=MAX_SIDE` (whether a generated warehouse fits is only known when it
+    /// sides are in `1..=MAX_SIDE` ([`check_size`]; whether a generated warehouse fits is only known when it
     /// is built).
     ///
     /// # Errors
@@ -87,11 +87,7 @@ impl BuiltinSpec {
         }
         let sized = |size: &str, form: &str| -> Result<(u32, u32), LayoutError> {
             let (w, h) = parse_size(name, size, form)?;
-            if !(1..=MAX_SIDE).contains(&w) || !(1..=MAX_SIDE).contains(&h) {
-                return Err(LayoutError::Dimensions(format!(
-                    "{w}×{h} is outside 1×1 ..= {MAX_SIDE}×{MAX_SIDE}"
-                )));
-            }
+            check_size(w, h)?;
             Ok((w, h))
         };
         if let Some(size) = name.strip_prefix("direct:") {
@@ -180,11 +176,7 @@ pub fn builtin(name: &str) -> Result<Layout, LayoutError> {
 
 /// An obstacle-free floor; the size is checked before anything is allocated.
 fn direct(name: &str, width: u32, height: u32) -> Result<Layout, LayoutError> {
-    if !(1..=MAX_SIDE).contains(&width) || !(1..=MAX_SIDE).contains(&height) {
-        return Err(LayoutError::Dimensions(format!(
-            "{width}×{height} is outside 1×1 ..= {MAX_SIDE}×{MAX_SIDE}"
-        )));
-    }
+    check_size(width, height)?;
     let cells = vec![CellKind::Free; width as usize * height as usize];
     Ok(Layout::new(name, width, height, cells)?.with_cell_size(DIRECT_CELL_SIZE_M))
 }

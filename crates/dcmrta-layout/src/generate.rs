@@ -37,7 +37,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::{CellKind, Layout, LayoutError, MAX_SIDE};
+use crate::{CellKind, Layout, LayoutError, check_size};
 
 /// Side of a generated cell in metres, matching the SBPL layouts' `cellsize(meters): 0.5`.
 pub const GENERATED_CELL_SIZE_M: f64 = 0.5;
@@ -118,12 +118,7 @@ impl WarehouseParams {
 pub fn generate(params: &WarehouseParams) -> Result<Layout, LayoutError> {
     let p = params;
     let dims = |m: String| LayoutError::Dimensions(m);
-    if !(1..=MAX_SIDE).contains(&p.width) || !(1..=MAX_SIDE).contains(&p.height) {
-        return Err(dims(format!(
-            "{}×{} is outside 1×1 ..= {MAX_SIDE}×{MAX_SIDE}",
-            p.width, p.height
-        )));
-    }
+    check_size(p.width, p.height)?;
     for (value, what) in [
         (p.shelf_depth, "shelf_depth"),
         (p.shelf_length, "shelf_length"),

@@ -83,6 +83,21 @@ pub struct Layout {
     cell_size_m: f64,
 }
 
+/// Checks that a `width × height` grid is within `1×1 ..= MAX_SIDE×MAX_SIDE`: the one size
+/// rule of every layout, checked before anything of that size is allocated.
+///
+/// # Errors
+///
+/// [`LayoutError::Dimensions`] saying the size is outside the bounds.
+pub fn check_size(width: u32, height: u32) -> Result<(), LayoutError> {
+    if !(1..=MAX_SIDE).contains(&width) || !(1..=MAX_SIDE).contains(&height) {
+        return Err(LayoutError::Dimensions(format!(
+            "{width}×{height} is outside 1×1 ..= {MAX_SIDE}×{MAX_SIDE}"
+        )));
+    }
+    Ok(())
+}
+
 impl Layout {
     /// Builds and validates a layout from row-major cells (`cells[y * width + x]`).
     pub fn new(
@@ -91,11 +106,7 @@ impl Layout {
         height: u32,
         cells: Vec<CellKind>,
     ) -> Result<Self, LayoutError> {
-        if width == 0 || height == 0 || width > MAX_SIDE || height > MAX_SIDE {
-            return Err(LayoutError::Dimensions(format!(
-                "{width}×{height} is outside 1×1 ..= {MAX_SIDE}×{MAX_SIDE}"
-            )));
-        }
+        check_size(width, height)?;
         let expected = width as usize * height as usize;
         if cells.len() != expected {
             return Err(LayoutError::Dimensions(format!(

@@ -54,7 +54,7 @@ pub use builtin::{BUILTIN_NAMES, BuiltinSpec, builtin};
 pub use cfg::parse_cfg;
 pub use error::{LayoutError, ParseError};
 pub use generate::{GENERATED_CELL_SIZE_M, WarehouseParams, generate};
-pub use grid::{Cell, CellKind, Layout, MAX_SIDE};
+pub use grid::{Cell, CellKind, Layout, MAX_SIDE, check_size};
 pub use json::{parse_json, to_json};
 pub use movingai::parse_map;
 
