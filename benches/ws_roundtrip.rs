@@ -1,4 +1,4 @@
-//! WebSocket round trip of `dcmrta serve` (issue 5's target: p50 ≤ 150 µs).
+//! WebSocket round trip of `dcmrta serve` (target: p50 ≤ 150 µs).
 //!
 //! Starts the release service on a free port with a fresh SQLite file, opens one WebSocket
 //! and sends the decision of `benches/service_load.sh` (layout A, a 10-task queue, 100
@@ -16,40 +16,50 @@ use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use dcmrta_api::{AllocateBody, ClientMessage, Point, RobotBody, TaskBody};
 use futures_util::{SinkExt, StreamExt};
 use tokio_tungstenite::tungstenite::Message;
 
 /// Free rows of layout A (the shelves are rows 6–7, 14–15, …, 54–55), as in service_load.sh.
 const ROWS: [u32; 10] = [1, 3, 10, 12, 18, 26, 34, 42, 50, 58];
 
-/// The allocate message without its `seq`: `{"seq":N,` is prepended.
+/// The allocate message without its `seq`: `{"seq":N,` is prepended (the message is written
+/// once, so the client's own serialisation stays out of the timed round trips).
 fn message_tail(policy: &str, fleet: u32) -> String {
-    let mut robots = vec![r#"{"id":1,"position":{"x":1,"y":1},"remaining_time":0}"#.to_owned()];
+    let at = |x: u32, y: u32| Point { x, y };
+    let mut robots =
+        vec![RobotBody { id: 1, position: at(1, 1), remaining_time: 0.0, destination: None }];
     for i in 2..=fleet {
-        robots.push(format!(
-            r#"{{"id":{i},"position":{{"x":{},"y":{}}},"remaining_time":{}.5}}"#,
-            i % 64,
-            ROWS[(i % 10) as usize],
-            i % 17
-        ));
+        robots.push(RobotBody {
+            id: u64::from(i),
+            position: at(i % 64, ROWS[(i % 10) as usize]),
+            remaining_time: f64::from(i % 17) + 0.5,
+            destination: None,
+        });
     }
-    let mut queue =
-        vec![r#"{"id":100,"origin":{"x":5,"y":1},"destination":{"x":20,"y":1}}"#.to_owned()];
+    let mut queue = vec![TaskBody { id: 100, origin: at(5, 1), destination: at(20, 1) }];
     for i in 1..10u32 {
-        queue.push(format!(
-            r#"{{"id":{},"origin":{{"x":{},"y":{}}},"destination":{{"x":{},"y":{}}}}}"#,
-            100 + i,
-            i * 6 + 3,
-            ROWS[i as usize],
-            60 - i * 5,
-            ROWS[(9 - i) as usize]
-        ));
+        queue.push(TaskBody {
+            id: u64::from(100 + i),
+            origin: at(i * 6 + 3, ROWS[i as usize]),
+            destination: at(60 - i * 5, ROWS[(9 - i) as usize]),
+        });
     }
-    format!(
-        r#""type":"allocate","layout":"A","policy":"{policy}","free_robot":1,"robots":[{}],"queue":[{}]}}"#,
-        robots.join(","),
-        queue.join(",")
-    )
+    let body = AllocateBody {
+        layout: "A".to_owned(),
+        width: None,
+        height: None,
+        robots,
+        queue,
+        free_robot: 1,
+        policy: Some(policy.to_owned()),
+        experiment: None,
+        fleet: None,
+        seed: None,
+    };
+    let text = serde_json::to_string(&ClientMessage::Allocate { seq: 0, body: Box::new(body) })
+        .expect("a message serialises");
+    text.strip_prefix(r#"{"seq":0,"#).expect("seq comes first").to_owned()
 }
 
 type Socket =

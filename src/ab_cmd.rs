@@ -4,18 +4,16 @@
 //! pickup, which the simulator knows — over the same socket, then fetches the experiment's
 //! report over HTTP and prints it.
 
-use std::io::{Read, Write};
-use std::net::TcpStream;
 use std::sync::Arc;
-use std::time::Duration;
 
+use dcmrta_api::{Problem, Report};
 use dcmrta_sim::{DecisionRecord, Observer, SimConfig};
-use serde_json::{Value, json};
+use serde::Serialize;
 
 use crate::args::AbArgs;
 use crate::error::CliError;
 use crate::remote::RemotePolicy;
-use crate::{output, resolve};
+use crate::{http, output, resolve};
 
 /// Outcome messages in flight at once (the service's default WebSocket window).
 const OUTCOME_WINDOW: usize = 16;
@@ -30,8 +28,8 @@ impl Observer for Outcomes {
     }
 }
 
-/// `host:port` and the path prefix of a `ws://` URL.
-fn http_authority(ws_url: &str) -> Result<String, CliError> {
+/// The `http://` base of the service behind a `ws://` URL.
+fn http_base(ws_url: &str) -> Result<String, CliError> {
     let rest = ws_url.strip_prefix("ws://").ok_or_else(|| {
         CliError::Usage(format!(
             "--server {ws_url}: dcmrta ab needs a ws:// URL (the report is fetched over plain \
@@ -42,30 +40,52 @@ fn http_authority(ws_url: &str) -> Result<String, CliError> {
     if authority.is_empty() {
         return Err(CliError::Usage(format!("--server {ws_url}: no host")));
     }
-    Ok(authority.to_owned())
+    Ok(format!("http://{authority}"))
 }
 
-/// A minimal HTTP/1.1 GET (`Connection: close`), enough for the service's JSON answers.
-fn http_get(authority: &str, path: &str) -> Result<(u16, String), String> {
-    let mut stream =
-        TcpStream::connect(authority).map_err(|e| format!("cannot connect to {authority}: {e}"))?;
-    stream.set_read_timeout(Some(Duration::from_secs(30))).map_err(|e| e.to_string())?;
-    write!(stream, "GET {path} HTTP/1.1\r\nHost: {authority}\r\nConnection: close\r\n\r\n")
-        .map_err(|e| format!("cannot send to {authority}: {e}"))?;
-    let mut raw = Vec::new();
-    stream.read_to_end(&mut raw).map_err(|e| format!("cannot read from {authority}: {e}"))?;
-    let raw = String::from_utf8_lossy(&raw);
-    let (head, body) = raw.split_once("\r\n\r\n").ok_or("the service sent no HTTP header")?;
-    let status = head
-        .split(' ')
-        .nth(1)
-        .and_then(|s| s.parse().ok())
-        .ok_or_else(|| format!("unexpected status line {:?}", head.lines().next()))?;
-    Ok((status, body.to_owned()))
+/// One arm's share of this run.
+#[derive(Serialize)]
+struct RunArm {
+    arm: String,
+    decisions: usize,
+    mean_ttd: f64,
+}
+
+/// The run, as `--json` prints it.
+#[derive(Serialize)]
+struct RunSummary<'a> {
+    layout: &'a str,
+    nav: &'a str,
+    robots: usize,
+    tasks: usize,
+    seed: u64,
+    decisions: usize,
+    outcomes_reported: usize,
+    outcomes_repeated: usize,
+    arms: Vec<RunArm>,
+}
+
+/// What `--json` prints: the run and the experiment's report.
+#[derive(Serialize)]
+struct Printed<'a> {
+    run: RunSummary<'a>,
+    report: &'a Report,
+}
+
+/// The experiment's report from the service.
+fn fetch_report(base: &str, experiment: &str) -> Result<Report, CliError> {
+    let path = format!("/v1/experiments/{experiment}/report");
+    let (status, body) = http::get(&format!("{base}{path}")).map_err(CliError::Usage)?;
+    if status != 200 {
+        let detail = serde_json::from_str::<Problem>(&body).map_or(body, |p| p.detail);
+        return Err(CliError::Usage(format!("GET {path}: {status}: {detail}")));
+    }
+    serde_json::from_str(&body)
+        .map_err(|e| CliError::Usage(format!("GET {path}: not an experiment report ({e}): {body}")))
 }
 
 pub fn run(a: &AbArgs) -> Result<(), CliError> {
-    let authority = http_authority(&a.server)?;
+    let base = http_base(&a.server)?;
     let check_name = |c: char| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.');
     if a.experiment.is_empty() || !a.experiment.chars().all(check_name) {
         return Err(CliError::Usage(format!("--experiment {:?} is not a name", a.experiment)));
@@ -111,15 +131,7 @@ pub fn run(a: &AbArgs) -> Result<(), CliError> {
     let (created, repeated) = policy
         .report_outcomes(&outcomes, OUTCOME_WINDOW)
         .map_err(|e| CliError::Usage(format!("reporting outcomes to {}: {e}", a.server)))?;
-    let path = format!("/v1/experiments/{}/report", a.experiment);
-    let (status, body) = http_get(&authority, &path).map_err(CliError::Usage)?;
-    let experiment_report: Value = serde_json::from_str(&body).map_err(|e| {
-        CliError::Usage(format!("GET {path}: status {status}, not JSON ({e}): {body}"))
-    })?;
-    if status != 200 {
-        let detail = experiment_report["detail"].as_str().unwrap_or(&body);
-        return Err(CliError::Usage(format!("GET {path}: {status}: {detail}")));
-    }
+    let experiment_report = fetch_report(&base, &a.experiment)?;
     let mut per_arm: Vec<(String, usize, f64)> = Vec::new();
     for (d, (_, ttd)) in decisions.iter().zip(&observed.0) {
         match per_arm.iter_mut().find(|(arm, ..)| *arm == d.arm) {
@@ -132,67 +144,73 @@ pub fn run(a: &AbArgs) -> Result<(), CliError> {
     }
     per_arm.sort_by(|x, y| x.0.cmp(&y.0));
     if a.json {
-        let run: Vec<Value> = per_arm
+        let arms = per_arm
             .iter()
-            .map(|(arm, n, sum)| json!({"arm": arm, "decisions": n, "mean_ttd": sum / *n as f64}))
+            .map(|(arm, n, sum)| RunArm {
+                arm: arm.clone(),
+                decisions: *n,
+                mean_ttd: sum / *n as f64,
+            })
             .collect();
-        let printed = json!({
-            "run": {"layout": report.layout, "nav": report.nav, "robots": report.robots,
-                    "tasks": report.tasks, "seed": report.seed, "decisions": report.decisions,
-                    "outcomes_reported": created, "outcomes_repeated": repeated, "arms": run},
-            "report": experiment_report,
-        });
-        return output::print(&format!("{printed}\n"));
+        let printed = Printed {
+            run: RunSummary {
+                layout: &report.layout,
+                nav: &report.nav,
+                robots: report.robots,
+                tasks: report.tasks,
+                seed: report.seed,
+                decisions: report.decisions,
+                outcomes_reported: created,
+                outcomes_repeated: repeated,
+                arms,
+            },
+            report: &experiment_report,
+        };
+        let json = serde_json::to_string(&printed)
+            .map_err(|e| CliError::Usage(format!("cannot write the report: {e}")))?;
+        return output::print(&format!("{json}\n"));
     }
+    print_text(a, &report, &per_arm, (created, repeated), &experiment_report)
+}
+
+/// The run and the report as text.
+fn print_text(
+    a: &AbArgs,
+    report: &dcmrta_sim::Report,
+    per_arm: &[(String, usize, f64)],
+    (created, repeated): (usize, usize),
+    experiment_report: &Report,
+) -> Result<(), CliError> {
     let mut text = String::new();
     text += &format!(
         "run          layout {} · {} · {} robots · {} tasks · seed {}\n",
         report.layout, report.nav, report.robots, report.tasks, report.seed
     );
-    for (arm, n, sum) in &per_arm {
+    for (arm, n, sum) in per_arm {
         text += &format!("  this run   {arm}: {n} decisions, mean TTD {:.2} s\n", sum / *n as f64);
     }
     text += &format!("outcomes     {created} reported ({repeated} already known)\n");
-    text += &format!(
-        "\nexperiment   {} ({})\n",
-        a.experiment,
-        experiment_report["status"].as_str().unwrap_or("?")
-    );
+    text += &format!("\nexperiment   {} ({})\n", a.experiment, experiment_report.status);
     text += "arm            weight  decisions  outcomes  mean TTD      sd  95% CI\n";
-    for arm in experiment_report["arms"].as_array().into_iter().flatten() {
-        let num = |k: &str| arm[k].as_f64().map_or("—".to_owned(), |v| format!("{v:.2}"));
-        let ci = match arm["ci95"].as_array() {
-            Some(ci) if ci.len() == 2 => format!(
-                "[{:.2}, {:.2}]",
-                ci[0].as_f64().unwrap_or(f64::NAN),
-                ci[1].as_f64().unwrap_or(f64::NAN)
-            ),
-            _ => "—".to_owned(),
-        };
+    let num = |v: Option<f64>| v.map_or("—".to_owned(), |v| format!("{v:.2}"));
+    for arm in &experiment_report.arms {
+        let ci = arm.ci95.map_or("—".to_owned(), |[lo, hi]| format!("[{lo:.2}, {hi:.2}]"));
         text += &format!(
             "{:<14} {:>6}  {:>9}  {:>8}  {:>8}  {:>6}  {ci}\n",
-            arm["policy"].as_str().unwrap_or("?"),
-            arm["weight"].to_string(),
-            arm["decisions"].to_string(),
-            arm["outcomes"].to_string(),
-            num("mean_ttd"),
-            num("sd_ttd"),
+            arm.policy,
+            arm.weight,
+            arm.decisions,
+            arm.outcomes,
+            num(arm.mean_ttd),
+            num(arm.sd_ttd),
         );
     }
-    for c in experiment_report["comparisons"].as_array().into_iter().flatten() {
-        let f = |k: &str| c[k].as_f64().unwrap_or(f64::NAN);
+    for c in &experiment_report.comparisons {
         text += &format!(
             "{} − {}: {:+.2} s, 95% CI [{:+.2}, {:+.2}], Welch t = {:.2}, df = {:.1}, p = {:.4}\n",
-            c["treatment"].as_str().unwrap_or("?"),
-            c["control"].as_str().unwrap_or("?"),
-            f("difference"),
-            c["ci95"][0].as_f64().unwrap_or(f64::NAN),
-            c["ci95"][1].as_f64().unwrap_or(f64::NAN),
-            f("t"),
-            f("df"),
-            f("p_value"),
+            c.treatment, c.control, c.difference, c.ci95[0], c.ci95[1], c.t, c.df, c.p_value,
         );
     }
-    text += &format!("verdict      {}\n", experiment_report["verdict"].as_str().unwrap_or(""));
+    text += &format!("verdict      {}\n", experiment_report.verdict);
     output::print(&text)
 }

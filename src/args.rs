@@ -2,10 +2,11 @@
 
 use std::path::PathBuf;
 
+use clap::builder::TypedValueParser;
 use clap::{Args, Parser, Subcommand};
 use dcmrta_sim::TaskMode;
 
-use crate::service::decision_log::LogMode;
+use dcmrta_service::decision_log::LogMode;
 
 /// Warehouse multi-robot task allocation (DC-MRTA): simulate policies, reproduce the paper's
 /// tables, inspect layouts.
@@ -165,11 +166,11 @@ pub struct ServeArgs {
     /// lookup, one cell update of a matching, one multiply-add; summed over a batch); above it
     /// the request is refused with 422 `too-expensive` before any work starts. The default
     /// bounds the costliest accepted decision to a fraction of a second.
-    #[arg(long, env = "DCMRTA_MAX_DECISION_COST", default_value_t = crate::service::DEFAULT_MAX_DECISION_COST)]
+    #[arg(long, env = "DCMRTA_MAX_DECISION_COST", default_value_t = dcmrta_service::DEFAULT_MAX_DECISION_COST)]
     pub max_decision_cost: u64,
     /// Largest generated layout (`gen:WxH`) a request may name, in cells (W × H); built once
     /// off the request path and kept (at most 8).
-    #[arg(long, env = "DCMRTA_MAX_GENERATED_CELLS", default_value_t = crate::service::registry::DEFAULT_MAX_GENERATED_CELLS)]
+    #[arg(long, env = "DCMRTA_MAX_GENERATED_CELLS", default_value_t = dcmrta_service::registry::DEFAULT_MAX_GENERATED_CELLS)]
     pub max_generated_cells: u64,
     /// Decision log buffer, in records.
     #[arg(long, env = "DCMRTA_LOG_CAPACITY", default_value_t = 10_000)]
@@ -177,7 +178,9 @@ pub struct ServeArgs {
     /// When a decision is answered: `async` once its record is buffered (a crash of the
     /// process loses at most the buffer), `sync` once its record is committed to the database
     /// (group commit: a crash loses no answered decision).
-    #[arg(long, env = "DCMRTA_LOG_MODE", value_enum, default_value_t = LogMode::Async)]
+    #[arg(long, env = "DCMRTA_LOG_MODE", default_value_t = LogMode::Async,
+          value_parser = clap::builder::PossibleValuesParser::new(LogMode::NAMES)
+              .try_map(|s| s.parse::<LogMode>()))]
     pub log_mode: LogMode,
     /// Longest a request waits, in milliseconds, for room in a full log buffer (async) or for
     /// its commit (sync) before it is refused with 503 (its decision not made).

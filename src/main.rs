@@ -8,6 +8,7 @@ mod ab_cmd;
 mod args;
 mod collisions_cmd;
 mod error;
+mod http;
 mod layout_cmd;
 mod orca_cmd;
 mod output;
@@ -16,7 +17,6 @@ mod plot_cmd;
 mod remote;
 mod resolve;
 mod serve_cmd;
-mod service;
 mod sim_cmd;
 mod table_cmd;
 

@@ -12,10 +12,13 @@
 use std::sync::Mutex;
 
 use dcmrta_alloc::{AllocationRequest, Choice, Policy, PolicyError};
+use dcmrta_api::{
+    AllocateBody, ClientMessage, Decision, OutcomeBody, Point, Reply, RobotBody, ServerMessage,
+    TaskBody,
+};
 use dcmrta_layout::{Cell, Layout};
 use futures_util::{SinkExt, StreamExt};
 use rand::RngCore;
-use serde_json::{Value, json};
 use tokio::net::TcpStream;
 use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
@@ -28,8 +31,8 @@ type Socket = WebSocketStream<MaybeTlsStream<TcpStream>>;
 /// A policy answered by a remote service.
 pub struct RemotePolicy {
     name: String,
-    /// The `layout` (and, for `direct`, `width`/`height`) fields of every request.
-    layout: Value,
+    /// The `layout` field of every request, and for `direct` its width and height.
+    layout: (String, Option<u32>, Option<u32>),
     runtime: tokio::runtime::Runtime,
     /// The connection and the next sequence number. Decisions are sequential; the lock only
     /// satisfies `Policy: Sync`.
@@ -78,9 +81,9 @@ impl RemotePolicy {
             )));
         }
         let layout_field = if direct {
-            json!({"layout": "direct", "width": layout.width(), "height": layout.height()})
+            ("direct".to_owned(), Some(layout.width()), Some(layout.height()))
         } else {
-            json!({"layout": layout.name()})
+            (layout.name().to_owned(), None, None)
         };
         let runtime = tokio::runtime::Builder::new_current_thread()
             .enable_all()
@@ -100,8 +103,8 @@ impl RemotePolicy {
                 let detail = r
                     .body()
                     .as_deref()
-                    .and_then(|b| serde_json::from_slice::<serde_json::Value>(b).ok())
-                    .and_then(|v| v["detail"].as_str().map(str::to_owned))
+                    .and_then(|b| serde_json::from_slice::<dcmrta_api::Problem>(b).ok())
+                    .map(|p| p.detail)
                     .unwrap_or_else(|| "unauthorized".to_owned());
                 CliError::Usage(format!(
                     "cannot connect to {url}: {detail}; give the service's client token with --token or DCMRTA_TOKEN"
@@ -160,10 +163,13 @@ impl RemotePolicy {
             while answered < outcomes.len() {
                 if sent < outcomes.len() && sent - answered < window.max(1) {
                     let (id, ttd) = &outcomes[sent];
-                    let message = json!({"seq": first_seq + sent as u64, "type": "outcome",
-                                         "decision_id": id, "ttd": ttd});
+                    let message = ClientMessage::Outcome {
+                        seq: first_seq + sent as u64,
+                        decision_id: id.clone(),
+                        body: OutcomeBody { ttd: *ttd, completion_s: None },
+                    };
                     socket
-                        .send(Message::text(message.to_string()))
+                        .send(Message::text(to_text(&message)?))
                         .await
                         .map_err(|e| format!("send failed: {e}"))?;
                     sent += 1;
@@ -173,14 +179,14 @@ impl RemotePolicy {
                 let Message::Text(text) = frame.map_err(|e| format!("receive failed: {e}"))? else {
                     continue;
                 };
-                let reply: Value = serde_json::from_str(text.as_str())
-                    .map_err(|e| format!("the service sent invalid JSON: {e}"))?;
-                match reply["type"].as_str() {
-                    Some("outcome") if reply["created"] == true => created += 1,
-                    Some("outcome") => repeated += 1,
-                    _ => {
-                        let detail = reply["problem"]["detail"].as_str().unwrap_or("unknown");
-                        return Err(format!("the service refused an outcome: {detail}"));
+                match read_reply(text.as_str())?.reply {
+                    Reply::Outcome(o) if o.created => created += 1,
+                    Reply::Outcome(_) => repeated += 1,
+                    Reply::Error { problem } => {
+                        return Err(format!("the service refused an outcome: {}", problem.detail));
+                    }
+                    Reply::Decision(_) => {
+                        return Err("the service answered an outcome with a decision".to_owned());
                     }
                 }
                 answered += 1;
@@ -189,12 +195,11 @@ impl RemotePolicy {
         })
     }
 
-    fn ask(&self, message: Value, seq: u64, socket: &mut Socket) -> Result<Value, String> {
+    fn ask(&self, message: &ClientMessage, socket: &mut Socket) -> Result<Reply, String> {
+        let seq = message.seq();
+        let text = to_text(message)?;
         self.runtime.block_on(async {
-            socket
-                .send(Message::text(message.to_string()))
-                .await
-                .map_err(|e| format!("send failed: {e}"))?;
+            socket.send(Message::text(text)).await.map_err(|e| format!("send failed: {e}"))?;
             loop {
                 let frame = socket.next().await.ok_or("the service closed the connection")?;
                 let text = match frame.map_err(|e| format!("receive failed: {e}"))? {
@@ -204,18 +209,41 @@ impl RemotePolicy {
                     }
                     _ => continue,
                 };
-                let reply: Value = serde_json::from_str(text.as_str())
-                    .map_err(|e| format!("the service sent invalid JSON: {e}"))?;
-                if reply["seq"].as_u64() == Some(seq) {
-                    return Ok(reply);
+                let reply = read_reply(text.as_str())?;
+                if reply.seq == Some(seq) {
+                    return Ok(reply.reply);
                 }
             }
         })
     }
 }
 
-fn point(c: Cell) -> Value {
-    json!({"x": c.x, "y": c.y})
+fn point(c: Cell) -> Point {
+    Point { x: c.x, y: c.y }
+}
+
+fn to_text(message: &ClientMessage) -> Result<String, String> {
+    serde_json::to_string(message).map_err(|e| format!("cannot write a message: {e}"))
+}
+
+fn read_reply(text: &str) -> Result<ServerMessage, String> {
+    serde_json::from_str(text).map_err(|e| format!("the service sent an unreadable answer: {e}"))
+}
+
+/// The service's scores in queue order (−∞ for a task it scored `null` or not at all).
+fn scores(request: &AllocationRequest<'_>, decision: &Decision) -> Vec<f64> {
+    request
+        .queue
+        .iter()
+        .map(|t| {
+            decision
+                .scores
+                .iter()
+                .find(|s| s.task_id == t.id)
+                .and_then(|s| s.score)
+                .unwrap_or(f64::NEG_INFINITY)
+        })
+        .collect()
 }
 
 impl Policy for RemotePolicy {
@@ -232,77 +260,70 @@ impl Policy for RemotePolicy {
             return Err(PolicyError::EmptyQueue);
         }
         let free = request.free()?;
-        let robots: Vec<Value> = request
+        let robots = request
             .robots
             .iter()
-            .map(|r| {
-                let mut v = json!({"id": r.id, "position": point(r.position), "remaining_time": r.remaining_time});
-                if let Some(d) = r.destination {
-                    v["destination"] = point(d);
-                }
-                v
+            .map(|r| RobotBody {
+                id: r.id.into(),
+                position: point(r.position),
+                remaining_time: r.remaining_time,
+                destination: r.destination.map(point),
             })
             .collect();
-        let queue: Vec<Value> = request
+        let queue = request
             .queue
             .iter()
-            .map(|t| json!({"id": t.id, "origin": point(t.origin), "destination": point(t.destination)}))
+            .map(|t| TaskBody {
+                id: t.id,
+                origin: point(t.origin),
+                destination: point(t.destination),
+            })
             .collect();
         let mut guard = self.socket.lock().unwrap_or_else(|p| p.into_inner());
         let (socket, next_seq) = &mut *guard;
         let seq = *next_seq;
         *next_seq += 1;
-        let mut message = json!({
-            "seq": seq,
-            "type": "allocate",
-            "free_robot": free.id,
-            "robots": robots,
-            "queue": queue,
-        });
-        match &self.experiment {
-            Some(e) => message["experiment"] = json!(e),
-            None => message["policy"] = json!(self.name),
-        }
-        if let Some(f) = &self.fleet {
-            message["fleet"] = json!(f);
-        }
-        for (k, v) in self.layout.as_object().expect("layout fields are an object") {
-            message[k] = v.clone();
-        }
-        if self.name == "random" || self.experiment.is_some() {
+        let (layout, width, height) = self.layout.clone();
+        let body = AllocateBody {
+            layout,
+            width,
+            height,
+            robots,
+            queue,
+            free_robot: free.id.into(),
+            policy: self.experiment.is_none().then(|| self.name.clone()),
+            experiment: self.experiment.clone(),
+            fleet: self.fleet.clone(),
             // JSON numbers above 2^53 lose precision; keep the seed exact.
-            message["seed"] = json!(rng.next_u64() >> 11);
-        }
-        let reply = self.ask(message, seq, socket).map_err(PolicyError::Failed)?;
-        if reply["type"] == "error" {
-            let detail = reply["problem"]["detail"].as_str().unwrap_or("unknown error");
-            return Err(PolicyError::Failed(format!("the service refused the decision: {detail}")));
-        }
-        let task_id = reply["task_id"]
-            .as_u64()
-            .ok_or_else(|| PolicyError::Failed(format!("unexpected reply {reply}")))?;
+            seed: (self.name == "random" || self.experiment.is_some())
+                .then(|| rng.next_u64() >> 11),
+        };
+        let message = ClientMessage::Allocate { seq, body: Box::new(body) };
+        let decision = match self.ask(&message, socket).map_err(PolicyError::Failed)? {
+            Reply::Decision(d) => d,
+            Reply::Error { problem } => {
+                return Err(PolicyError::Failed(format!(
+                    "the service refused the decision: {}",
+                    problem.detail
+                )));
+            }
+            Reply::Outcome(_) => {
+                return Err(PolicyError::Failed(
+                    "the service answered a decision with an outcome".to_owned(),
+                ));
+            }
+        };
+        let task_id = decision.task_id;
         let index = request.queue.iter().position(|t| t.id == task_id).ok_or_else(|| {
             PolicyError::Failed(format!("the service chose task {task_id}, which is not queued"))
         })?;
-        if let Some(id) = reply["decision_id"].as_str() {
-            let arm = reply["arm"].as_str().or(reply["policy"].as_str()).unwrap_or("").to_owned();
-            self.decisions.lock().unwrap_or_else(|p| p.into_inner()).push(RemoteDecision {
-                id: id.to_owned(),
-                arm,
-                task_id,
-            });
-        }
-        let scores = request
-            .queue
-            .iter()
-            .map(|t| {
-                reply["scores"]
-                    .as_array()
-                    .and_then(|s| s.iter().find(|s| s["task_id"].as_u64() == Some(t.id)))
-                    .and_then(|s| s["score"].as_f64())
-                    .unwrap_or(f64::NEG_INFINITY)
-            })
-            .collect();
+        let scores = scores(request, &decision);
+        let arm = decision.arm.unwrap_or(decision.policy);
+        self.decisions.lock().unwrap_or_else(|p| p.into_inner()).push(RemoteDecision {
+            id: decision.decision_id,
+            arm,
+            task_id,
+        });
         Ok(Choice { index, scores })
     }
 }

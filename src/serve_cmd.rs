@@ -7,12 +7,12 @@ use std::time::Duration;
 
 use crate::args::ServeArgs;
 use crate::error::CliError;
-use crate::service::db::Db;
-use crate::service::decision_log::{DecisionLog, LogConfig};
-use crate::service::policies::{PolicyRegistry, Shipped};
-use crate::service::registry::Registry;
-use crate::service::server::{self, ConnectionLimits};
-use crate::service::{AppState, Limits, app, openapi};
+use dcmrta_service::db::Db;
+use dcmrta_service::decision_log::{DecisionLog, LogConfig};
+use dcmrta_service::policies::{PolicyRegistry, Shipped};
+use dcmrta_service::registry::Registry;
+use dcmrta_service::server::{self, ConnectionLimits};
+use dcmrta_service::{AppState, Limits, app, openapi};
 
 /// Runs the service until it is told to stop.
 pub fn run(args: &ServeArgs) -> Result<(), CliError> {

@@ -37,10 +37,10 @@ use axum::extract::{DefaultBodyLimit, Request, State};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
-use serde::{Deserialize, Serialize};
-use utoipa::ToSchema;
 
-use self::decision_log::{DecisionLog, LogStats};
+use dcmrta_api::{Health, Ready};
+
+use self::decision_log::DecisionLog;
 use self::experiments::ExperimentCache;
 use self::metrics::Metrics;
 use self::policies::{PolicyRegistry, Shipped};
@@ -262,48 +262,6 @@ async fn client_auth(State(state): State<AppState>, request: Request, next: Next
     next.run(request).await
 }
 
-/// `GET /healthz`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-pub struct Health {
-    /// Always `ok` while the process answers.
-    pub status: String,
-    /// `ok` or `unavailable`.
-    pub database: String,
-    /// The service's version.
-    pub version: String,
-    /// Decision log counters.
-    pub decision_log: LogStatsBody,
-}
-
-/// Decision log counters (see [`LogStats`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-pub struct LogStatsBody {
-    /// Decisions written to the database.
-    pub written: u64,
-    /// Decisions refused with 503 (not made, not answered) because the log could not take
-    /// them within `--log-wait-ms`: its buffer stayed full (async) or the commit did not come
-    /// (sync). No answered decision is ever dropped.
-    pub refused: u64,
-    /// Decisions waiting to be written.
-    pub pending: u64,
-    /// Failed insert attempts (each retried).
-    pub failed_attempts: u64,
-    /// Decisions given up at shutdown because the database stayed unavailable.
-    pub lost: u64,
-}
-
-impl From<LogStats> for LogStatsBody {
-    fn from(s: LogStats) -> Self {
-        LogStatsBody {
-            written: s.written,
-            refused: s.refused,
-            pending: s.pending,
-            failed_attempts: s.failed_attempts,
-            lost: s.lost,
-        }
-    }
-}
-
 /// Liveness, database state and decision log counters.
 #[utoipa::path(
     get, path = "/healthz", operation_id = "healthz", tag = "service",
@@ -315,20 +273,8 @@ pub async fn healthz(State(state): State<AppState>) -> ApiJson<Health> {
         status: "ok".to_owned(),
         database: database.to_owned(),
         version: env!("CARGO_PKG_VERSION").to_owned(),
-        decision_log: state.log.stats().into(),
+        decision_log: state.log.stats(),
     })
-}
-
-/// `GET /readyz`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[schema(example = json!({"status": "ready", "database": "ok", "policies": ["random", "mpdm", "rbts", "lookahead"]}))]
-pub struct Ready {
-    /// `ready`.
-    pub status: String,
-    /// `ok`.
-    pub database: String,
-    /// The policies requests may name.
-    pub policies: Vec<String>,
 }
 
 /// Readiness: the database answers and the policies are loaded (the baselines and the shipped
@@ -404,6 +350,7 @@ pub fn app(state: AppState) -> Router {
         .route("/readyz", get(readyz))
         .route("/metrics", get(metrics::serve))
         .route("/openapi.json", get(openapi::serve))
+        .route("/problems/{slug}", get(problem::problem_type))
         .merge(Router::from(docs).layer(axum::middleware::from_fn(docs_not_found)))
         .fallback(problem::not_found)
         .method_not_allowed_fallback(problem::method_not_allowed)

@@ -9,27 +9,11 @@ use axum::extract::rejection::JsonRejection;
 use axum::extract::{FromRequest, Request};
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use serde::{Deserialize, Serialize};
-use utoipa::ToSchema;
+use serde::Serialize;
+
+pub use dcmrta_api::{PROBLEM_JSON, Problem, ProblemKind};
 
 use super::server::BodyTimeout;
-
-/// An RFC 9457 problem details object (`application/problem+json`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-pub struct Problem {
-    /// A URI identifying the kind of problem; stable, for programs to match on.
-    #[serde(rename = "type")]
-    pub kind: String,
-    /// A short summary of the kind of problem, the same for every occurrence.
-    pub title: String,
-    /// The HTTP status code.
-    pub status: u16,
-    /// What went wrong in this occurrence, precise enough to fix the request.
-    pub detail: String,
-}
-
-/// The media type of problem details.
-pub const PROBLEM_JSON: &str = "application/problem+json";
 
 /// Why a request failed.
 #[derive(Debug, Clone, PartialEq)]
@@ -43,8 +27,8 @@ pub enum ApiError {
     /// The request is well-formed but its content cannot be used (422): unknown ids, off-grid
     /// cells, duplicates, an empty queue and the like.
     Unprocessable {
-        /// Stable slug of the problem type.
-        slug: &'static str,
+        /// The kind of problem.
+        kind: ProblemKind,
         /// What exactly is wrong.
         detail: String,
     },
@@ -78,61 +62,41 @@ pub enum ApiError {
 }
 
 impl ApiError {
-    /// A 422 with the given problem slug.
-    pub fn unprocessable(slug: &'static str, detail: impl Into<String>) -> Self {
-        ApiError::Unprocessable { slug, detail: detail.into() }
+    /// A 422 of the given kind.
+    pub fn unprocessable(kind: ProblemKind, detail: impl Into<String>) -> Self {
+        ApiError::Unprocessable { kind, detail: detail.into() }
     }
 
     /// The status code this error is answered with.
     pub fn status(&self) -> StatusCode {
-        match self {
-            ApiError::MalformedJson(_) | ApiError::BadLayout(_) => StatusCode::BAD_REQUEST,
-            ApiError::InvalidBody(_) | ApiError::Unprocessable { .. } => {
-                StatusCode::UNPROCESSABLE_ENTITY
-            }
-            ApiError::UnsupportedMediaType(_) => StatusCode::UNSUPPORTED_MEDIA_TYPE,
-            ApiError::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
-            ApiError::NotFound(_) => StatusCode::NOT_FOUND,
-            ApiError::Unauthorized(_) => StatusCode::UNAUTHORIZED,
-            ApiError::Conflict(_) => StatusCode::CONFLICT,
-            ApiError::MethodNotAllowed(_) => StatusCode::METHOD_NOT_ALLOWED,
-            ApiError::BodyTimeout(_) => StatusCode::REQUEST_TIMEOUT,
-            ApiError::Unavailable(_)
-            | ApiError::Overloaded(_)
-            | ApiError::Timeout(_)
-            | ApiError::TooManySessions(_)
-            | ApiError::TooManyConnections(_) => StatusCode::SERVICE_UNAVAILABLE,
-            ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
-        }
+        StatusCode::from_u16(self.kind().status()).unwrap_or(StatusCode::INTERNAL_SERVER_ERROR)
     }
 
-    fn slug_and_title(&self) -> (&'static str, &'static str) {
+    /// The kind of problem this error is answered as.
+    pub fn kind(&self) -> ProblemKind {
         match self {
-            ApiError::MalformedJson(_) => ("malformed-json", "Malformed JSON"),
-            ApiError::BadLayout(_) => ("layout-syntax", "Layout does not parse"),
-            ApiError::InvalidBody(_) => ("invalid-body", "Invalid request body"),
-            ApiError::Unprocessable { slug, .. } => (slug, "Unprocessable request"),
-            ApiError::UnsupportedMediaType(_) => {
-                ("unsupported-media-type", "Unsupported media type")
-            }
-            ApiError::TooLarge(_) => ("too-large", "Request too large"),
-            ApiError::NotFound(_) => ("not-found", "Not found"),
-            ApiError::Unauthorized(_) => ("unauthorized", "Unauthorized"),
-            ApiError::Conflict(_) => ("conflict", "Conflict"),
-            ApiError::MethodNotAllowed(_) => ("method-not-allowed", "Method not allowed"),
-            ApiError::Unavailable(_) => ("unavailable", "Service unavailable"),
-            ApiError::Overloaded(_) => ("overloaded", "Service overloaded"),
-            ApiError::Timeout(_) => ("timeout", "Decision timed out"),
-            ApiError::BodyTimeout(_) => ("body-timeout", "Request body timed out"),
-            ApiError::TooManySessions(_) => ("too-many-sessions", "Too many WebSocket sessions"),
-            ApiError::TooManyConnections(_) => ("too-many-connections", "Too many connections"),
-            ApiError::Internal(_) => ("internal", "Internal server error"),
+            ApiError::MalformedJson(_) => ProblemKind::MalformedJson,
+            ApiError::BadLayout(_) => ProblemKind::LayoutSyntax,
+            ApiError::InvalidBody(_) => ProblemKind::InvalidBody,
+            ApiError::Unprocessable { kind, .. } => *kind,
+            ApiError::UnsupportedMediaType(_) => ProblemKind::UnsupportedMediaType,
+            ApiError::TooLarge(_) => ProblemKind::TooLarge,
+            ApiError::NotFound(_) => ProblemKind::NotFound,
+            ApiError::Unauthorized(_) => ProblemKind::Unauthorized,
+            ApiError::Conflict(_) => ProblemKind::Conflict,
+            ApiError::MethodNotAllowed(_) => ProblemKind::MethodNotAllowed,
+            ApiError::Unavailable(_) => ProblemKind::Unavailable,
+            ApiError::Overloaded(_) => ProblemKind::Overloaded,
+            ApiError::Timeout(_) => ProblemKind::Timeout,
+            ApiError::BodyTimeout(_) => ProblemKind::BodyTimeout,
+            ApiError::TooManySessions(_) => ProblemKind::TooManySessions,
+            ApiError::TooManyConnections(_) => ProblemKind::TooManyConnections,
+            ApiError::Internal(_) => ProblemKind::Internal,
         }
     }
 
     /// The problem details object of this error; 5xx details are replaced by a generic text.
     pub fn problem(&self) -> Problem {
-        let (slug, title) = self.slug_and_title();
         let detail = match self {
             ApiError::Internal(_) => "the server failed to answer; the cause is logged".to_owned(),
             ApiError::MalformedJson(d)
@@ -152,12 +116,7 @@ impl ApiError {
             | ApiError::TooManySessions(d)
             | ApiError::TooManyConnections(d) => d.clone(),
         };
-        Problem {
-            kind: format!("https://dcmrta.invalid/problems/{slug}"),
-            title: title.to_owned(),
-            status: self.status().as_u16(),
-            detail,
-        }
+        Problem::new(self.kind(), detail)
     }
 }
 
@@ -179,6 +138,15 @@ impl ApiError {
             error = e.source();
         }
         None
+    }
+}
+
+impl From<dcmrta_api::MessageError> for ApiError {
+    fn from(e: dcmrta_api::MessageError) -> Self {
+        match e.kind {
+            ProblemKind::MalformedJson => ApiError::MalformedJson(e.detail),
+            _ => ApiError::InvalidBody(e.detail),
+        }
     }
 }
 
@@ -283,4 +251,21 @@ pub async fn method_not_allowed(request: Request) -> ApiError {
         request.method(),
         request.uri().path()
     ))
+}
+
+/// What a problem type means: the document its `type` URI names.
+#[utoipa::path(
+    get, path = "/problems/{slug}", operation_id = "problemType", tag = "service",
+    params(("slug" = String, Path, description = "The last segment of a problem's `type`")),
+    responses(
+        (status = 200, description = "The problem type", body = dcmrta_api::ProblemType),
+        (status = 404, description = "No such problem type", body = Problem, content_type = "application/problem+json"),
+    )
+)]
+pub async fn problem_type(
+    axum::extract::Path(slug): axum::extract::Path<String>,
+) -> Result<ApiJson<dcmrta_api::ProblemType>, ApiError> {
+    ProblemKind::from_slug(&slug)
+        .map(|k| ApiJson(k.into()))
+        .ok_or_else(|| ApiError::NotFound(format!("no problem type '{slug}'")))
 }

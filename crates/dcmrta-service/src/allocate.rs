@@ -16,185 +16,18 @@ use dcmrta_alloc::{
 use dcmrta_layout::Cell;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
-use utoipa::ToSchema;
+
+use dcmrta_api::{
+    AllocateBody, BatchBody, BatchDecision, Decision, Distance, MAX_ID, MAX_REMAINING_TIME, Point,
+    RobotBody, Score, TaskBody,
+};
 
 use super::AppState;
 use super::db::DecisionRow;
-use super::experiments::{Experiment, Unit};
 use super::policies::Resolved;
-use super::problem::{ApiError, ApiJson, Problem};
+use super::problem::{ApiError, ApiJson, Problem, ProblemKind};
 use super::registry::{Entry, Map, now_ms};
-
-/// Largest id accepted: 2^53 − 1, the largest integer every JSON client represents exactly.
-pub const MAX_ID: u64 = (1 << 53) - 1;
-
-/// Largest `remaining_time` accepted, in seconds (about 11.6 days): far beyond any task, and
-/// small enough that every sum and every normalised network input stays finite.
-pub const MAX_REMAINING_TIME: f64 = 1e6;
-
-/// A grid cell: `x` is the column, `y` the row (0 at the top).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct Point {
-    /// Column.
-    pub x: u32,
-    /// Row.
-    pub y: u32,
-}
-
-/// A robot as sent by the client.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct RobotBody {
-    /// Robot id, unique in the request.
-    pub id: u64,
-    /// Where the robot is, or for a busy robot the cell where it will become free.
-    pub position: Point,
-    /// Seconds until the robot finishes its current task (0 when free); 0 ..= 1e6.
-    pub remaining_time: f64,
-    /// The drop cell of its current task, if any.
-    #[serde(default)]
-    pub destination: Option<Point>,
-}
-
-/// A queued task as sent by the client.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct TaskBody {
-    /// Task id, unique in the request.
-    pub id: u64,
-    /// Pickup cell.
-    pub origin: Point,
-    /// Drop cell.
-    pub destination: Point,
-}
-
-/// `POST /v1/allocate`: which queued task should the free robot take?
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct AllocateBody {
-    /// `direct`, a built-in layout (`A`–`E`, `open`, `*-256`) or a registered layout.
-    pub layout: String,
-    /// Width of the `direct` layout (default 64); only for `direct`.
-    #[serde(default)]
-    pub width: Option<u32>,
-    /// Height of the `direct` layout (default 64); only for `direct`.
-    #[serde(default)]
-    pub height: Option<u32>,
-    /// All robots, the free one included.
-    pub robots: Vec<RobotBody>,
-    /// The visible queue, oldest first.
-    pub queue: Vec<TaskBody>,
-    /// Id of the free robot.
-    pub free_robot: u64,
-    /// `mpdm`, `rbts`, `random`, `lookahead`, a learned policy `dcmrta/<name>` (its latest
-    /// version) or `dcmrta/<name>@<version>` (see `GET /v1/policies`); exactly one of `policy`
-    /// and `experiment`.
-    #[serde(default)]
-    pub policy: Option<String>,
-    /// A running experiment: the request is routed to one of its arms by the hash of the
-    /// experiment name and the unit id (see `POST /v1/experiments`).
-    #[serde(default)]
-    pub experiment: Option<String>,
-    /// The fleet (warehouse) this request comes from: the unit id of `fleet` experiments.
-    #[serde(default)]
-    pub fleet: Option<String>,
-    /// Seed of the `random` policy; without it a fresh seed is drawn and returned.
-    #[serde(default)]
-    pub seed: Option<u64>,
-}
-
-/// `POST /v1/allocate/batch`: several free robots, assigned in the given order.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct BatchBody {
-    /// As in [`AllocateBody`].
-    pub layout: String,
-    /// As in [`AllocateBody`].
-    #[serde(default)]
-    pub width: Option<u32>,
-    /// As in [`AllocateBody`].
-    #[serde(default)]
-    pub height: Option<u32>,
-    /// All robots, the free ones included.
-    pub robots: Vec<RobotBody>,
-    /// The visible queue, oldest first; at least as many tasks as free robots.
-    pub queue: Vec<TaskBody>,
-    /// Ids of the free robots, in the order they are served; no repeats.
-    pub free_robots: Vec<u64>,
-    /// As in [`AllocateBody`].
-    #[serde(default)]
-    pub policy: Option<String>,
-    /// As in [`AllocateBody`]; with unit `robot` each free robot is routed on its own.
-    #[serde(default)]
-    pub experiment: Option<String>,
-    /// As in [`AllocateBody`].
-    #[serde(default)]
-    pub fleet: Option<String>,
-    /// Seed of the `random` policy (one generator for the whole batch).
-    #[serde(default)]
-    pub seed: Option<u64>,
-}
-
-/// A task's score under the policy (higher is preferred; `null` for a task it would never
-/// choose).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-pub struct Score {
-    /// Task id.
-    pub task_id: u64,
-    /// Score; `null` stands for −∞.
-    pub score: Option<f64>,
-}
-
-/// The distances the decision was based on.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-pub struct Distance {
-    /// Task id.
-    pub task_id: u64,
-    /// Travel distance from the free robot to the pickup, in cells.
-    pub k: f64,
-    /// Travel distance from the pickup to the drop, in cells.
-    pub l: f64,
-}
-
-/// One decision.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-pub struct Decision {
-    /// UUID of the decision, as logged.
-    pub decision_id: String,
-    /// The free robot.
-    pub robot_id: u64,
-    /// The chosen task.
-    pub task_id: u64,
-    /// The policy that chose.
-    pub policy: String,
-    /// Version of the policy that chose: the service's version for the baselines, the
-    /// registry version for a learned policy (`1` for `dcmrta/A@1`).
-    pub version: String,
-    /// The seed used by the `random` policy.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub seed: Option<u64>,
-    /// The experiment the request named, if any.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub experiment: Option<String>,
-    /// The experiment's arm that decided (its policy, the same as `policy`).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub arm: Option<String>,
-    /// One score per queued task, in queue order.
-    pub scores: Vec<Score>,
-    /// `k` and `l` per queued task, in queue order.
-    pub distances: Vec<Distance>,
-    /// Time the service took to decide, in microseconds.
-    pub latency_us: u64,
-}
-
-/// Answer of the batch endpoint.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-pub struct BatchDecision {
-    /// One decision per free robot, in request order.
-    pub decisions: Vec<Decision>,
-}
+use dcmrta_api::{Experiment, Unit};
 
 /// The version reported for the baseline policies.
 pub const POLICY_VERSION: &str = env!("CARGO_PKG_VERSION");
@@ -221,7 +54,7 @@ pub struct Scene {
 pub fn policy(name: &str) -> Result<Box<dyn Policy>, ApiError> {
     baseline(name).ok_or_else(|| {
         ApiError::unprocessable(
-            "unknown-policy",
+            ProblemKind::UnknownPolicy,
             format!("unknown policy '{name}', expected one of {}", BASELINE_NAMES.join(", ")),
         )
     })
@@ -242,7 +75,7 @@ fn cell(p: Point) -> Cell {
 fn check_id(id: u64, what: &str) -> Result<(), ApiError> {
     if id > MAX_ID {
         return Err(ApiError::unprocessable(
-            "invalid-id",
+            ProblemKind::InvalidId,
             format!("{what} id {id} is larger than 2^53 - 1 = {MAX_ID}"),
         ));
     }
@@ -324,37 +157,40 @@ impl Scene {
             (None, Some(_)) => None,
             (Some(_), Some(_)) => {
                 return Err(ApiError::unprocessable(
-                    "policy-or-experiment",
+                    ProblemKind::PolicyOrExperiment,
                     "name either a policy or an experiment, not both",
                 ));
             }
             (None, None) => {
                 return Err(ApiError::unprocessable(
-                    "policy-or-experiment",
+                    ProblemKind::PolicyOrExperiment,
                     "missing field `policy` (or `experiment`)",
                 ));
             }
         };
         if input.queue.is_empty() {
-            return Err(ApiError::unprocessable("empty-queue", "the task queue is empty"));
+            return Err(ApiError::unprocessable(
+                ProblemKind::EmptyQueue,
+                "the task queue is empty",
+            ));
         }
         let mut seen = HashSet::with_capacity(input.robots.len().max(input.queue.len()));
         for r in input.robots {
             if u32::try_from(r.id).is_err() {
                 return Err(ApiError::unprocessable(
-                    "invalid-id",
+                    ProblemKind::InvalidId,
                     format!("robot id {} is larger than {}", r.id, u32::MAX),
                 ));
             }
             if !seen.insert(r.id) {
                 return Err(ApiError::unprocessable(
-                    "duplicate-id",
+                    ProblemKind::DuplicateId,
                     format!("robot id {} appears more than once", r.id),
                 ));
             }
             if !(0.0..=MAX_REMAINING_TIME).contains(&r.remaining_time) {
                 return Err(ApiError::unprocessable(
-                    "invalid-number",
+                    ProblemKind::InvalidNumber,
                     format!(
                         "robot {}: remaining_time {} is not a number in 0 ..= {MAX_REMAINING_TIME} \
                          seconds",
@@ -368,7 +204,7 @@ impl Scene {
             check_id(t.id, "task")?;
             if !seen.insert(t.id) {
                 return Err(ApiError::unprocessable(
-                    "duplicate-id",
+                    ProblemKind::DuplicateId,
                     format!("task id {} appears more than once", t.id),
                 ));
             }
@@ -378,10 +214,10 @@ impl Scene {
             (Some(p), _) => (vec![p], None),
             (None, Some(name)) => {
                 let e = state.experiments.get(state.registry.db(), name).await?;
-                e.check_running()?;
+                super::experiments::check_running(&e)?;
                 if e.unit == Unit::Fleet && input.fleet.is_none() {
                     return Err(ApiError::unprocessable(
-                        "missing-fleet",
+                        ProblemKind::MissingFleet,
                         format!(
                             "experiment '{name}' assigns fleets to arms; the request needs a \
                              `fleet` id"
@@ -403,7 +239,7 @@ impl Scene {
                 .saturating_mul(input.decisions as u64);
             if cost > limits.max_decision_cost {
                 return Err(ApiError::unprocessable(
-                    "too-expensive",
+                    ProblemKind::TooExpensive,
                     format!(
                         "{} decision(s) by {} over {} robots and {} tasks would cost about {cost} \
                          steps, more than the limit of {} (--max-decision-cost); send fewer \
@@ -462,7 +298,7 @@ impl Scene {
     pub fn robot_index(&self, id: u64) -> Result<usize, ApiError> {
         self.robots.iter().position(|r| u64::from(r.id) == id).ok_or_else(|| {
             ApiError::unprocessable(
-                "unknown-robot",
+                ProblemKind::UnknownRobot,
                 format!("free robot {id} is not among the {} robots", self.robots.len()),
             )
         })
@@ -493,7 +329,7 @@ impl Scene {
                 Unit::Fleet => self.fleet.clone().unwrap_or_default(),
                 Unit::Request => decision_id.clone(),
             };
-            e.arm_for(&unit)
+            super::experiments::arm_for(e, &unit)
         });
         let resolved = &self.policies[arm.unwrap_or(0)];
         let policy = resolved.policy.as_ref();
@@ -743,14 +579,14 @@ pub async fn allocate_batch(state: &AppState, body: &BatchBody) -> Result<BatchD
     )
     .await?;
     if body.free_robots.is_empty() {
-        return Err(ApiError::unprocessable("no-free-robot", "free_robots is empty"));
+        return Err(ApiError::unprocessable(ProblemKind::NoFreeRobot, "free_robots is empty"));
     }
     let mut order = Vec::with_capacity(body.free_robots.len());
     let mut seen = HashSet::new();
     for &id in &body.free_robots {
         if !seen.insert(id) {
             return Err(ApiError::unprocessable(
-                "duplicate-id",
+                ProblemKind::DuplicateId,
                 format!("free robot {id} appears more than once in free_robots"),
             ));
         }
@@ -758,7 +594,7 @@ pub async fn allocate_batch(state: &AppState, body: &BatchBody) -> Result<BatchD
     }
     if order.len() > scene.queue.len() {
         return Err(ApiError::unprocessable(
-            "not-enough-tasks",
+            ProblemKind::NotEnoughTasks,
             format!(
                 "{} free robots but only {} queued tasks; a task is never assigned twice",
                 order.len(),

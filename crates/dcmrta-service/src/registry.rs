@@ -16,7 +16,7 @@ use dcmrta_layout::{BUILTIN_NAMES, BuiltinSpec, Cell, CellKind, Layout, LayoutEr
 use dcmrta_nav::{Connectivity, Direct, DistanceOracle, GridNav};
 
 use super::db::{Db, StoredLayout};
-use super::problem::ApiError;
+use super::problem::{ApiError, ProblemKind};
 
 /// What distances are measured on.
 pub enum Map {
@@ -65,7 +65,7 @@ impl Entry {
         let (width, height) = self.extent();
         if cell.x >= width || cell.y >= height {
             return Err(ApiError::unprocessable(
-                "off-grid",
+                ProblemKind::OffGrid,
                 format!(
                     "{what} ({}, {}) is outside the {width}×{height} layout '{}'",
                     cell.x, cell.y, self.name
@@ -76,7 +76,7 @@ impl Entry {
             let layout = nav.layout();
             if !layout.is_passable(cell) {
                 return Err(ApiError::unprocessable(
-                    "blocked-cell",
+                    ProblemKind::BlockedCell,
                     format!(
                         "{what} ({}, {}) is a blocked cell of layout '{}'",
                         cell.x, cell.y, self.name
@@ -85,7 +85,7 @@ impl Entry {
             }
             if !layout.in_main_area(cell) {
                 return Err(ApiError::unprocessable(
-                    "unreachable-cell",
+                    ProblemKind::UnreachableCell,
                     format!(
                         "{what} ({}, {}) cannot be reached from the main area of layout '{}'",
                         cell.x, cell.y, self.name
@@ -127,7 +127,7 @@ pub fn check_new_name(name: &str) -> Result<(), ApiError> {
             "'{name}' is a built-in layout; built-ins cannot be replaced or deleted"
         )));
     }
-    super::names::check(name, "layout name", "invalid-layout-name")
+    super::names::check(name, "layout name", ProblemKind::InvalidLayoutName)
 }
 
 struct Cached {
@@ -210,9 +210,9 @@ impl Registry {
     async fn parametric(&self, name: &str) -> Result<Arc<Entry>, ApiError> {
         let spec = BuiltinSpec::parse(name).map_err(|e| match e {
             LayoutError::Dimensions(m) => {
-                ApiError::unprocessable("invalid-size", format!("layout {name}: {m}"))
+                ApiError::unprocessable(ProblemKind::InvalidSize, format!("layout {name}: {m}"))
             }
-            other => ApiError::unprocessable("unknown-layout", other.to_string()),
+            other => ApiError::unprocessable(ProblemKind::UnknownLayout, other.to_string()),
         })?;
         let (width, height) = spec.size();
         match spec {
@@ -223,7 +223,7 @@ impl Registry {
         let cells = u64::from(width) * u64::from(height);
         if cells > self.max_generated_cells {
             return Err(ApiError::unprocessable(
-                "layout-too-large",
+                ProblemKind::LayoutTooLarge,
                 format!(
                     "layout {name} has {cells} cells; generated layouts in requests are limited                      to {} cells (--max-generated-cells)",
                     self.max_generated_cells
@@ -243,7 +243,9 @@ impl Registry {
         let layout = built
             .await
             .map_err(|e| ApiError::Internal(format!("building layout {canonical} failed: {e}")))?
-            .map_err(|e| ApiError::unprocessable("invalid-size", format!("layout {name}: {e}")))?;
+            .map_err(|e| {
+                ApiError::unprocessable(ProblemKind::InvalidSize, format!("layout {name}: {e}"))
+            })?;
         let entry = self.grid_entry(&canonical, layout, None);
         let mut generated = self.generated.lock().unwrap_or_else(PoisonError::into_inner);
         // Another request may have built it meanwhile: keep the first, so one cache serves all.
@@ -262,7 +264,7 @@ impl Registry {
             let (width, height) = (width.unwrap_or(64), height.unwrap_or(64));
             dcmrta_layout::check_size(width, height).map_err(|_| {
                 ApiError::unprocessable(
-                    "invalid-size",
+                    ProblemKind::InvalidSize,
                     format!(
                         "direct layout {width}×{height} is outside 1×1 ..= {MAX_SIDE}×{MAX_SIDE}"
                     ),
@@ -272,7 +274,7 @@ impl Registry {
         }
         if width.is_some() || height.is_some() {
             return Err(ApiError::unprocessable(
-                "invalid-size",
+                ProblemKind::InvalidSize,
                 format!("width and height apply only to layout \"direct\", not to '{name}'"),
             ));
         }
@@ -371,7 +373,7 @@ impl Registry {
 pub fn parse_upload(source: &str) -> Result<Layout, ApiError> {
     dcmrta_layout::parse(source, "<request body>").map_err(|e| match e {
         LayoutError::Parse(p) => ApiError::BadLayout(p.to_string()),
-        other => ApiError::unprocessable("invalid-layout", other.to_string()),
+        other => ApiError::unprocessable(ProblemKind::InvalidLayout, other.to_string()),
     })
 }
 
@@ -386,7 +388,7 @@ fn direct_entry(width: u32, height: u32) -> Arc<Entry> {
 
 fn unknown_layout(name: &str) -> ApiError {
     ApiError::unprocessable(
-        "unknown-layout",
+        ProblemKind::UnknownLayout,
         format!(
             "unknown layout '{name}': expected direct, a built-in ({}) or a registered layout",
             BUILTIN_NAMES

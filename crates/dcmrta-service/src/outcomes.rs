@@ -13,49 +13,13 @@ use std::time::Duration;
 
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
-use serde::{Deserialize, Serialize};
-use utoipa::ToSchema;
 
 use super::AppState;
 use super::db::StoredOutcome;
-use super::problem::{ApiError, ApiJson, Problem};
+use dcmrta_api::{Outcome, OutcomeBody};
+
+use super::problem::{ApiError, ApiJson, Problem, ProblemKind};
 use super::registry::{now_ms, unavailable};
-
-/// `POST /v1/decisions/{id}/outcome`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-#[schema(example = json!({"ttd": 7.5, "completion_s": 31.0}))]
-pub struct OutcomeBody {
-    /// Observed travel delay of the robot to the task's pickup, seconds (finite, ≥ 0).
-    pub ttd: f64,
-    /// Observed time until the task was completed, seconds (finite, ≥ 0).
-    #[serde(default)]
-    pub completion_s: Option<f64>,
-}
-
-/// A recorded outcome.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[schema(example = json!({
-    "decision_id": "a0c9d322-446a-4ebf-ac9f-563995b76707", "experiment": "rbts-vs-mpdm",
-    "arm": "rbts", "ttd": 7.5, "completion_s": 31.0, "reported_at_ms": 1_765_000_000_000_i64
-}))]
-pub struct Outcome {
-    /// The decision.
-    pub decision_id: String,
-    /// Its experiment, if it was made under one.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub experiment: Option<String>,
-    /// Its arm.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub arm: Option<String>,
-    /// Observed TTD, seconds.
-    pub ttd: f64,
-    /// Observed completion time, seconds.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub completion_s: Option<f64>,
-    /// Unix milliseconds when it was first reported.
-    pub reported_at_ms: i64,
-}
 
 impl From<StoredOutcome> for Outcome {
     fn from(o: StoredOutcome) -> Self {
@@ -75,7 +39,7 @@ fn check_seconds(what: &str, v: f64) -> Result<(), ApiError> {
         Ok(())
     } else {
         Err(ApiError::unprocessable(
-            "invalid-number",
+            ProblemKind::InvalidNumber,
             format!("{what} {v} is not a finite number of seconds ≥ 0"),
         ))
     }

@@ -12,7 +12,7 @@ use std::time::Duration;
 use axum::Router;
 use axum::body::Body;
 use axum::http::{Request, StatusCode, header};
-use dcmrta_alloc::{AllocationRequest, RobotState, Task};
+use dcmrta_alloc::{AllocationRequest, Policy, RobotState, Task};
 use dcmrta_nav::{Connectivity, GridNav};
 use dcmrta_policy::{Card, Init, Network, export};
 use rand::SeedableRng;
@@ -143,12 +143,7 @@ async fn post(app: &Router, uri: &str, body: &Value) -> Reply {
 
 fn check_problem(reply: &Reply, status: u16, slug: &str, detail: &str, case: &str) {
     assert_eq!(reply.status.as_u16(), status, "{case}: {}", reply.body);
-    assert_eq!(
-        reply.body["type"],
-        format!("https://dcmrta.invalid/problems/{slug}"),
-        "{case}: {}",
-        reply.body
-    );
+    assert_eq!(reply.body["type"], format!("/problems/{slug}"), "{case}: {}", reply.body);
     let d = reply.body["detail"].as_str().unwrap_or_default();
     assert!(d.contains(detail), "{case}: expected '{detail}' in '{d}'");
 }
@@ -197,10 +192,12 @@ fn allocate_body(policy: &str) -> Value {
     })
 }
 
-/// The CLI's own choice (`resolve::policy` on the model file, as `dcmrta sim --policy`) for
+/// The in-process choice (the model file loaded as `dcmrta sim --policy FILE.onnx` loads it) for
 /// [`scene`] with robot 1 free: the chosen task id and the scores.
 fn in_process_choice(model_file: &Path) -> (u64, Vec<Option<f32>>) {
-    let policy = crate::resolve::policy(model_file.to_str().unwrap()).unwrap();
+    let name = model_file.to_str().unwrap();
+    let policy =
+        dcmrta_policy::OnnxPolicy::from_bytes(name, &std::fs::read(model_file).unwrap()).unwrap();
     let (robots, queue) = scene();
     let layout = Arc::new(dcmrta_layout::builtin("A").unwrap());
     let nav = GridNav::new(Arc::clone(&layout), Connectivity::Four);

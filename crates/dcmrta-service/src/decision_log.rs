@@ -22,12 +22,12 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use serde::Serialize;
 use tokio::sync::{mpsc, oneshot, watch};
 use tokio::task::JoinHandle;
-use utoipa::ToSchema;
 
 use super::db::{Db, DecisionRow};
+use dcmrta_api::LogStats;
+
 use super::problem::ApiError;
 
 /// Largest batch written in one transaction.
@@ -40,13 +40,39 @@ const ASYNC_LINGER: Duration = Duration::from_millis(5);
 const WARN_EVERY: Duration = Duration::from_secs(10);
 
 /// When a decision is answered relative to its record reaching the database.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum LogMode {
     /// Answered once buffered; written within milliseconds (a crash loses the buffer).
     #[default]
     Async,
     /// Answered once committed (group commit): a crash loses no answered decision.
     Sync,
+}
+
+impl LogMode {
+    /// Every mode, by its name.
+    pub const NAMES: [&'static str; 2] = ["async", "sync"];
+}
+
+impl std::str::FromStr for LogMode {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "async" => Ok(LogMode::Async),
+            "sync" => Ok(LogMode::Sync),
+            other => Err(format!("unknown log mode '{other}', expected async or sync")),
+        }
+    }
+}
+
+impl std::fmt::Display for LogMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            LogMode::Async => "async",
+            LogMode::Sync => "sync",
+        })
+    }
 }
 
 /// How the log is run.
@@ -76,22 +102,6 @@ struct Counters {
     lost: AtomicU64,
     /// Milliseconds since `started` of the last warning about refusals (0: none yet).
     warned_ms: AtomicU64,
-}
-
-/// A snapshot of the decision log's counters.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
-pub struct LogStats {
-    /// Decisions written to the database.
-    pub written: u64,
-    /// Decisions refused with 503 (not made, not answered) because the log could not take
-    /// them in time: its buffer stayed full (async) or the commit did not come (sync).
-    pub refused: u64,
-    /// Decisions waiting in the buffer.
-    pub pending: u64,
-    /// Failed insert attempts (each retried).
-    pub failed_attempts: u64,
-    /// Decisions given up at shutdown because the database stayed unavailable.
-    pub lost: u64,
 }
 
 struct Entry {

@@ -73,7 +73,7 @@ fn assert_problem(reply: &Reply, status: u16, slug: &str, detail: &str, case: &s
     assert_eq!(reply.content_type, "application/problem+json", "{case}");
     let p = &reply.body;
     assert_eq!(p["status"], status, "{case}");
-    assert_eq!(p["type"], format!("https://dcmrta.invalid/problems/{slug}"), "{case}: {p}");
+    assert_eq!(p["type"], format!("/problems/{slug}"), "{case}: {p}");
     assert!(p["title"].as_str().is_some_and(|t| !t.is_empty()), "{case}");
     let d = p["detail"].as_str().unwrap();
     assert!(d.contains(detail), "{case}: expected '{detail}' in '{d}'");
@@ -861,7 +861,7 @@ async fn websocket_session_answers_every_message_and_survives_errors() {
             "window {window}"
         );
         let problem = &replies[3]["problem"];
-        assert_eq!(problem["type"], "https://dcmrta.invalid/problems/unknown-policy");
+        assert_eq!(problem["type"], "/problems/unknown-policy");
         assert!(
             replies[4]["problem"]["detail"]
                 .as_str()
@@ -938,7 +938,7 @@ async fn slow_work_times_out_with_503() {
         .await
         .unwrap_err();
     let p = err.problem();
-    assert_eq!((p.status, p.kind.as_str()), (503, "https://dcmrta.invalid/problems/timeout"));
+    assert_eq!((p.status, p.kind.as_str()), (503, "/problems/timeout"));
     assert_eq!(p.detail, "the decision took longer than 20 ms");
     assert_eq!(super::allocate::within(Duration::from_secs(1), async { 7 }).await.unwrap(), 7);
 }
@@ -1087,8 +1087,8 @@ async fn requests_are_routed_to_arms_by_a_sticky_hash() {
     for robot in 1..=10u64 {
         let expected = ["mpdm", "rbts"][super::experiments::arm_index(
             &[
-                super::experiments::Arm { policy: "mpdm".into(), weight: 1 },
-                super::experiments::Arm { policy: "rbts".into(), weight: 1 },
+                dcmrta_api::Arm { policy: "mpdm".into(), weight: 1 },
+                dcmrta_api::Arm { policy: "rbts".into(), weight: 1 },
             ],
             super::experiments::unit_hash("by-robot", &robot.to_string()),
         )];
@@ -1681,17 +1681,13 @@ async fn parametric_layout_names_are_accepted_in_requests() {
     assert_eq!(r.status.as_u16(), 422, "{}", r.body);
 }
 
-/// The WebSocket's fast path for allocations (one typed parse) reads every field of the body
-/// and answers exactly as the general path (a JSON tree) does.
+/// A WebSocket allocation is read in one typed pass with every field of the body, and answered
+/// as the same body over HTTP is; errors keep the message's `seq`.
 #[tokio::test]
-async fn websocket_fast_and_general_paths_agree() {
+async fn websocket_messages_carry_every_field_and_answer_as_http() {
     let (state, _writer) = state(Limits::default()).await;
-    let mut message = direct_body();
-    message["seq"] = json!(9);
-    message["type"] = json!("allocate");
-    let fast = message.to_string();
-    // Every field of the body, set, comes through the fast path.
-    let full: super::allocate::AllocateBody = serde_json::from_value(with(
+    // Every field of the body, set, comes through the message.
+    let full: dcmrta_api::AllocateBody = serde_json::from_value(with(
         with(
             with(with(direct_body(), "experiment", json!("e")), "fleet", json!("f")),
             "seed",
@@ -1704,25 +1700,29 @@ async fn websocket_fast_and_general_paths_agree() {
     let mut full_message = serde_json::to_value(&full).unwrap();
     full_message["seq"] = json!(4);
     full_message["type"] = json!("allocate");
-    assert_eq!(super::ws::fast_allocate(&full_message.to_string()), Some((4, full)));
-    // The general path: a message the fast path does not take (a repeated key, last wins).
-    let general = fast.replacen('{', "{\"seq\":1,", 1);
-    assert!(super::ws::fast_allocate(&fast).is_some(), "the fast path reads {fast}");
-    assert!(super::ws::fast_allocate(&general).is_none(), "a repeated key is refused");
-    let strip = |text: String| {
-        let mut v: Value = serde_json::from_str(&text).unwrap();
-        assert_eq!((v["seq"].clone(), v["type"].clone()), (json!(9), json!("decision")), "{v}");
-        let fields = v.as_object_mut().unwrap();
-        fields.remove("decision_id");
-        fields.remove("latency_us");
-        v
-    };
-    let a = strip(super::ws::answer(&state, &fast).await);
-    let b = strip(super::ws::answer(&state, &general).await);
-    assert_eq!(a, b);
-    assert_eq!(a["task_id"], 8);
-    // Errors are worded by the general path whichever way the message is written.
-    let bad = fast.replacen("\"free_robot\":1", "\"free_robot\":77", 1);
+    assert_eq!(
+        dcmrta_api::ClientMessage::parse(&full_message.to_string()),
+        Ok(dcmrta_api::ClientMessage::Allocate { seq: 4, body: Box::new(full) })
+    );
+    let mut message = direct_body();
+    message["seq"] = json!(9);
+    message["type"] = json!("allocate");
+    let text = message.to_string();
+    let reply: Value = serde_json::from_str(&super::ws::answer(&state, &text).await).unwrap();
+    assert_eq!((reply["seq"].clone(), reply["type"].clone()), (json!(9), json!("decision")));
+    let app = app(state.clone());
+    let http = post(&app, "/v1/allocate", &direct_body()).await;
+    assert_eq!(
+        (reply["task_id"].clone(), reply["distances"].clone()),
+        (http.body["task_id"].clone(), http.body["distances"].clone())
+    );
+    assert_eq!(reply["task_id"], 8);
+    // A repeated key is refused, under the message's number when it can be read.
+    let repeated = text.replacen('{', "{\"policy\":\"rbts\",", 1);
+    let reply: Value = serde_json::from_str(&super::ws::answer(&state, &repeated).await).unwrap();
+    assert_eq!((reply["seq"].clone(), reply["type"].clone()), (json!(9), json!("error")));
+    assert!(reply["problem"]["detail"].as_str().unwrap().contains("duplicate field"), "{reply}");
+    let bad = text.replacen("\"free_robot\":1", "\"free_robot\":77", 1);
     let reply: Value = serde_json::from_str(&super::ws::answer(&state, &bad).await).unwrap();
     assert_eq!((reply["seq"].clone(), reply["type"].clone()), (json!(9), json!("error")));
     assert_eq!(reply["problem"]["status"], 422, "{reply}");

@@ -23,13 +23,15 @@ use std::time::{Duration, Instant};
 
 use axum::extract::{Path, State};
 use axum::http::{HeaderMap, StatusCode};
-use serde::{Deserialize, Serialize};
-use utoipa::ToSchema;
+
+use dcmrta_api::{
+    Arm, ArmReport, Comparison, Experiment, ExperimentList, NewExperiment, Report, Unit,
+};
 
 use super::AppState;
 use super::db::{Db, StoredExperiment};
 use super::layouts::authorize;
-use super::problem::{ApiError, ApiJson, Problem};
+use super::problem::{ApiError, ApiJson, Problem, ProblemKind};
 use super::registry::{now_ms, unavailable};
 use super::stats::{Sample, welch};
 
@@ -42,169 +44,57 @@ pub const DEFAULT_MIN_OUTCOMES: u64 = 30;
 /// Significance level of the report's verdict (before the Bonferroni correction).
 pub const ALPHA: f64 = 0.05;
 
-/// What the hash of an experiment assigns to arms.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-#[serde(rename_all = "lowercase")]
-pub enum Unit {
-    /// The free robot's id.
-    Robot,
-    /// The request's `fleet` field.
-    Fleet,
-    /// The decision id: every request is assigned independently.
-    Request,
-}
-
-impl Unit {
-    fn as_str(self) -> &'static str {
-        match self {
-            Unit::Robot => "robot",
-            Unit::Fleet => "fleet",
-            Unit::Request => "request",
-        }
-    }
-
-    fn parse(s: &str) -> Option<Unit> {
-        match s {
-            "robot" => Some(Unit::Robot),
-            "fleet" => Some(Unit::Fleet),
-            "request" => Some(Unit::Request),
-            _ => None,
-        }
+/// `scheduled`, `running` or `stopped` at Unix milliseconds `now`.
+fn status_at(e: &Experiment, now: i64) -> &'static str {
+    if e.stopped_at_ms.is_some() || e.stops_at_ms.is_some_and(|t| now >= t) {
+        "stopped"
+    } else if e.starts_at_ms.is_some_and(|t| now < t) {
+        "scheduled"
+    } else {
+        "running"
     }
 }
 
-/// One arm: a policy and its share of the units.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct Arm {
-    /// The policy this arm allocates with; also the arm's name.
-    #[schema(example = "rbts")]
-    pub policy: String,
-    /// Relative weight, 1 to 1 000 000 (default 1).
-    #[serde(default = "one")]
-    #[schema(example = 1)]
-    pub weight: u32,
+/// The experiment as the API shows it, from its database row.
+fn from_stored(s: StoredExperiment) -> Result<Experiment, ApiError> {
+    let arms: Vec<Arm> = serde_json::from_str(&s.arms).map_err(|e| {
+        ApiError::Internal(format!("stored experiment '{}' has unreadable arms: {e}", s.name))
+    })?;
+    let unit = s.unit.parse::<Unit>().map_err(|_| {
+        ApiError::Internal(format!("stored experiment '{}' has unit {:?}", s.name, s.unit))
+    })?;
+    let mut e = Experiment {
+        name: s.name,
+        arms,
+        unit,
+        status: String::new(),
+        min_outcomes: u64::try_from(s.min_outcomes).unwrap_or(DEFAULT_MIN_OUTCOMES),
+        created_at_ms: s.created_at_ms,
+        starts_at_ms: s.starts_at_ms,
+        stops_at_ms: s.stops_at_ms,
+        stopped_at_ms: s.stopped_at_ms,
+    };
+    e.status = status_at(&e, now_ms()).to_owned();
+    Ok(e)
 }
 
-fn one() -> u32 {
-    1
-}
-
-/// `POST /v1/experiments`.
-#[derive(Debug, Clone, PartialEq, Deserialize, Serialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-#[schema(example = json!({
-    "name": "rbts-vs-mpdm", "unit": "robot",
-    "arms": [{"policy": "mpdm", "weight": 1}, {"policy": "rbts", "weight": 1}]
-}))]
-pub struct NewExperiment {
-    /// 1–64 characters of `A–Z a–z 0–9 _ - .`; the experiment's id.
-    pub name: String,
-    /// Two or more arms with distinct policies; the first is the control the others are
-    /// compared with in the report.
-    pub arms: Vec<Arm>,
-    /// What is assigned to arms: `robot`, `fleet` or `request`.
-    pub unit: Unit,
-    /// Unix milliseconds from which requests are routed (default: at once).
-    #[serde(default)]
-    pub starts_at_ms: Option<i64>,
-    /// Unix milliseconds from which requests are refused (default: until stopped).
-    #[serde(default)]
-    pub stops_at_ms: Option<i64>,
-    /// Outcomes per arm the report needs before it calls a winner (default 30, at least 2).
-    #[serde(default)]
-    pub min_outcomes: Option<u64>,
-}
-
-/// An experiment.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[schema(example = json!({
-    "name": "rbts-vs-mpdm", "unit": "robot", "status": "running",
-    "arms": [{"policy": "mpdm", "weight": 1}, {"policy": "rbts", "weight": 1}],
-    "min_outcomes": 30, "created_at_ms": 1_765_000_000_000_i64
-}))]
-pub struct Experiment {
-    /// Name (id).
-    pub name: String,
-    /// Arms, the control first.
-    pub arms: Vec<Arm>,
-    /// Assignment unit.
-    pub unit: Unit,
-    /// `scheduled` (before `starts_at_ms`), `running` or `stopped`.
-    pub status: String,
-    /// Outcomes per arm before a winner is called.
-    pub min_outcomes: u64,
-    /// Unix milliseconds of creation.
-    pub created_at_ms: i64,
-    /// Start, if scheduled.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub starts_at_ms: Option<i64>,
-    /// Planned end, if any.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub stops_at_ms: Option<i64>,
-    /// When it was stopped through the API.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub stopped_at_ms: Option<i64>,
-}
-
-/// All experiments.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-pub struct ExperimentList {
-    /// Newest first.
-    pub experiments: Vec<Experiment>,
-}
-
-impl Experiment {
-    fn status_at(&self, now: i64) -> &'static str {
-        if self.stopped_at_ms.is_some() || self.stops_at_ms.is_some_and(|t| now >= t) {
-            "stopped"
-        } else if self.starts_at_ms.is_some_and(|t| now < t) {
-            "scheduled"
-        } else {
-            "running"
-        }
+/// Whether requests may be routed to `e` now; the problem to answer otherwise.
+pub fn check_running(e: &Experiment) -> Result<(), ApiError> {
+    match status_at(e, now_ms()) {
+        "running" => Ok(()),
+        status => Err(ApiError::unprocessable(
+            ProblemKind::ExperimentNotRunning,
+            format!(
+                "experiment '{}' is {status}; name a policy instead, or start a new experiment",
+                e.name
+            ),
+        )),
     }
+}
 
-    fn from_stored(s: StoredExperiment) -> Result<Experiment, ApiError> {
-        let arms: Vec<Arm> = serde_json::from_str(&s.arms).map_err(|e| {
-            ApiError::Internal(format!("stored experiment '{}' has unreadable arms: {e}", s.name))
-        })?;
-        let unit = Unit::parse(&s.unit).ok_or_else(|| {
-            ApiError::Internal(format!("stored experiment '{}' has unit {:?}", s.name, s.unit))
-        })?;
-        let mut e = Experiment {
-            name: s.name,
-            arms,
-            unit,
-            status: String::new(),
-            min_outcomes: u64::try_from(s.min_outcomes).unwrap_or(DEFAULT_MIN_OUTCOMES),
-            created_at_ms: s.created_at_ms,
-            starts_at_ms: s.starts_at_ms,
-            stops_at_ms: s.stops_at_ms,
-            stopped_at_ms: s.stopped_at_ms,
-        };
-        e.status = e.status_at(now_ms()).to_owned();
-        Ok(e)
-    }
-
-    /// Whether requests may be routed now; the problem to answer otherwise.
-    pub fn check_running(&self) -> Result<(), ApiError> {
-        match self.status_at(now_ms()) {
-            "running" => Ok(()),
-            status => Err(ApiError::unprocessable(
-                "experiment-not-running",
-                format!(
-                    "experiment '{}' is {status}; name a policy instead, or start a new experiment",
-                    self.name
-                ),
-            )),
-        }
-    }
-
-    /// The index of the arm `unit` is assigned to.
-    pub fn arm_for(&self, unit: &str) -> usize {
-        arm_index(&self.arms, unit_hash(&self.name, unit))
-    }
+/// The index of the arm of `e` that `unit` is assigned to.
+pub fn arm_for(e: &Experiment, unit: &str) -> usize {
+    arm_index(&e.arms, unit_hash(&e.name, unit))
 }
 
 /// The assignment hash: 64-bit FNV-1a over the UTF-8 bytes of `experiment`, one 0 byte and
@@ -244,72 +134,68 @@ pub fn arm_index(arms: &[Arm], hash: u64) -> usize {
 }
 
 fn check_name(name: &str) -> Result<(), ApiError> {
-    super::names::check(name, "experiment name", "invalid-experiment-name")
+    super::names::check(name, "experiment name", ProblemKind::InvalidExperimentName)
 }
 
-impl NewExperiment {
-    fn parse(self, now: i64) -> Result<StoredExperiment, ApiError> {
-        check_name(&self.name)?;
-        if self.arms.len() < 2 || self.arms.len() > MAX_ARMS {
-            return Err(ApiError::unprocessable(
-                "invalid-arms",
-                format!("an experiment has 2 to {MAX_ARMS} arms, not {}", self.arms.len()),
-            ));
-        }
-        let mut seen = HashSet::new();
-        for arm in &self.arms {
-            if !seen.insert(arm.policy.as_str()) {
-                return Err(ApiError::unprocessable(
-                    "invalid-arms",
-                    format!("policy '{}' is in more than one arm", arm.policy),
-                ));
-            }
-            if arm.weight == 0 || arm.weight > MAX_WEIGHT {
-                return Err(ApiError::unprocessable(
-                    "invalid-arms",
-                    format!(
-                        "arm '{}': weight {} is outside 1..={MAX_WEIGHT}",
-                        arm.policy, arm.weight
-                    ),
-                ));
-            }
-        }
-        let min_outcomes = self.min_outcomes.unwrap_or(DEFAULT_MIN_OUTCOMES);
-        if !(2..=1_000_000_000).contains(&min_outcomes) {
-            return Err(ApiError::unprocessable(
-                "invalid-min-outcomes",
-                format!("min_outcomes {min_outcomes} is outside 2..=1000000000"),
-            ));
-        }
-        for (what, t) in [("starts_at_ms", self.starts_at_ms), ("stops_at_ms", self.stops_at_ms)] {
-            if t.is_some_and(|t| t < 0) {
-                return Err(ApiError::unprocessable(
-                    "invalid-time",
-                    format!("{what} must be Unix milliseconds ≥ 0"),
-                ));
-            }
-        }
-        if let (Some(start), Some(stop)) = (self.starts_at_ms, self.stops_at_ms)
-            && stop <= start
-        {
-            return Err(ApiError::unprocessable(
-                "invalid-time",
-                format!("stops_at_ms {stop} is not after starts_at_ms {start}"),
-            ));
-        }
-        let arms = serde_json::to_string(&self.arms)
-            .map_err(|e| ApiError::Internal(format!("arms do not serialise: {e}")))?;
-        Ok(StoredExperiment {
-            name: self.name,
-            arms,
-            unit: self.unit.as_str().to_owned(),
-            min_outcomes: i64::try_from(min_outcomes).unwrap_or(i64::MAX),
-            created_at_ms: now,
-            starts_at_ms: self.starts_at_ms,
-            stops_at_ms: self.stops_at_ms,
-            stopped_at_ms: None,
-        })
+/// Checks a new experiment and gives its database row.
+fn parse_new(e: NewExperiment, now: i64) -> Result<StoredExperiment, ApiError> {
+    check_name(&e.name)?;
+    if e.arms.len() < 2 || e.arms.len() > MAX_ARMS {
+        return Err(ApiError::unprocessable(
+            ProblemKind::InvalidArms,
+            format!("an experiment has 2 to {MAX_ARMS} arms, not {}", e.arms.len()),
+        ));
     }
+    let mut seen = HashSet::new();
+    for arm in &e.arms {
+        if !seen.insert(arm.policy.as_str()) {
+            return Err(ApiError::unprocessable(
+                ProblemKind::InvalidArms,
+                format!("policy '{}' is in more than one arm", arm.policy),
+            ));
+        }
+        if arm.weight == 0 || arm.weight > MAX_WEIGHT {
+            return Err(ApiError::unprocessable(
+                ProblemKind::InvalidArms,
+                format!("arm '{}': weight {} is outside 1..={MAX_WEIGHT}", arm.policy, arm.weight),
+            ));
+        }
+    }
+    let min_outcomes = e.min_outcomes.unwrap_or(DEFAULT_MIN_OUTCOMES);
+    if !(2..=1_000_000_000).contains(&min_outcomes) {
+        return Err(ApiError::unprocessable(
+            ProblemKind::InvalidMinOutcomes,
+            format!("min_outcomes {min_outcomes} is outside 2..=1000000000"),
+        ));
+    }
+    for (what, t) in [("starts_at_ms", e.starts_at_ms), ("stops_at_ms", e.stops_at_ms)] {
+        if t.is_some_and(|t| t < 0) {
+            return Err(ApiError::unprocessable(
+                ProblemKind::InvalidTime,
+                format!("{what} must be Unix milliseconds ≥ 0"),
+            ));
+        }
+    }
+    if let (Some(start), Some(stop)) = (e.starts_at_ms, e.stops_at_ms)
+        && stop <= start
+    {
+        return Err(ApiError::unprocessable(
+            ProblemKind::InvalidTime,
+            format!("stops_at_ms {stop} is not after starts_at_ms {start}"),
+        ));
+    }
+    let arms = serde_json::to_string(&e.arms)
+        .map_err(|e| ApiError::Internal(format!("arms do not serialise: {e}")))?;
+    Ok(StoredExperiment {
+        name: e.name,
+        arms,
+        unit: e.unit.to_string(),
+        min_outcomes: i64::try_from(min_outcomes).unwrap_or(i64::MAX),
+        created_at_ms: now,
+        starts_at_ms: e.starts_at_ms,
+        stops_at_ms: e.stops_at_ms,
+        stopped_at_ms: None,
+    })
 }
 
 struct Cached {
@@ -349,9 +235,9 @@ impl ExperimentCache {
         let mut map = self.map.lock().unwrap_or_else(PoisonError::into_inner);
         let Some(stored) = stored else {
             map.remove(name);
-            return Err(unknown_experiment(name, "unknown-experiment"));
+            return Err(unknown_experiment(name, ProblemKind::UnknownExperiment));
         };
-        let experiment = Arc::new(Experiment::from_stored(stored)?);
+        let experiment = Arc::new(from_stored(stored)?);
         map.insert(
             name.to_owned(),
             Cached { experiment: Arc::clone(&experiment), checked: Instant::now() },
@@ -364,12 +250,13 @@ impl ExperimentCache {
     }
 }
 
-fn unknown_experiment(name: &str, slug: &'static str) -> ApiError {
+/// No experiment `name`: 404 for its own resource, `kind` (422) for a request naming it.
+fn unknown_experiment(name: &str, kind: ProblemKind) -> ApiError {
     let detail = format!("no experiment named '{name}'");
-    if slug == "not-found" {
+    if kind == ProblemKind::NotFound {
         ApiError::NotFound(detail)
     } else {
-        ApiError::unprocessable(slug, detail)
+        ApiError::unprocessable(kind, detail)
     }
 }
 
@@ -400,13 +287,13 @@ pub async fn create(
     for arm in &body.arms {
         state.policies.resolve(&arm.policy).await?;
     }
-    let stored = body.parse(now_ms())?;
+    let stored = parse_new(body, now_ms())?;
     let name = stored.name.clone();
     if !state.registry.db().insert_experiment(&stored).await.map_err(unavailable)? {
         return Err(ApiError::Conflict(format!("an experiment named '{name}' exists already")));
     }
     state.experiments.forget(&name);
-    Ok((StatusCode::CREATED, ApiJson(Experiment::from_stored(stored)?)))
+    Ok((StatusCode::CREATED, ApiJson(from_stored(stored)?)))
 }
 
 /// List the experiments.
@@ -419,13 +306,13 @@ pub async fn create(
 )]
 pub async fn list(State(state): State<AppState>) -> Result<ApiJson<ExperimentList>, ApiError> {
     let stored = state.registry.db().experiments().await.map_err(unavailable)?;
-    let experiments = stored.into_iter().map(Experiment::from_stored).collect::<Result<_, _>>()?;
+    let experiments = stored.into_iter().map(from_stored).collect::<Result<_, _>>()?;
     Ok(ApiJson(ExperimentList { experiments }))
 }
 
 async fn fetch(state: &AppState, name: &str) -> Result<Experiment, ApiError> {
     let stored = state.registry.db().experiment(name).await.map_err(unavailable)?;
-    Experiment::from_stored(stored.ok_or_else(|| unknown_experiment(name, "not-found"))?)
+    from_stored(stored.ok_or_else(|| unknown_experiment(name, ProblemKind::NotFound))?)
 }
 
 /// One experiment.
@@ -465,78 +352,10 @@ pub async fn stop(
 ) -> Result<ApiJson<Experiment>, ApiError> {
     authorize(&state, &headers)?;
     if !state.registry.db().stop_experiment(&name, now_ms()).await.map_err(unavailable)? {
-        return Err(unknown_experiment(&name, "not-found"));
+        return Err(unknown_experiment(&name, ProblemKind::NotFound));
     }
     state.experiments.forget(&name);
     fetch(&state, &name).await.map(ApiJson)
-}
-
-/// One arm's results.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-pub struct ArmReport {
-    /// The arm's policy.
-    pub policy: String,
-    /// Its weight.
-    pub weight: u32,
-    /// Decisions logged under this arm (written to the database so far).
-    pub decisions: u64,
-    /// Outcomes reported for them.
-    pub outcomes: u64,
-    /// Mean observed TTD, seconds; `null` without outcomes.
-    pub mean_ttd: Option<f64>,
-    /// Sample standard deviation of the TTD; `null` below 2 outcomes.
-    pub sd_ttd: Option<f64>,
-    /// 95% confidence interval of the mean (Student's t); `null` below 2 outcomes.
-    pub ci95: Option<[f64; 2]>,
-}
-
-/// One arm compared with the control (the first arm).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-pub struct Comparison {
-    /// The control arm's policy.
-    pub control: String,
-    /// The compared arm's policy.
-    pub treatment: String,
-    /// `mean_ttd(treatment) − mean_ttd(control)`, seconds (negative: the treatment is faster).
-    pub difference: f64,
-    /// 95% confidence interval of the difference (Welch).
-    pub ci95: [f64; 2],
-    /// Welch's t statistic.
-    pub t: f64,
-    /// Welch–Satterthwaite degrees of freedom.
-    pub df: f64,
-    /// Two-sided p-value of Welch's t test.
-    pub p_value: f64,
-}
-
-/// `GET /v1/experiments/{name}/report`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[schema(example = json!({
-    "experiment": "rbts-vs-mpdm", "status": "running", "min_outcomes": 30,
-    "significance": 0.05,
-    "arms": [
-        {"policy": "mpdm", "weight": 1, "decisions": 412, "outcomes": 412, "mean_ttd": 9.84, "sd_ttd": 6.1, "ci95": [9.25, 10.43]},
-        {"policy": "rbts", "weight": 1, "decisions": 388, "outcomes": 388, "mean_ttd": 8.71, "sd_ttd": 5.7, "ci95": [8.14, 9.28]}
-    ],
-    "comparisons": [{"control": "mpdm", "treatment": "rbts", "difference": -1.13, "ci95": [-1.95, -0.31], "t": -2.7, "df": 797.1, "p_value": 0.007}],
-    "verdict": "rbts has a lower (better) mean TTD than mpdm: -1.13 s (95% CI -1.95 to -0.31 s, p = 0.007)."
-}))]
-pub struct Report {
-    /// The experiment.
-    pub experiment: String,
-    /// Its status.
-    pub status: String,
-    /// Outcomes per arm needed before a winner is called.
-    pub min_outcomes: u64,
-    /// The significance level each comparison is held to (0.05 / number of comparisons).
-    pub significance: f64,
-    /// Per arm, in the experiment's order.
-    pub arms: Vec<ArmReport>,
-    /// Every arm after the first against the first; empty while an arm has fewer than 2
-    /// outcomes or no spread.
-    pub comparisons: Vec<Comparison>,
-    /// The result in one sentence per comparison.
-    pub verdict: String,
 }
 
 /// The report of an experiment.

@@ -7,24 +7,20 @@ use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
 use utoipa::openapi::{Content, Ref, ResponseBuilder};
 use utoipa::{Modify, OpenApi};
 
-use super::allocate::{
-    AllocateBody, BatchBody, BatchDecision, Decision, Distance, Point, RobotBody, Score, TaskBody,
+use dcmrta_api::{
+    AllocateBody, Arm, ArmReport, BatchBody, BatchDecision, Comparison, Decision, Distance,
+    Experiment, ExperimentList, Health, LayoutDetail, LayoutInfo, LayoutList, LogStats,
+    NewExperiment, OnnxModel, Outcome, OutcomeBody, PROBLEM_JSON, Point, PolicyInfo, PolicyList,
+    PolicyUpload, PolicyVersion, Problem, ProblemType, Ready, Report, RobotBody, Score, TaskBody,
+    Unit,
 };
-use super::experiments::{
-    Arm, ArmReport, Comparison, Experiment, ExperimentList, NewExperiment, Report, Unit,
-};
-use super::layouts::{LayoutDetail, LayoutInfo, LayoutList};
-use super::outcomes::{Outcome, OutcomeBody};
-use super::policies::{OnnxModel, PolicyInfo, PolicyList, PolicyUpload, PolicyVersion};
-use super::problem::{PROBLEM_JSON, Problem};
-use super::{Health, LogStatsBody, Ready};
 
 /// The API description.
 #[derive(OpenApi)]
 #[openapi(
     info(
         title = "dcmrta allocation service",
-        description = "Warehouse multi-robot task allocation (DC-MRTA): which queued task a free robot takes next. Errors are RFC 9457 problem details. WebSocket: GET /v1/ws with messages {seq, type: \"allocate\", ...AllocateBody} answered by {seq, type: \"decision\", ...Decision} or {seq, type: \"error\", problem}; {seq, type: \"outcome\", decision_id, ttd} reports an outcome. Allocation and outcomes require the client token (Authorization: Bearer) only when the server was started with one. The interactive page is GET /docs/. A connection beyond the server's limit (--max-connections) is answered 503 (type .../too-many-connections, Retry-After: 1) and closed before any request is read. A/B experiments: POST /v1/experiments, then name the experiment instead of a policy in allocation requests; report outcomes; GET /v1/experiments/{name}/report.",
+        description = "Warehouse multi-robot task allocation (DC-MRTA): which queued task a free robot takes next. Errors are RFC 9457 problem details. WebSocket: GET /v1/ws with messages {seq, type: \"allocate\", ...AllocateBody} answered by {seq, type: \"decision\", ...Decision} or {seq, type: \"error\", problem}; {seq, type: \"outcome\", decision_id, ttd} reports an outcome. Allocation and outcomes require the client token (Authorization: Bearer) only when the server was started with one. The interactive page is GET /docs/. A connection beyond the server's limit (--max-connections) is answered 503 (type /problems/too-many-connections, Retry-After: 1) and closed before any request is read. A/B experiments: POST /v1/experiments, then name the experiment instead of a policy in allocation requests; report outcomes; GET /v1/experiments/{name}/report.",
         license(name = "MIT")
     ),
     paths(
@@ -45,6 +41,7 @@ use super::{Health, LogStatsBody, Ready};
         super::experiments::stop,
         super::experiments::report,
         super::outcomes::post,
+        super::problem::problem_type,
         super::healthz,
         super::readyz,
         super::metrics::serve,
@@ -52,9 +49,9 @@ use super::{Health, LogStatsBody, Ready};
     ),
     components(schemas(
         AllocateBody, BatchBody, Decision, BatchDecision, Score, Distance, Point, RobotBody,
-        TaskBody, Problem, LayoutInfo, LayoutDetail, LayoutList, Health, LogStatsBody, Ready,
+        TaskBody, Problem, LayoutInfo, LayoutDetail, LayoutList, Health, LogStats, Ready,
         NewExperiment, Arm, Unit, Experiment, ExperimentList, Report, ArmReport, Comparison,
-        OutcomeBody, Outcome, PolicyList, PolicyInfo, PolicyVersion, PolicyUpload, OnnxModel
+        OutcomeBody, Outcome, PolicyList, PolicyInfo, PolicyVersion, PolicyUpload, OnnxModel, ProblemType
     )),
     modifiers(&BearerTokens, &BodyTimeouts)
 )]

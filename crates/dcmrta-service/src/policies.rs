@@ -38,15 +38,15 @@ use axum::extract::{Path, RawQuery, State};
 use axum::http::{HeaderMap, StatusCode};
 use dcmrta_alloc::{BASELINE_NAMES, Policy, baseline};
 use dcmrta_policy::{Card, OnnxPolicy};
-use serde::{Deserialize, Serialize};
 use sqlx::Row;
-use utoipa::ToSchema;
 
 use super::AppState;
+use dcmrta_api::{OnnxModel, PolicyInfo, PolicyList, PolicyUpload, PolicyVersion};
+
 use super::allocate::POLICY_VERSION;
 use super::db::Db;
 use super::layouts::authorize;
-use super::problem::{ApiError, ApiJson, Problem};
+use super::problem::{ApiError, ApiJson, Problem, ProblemKind};
 use super::registry::{now_ms, unavailable};
 
 /// The prefix of learned policies' names in requests.
@@ -264,7 +264,7 @@ impl PolicyRegistry {
         }
         let Some(rest) = spec.strip_prefix(LEARNED_PREFIX) else {
             return Err(ApiError::unprocessable(
-                "unknown-policy",
+                ProblemKind::UnknownPolicy,
                 format!(
                     "unknown policy '{spec}', expected one of {}, {LEARNED_PREFIX}<name> or \
                      {LEARNED_PREFIX}<name>@<version>; {}",
@@ -279,7 +279,7 @@ impl PolicyRegistry {
         };
         if check_name(name).is_err() || version.is_some_and(|v| check_version(v).is_err()) {
             return Err(ApiError::unprocessable(
-                "unknown-policy",
+                ProblemKind::UnknownPolicy,
                 format!(
                     "bad policy '{spec}': expected {LEARNED_PREFIX}<name> or \
                      {LEARNED_PREFIX}<name>@<version>, names and versions being {}",
@@ -295,7 +295,7 @@ impl PolicyRegistry {
         versions.dedup();
         let Some(&latest) = versions.last() else {
             return Err(ApiError::unprocessable(
-                "unknown-policy",
+                ProblemKind::UnknownPolicy,
                 format!(
                     "unknown policy '{spec}': no learned policy is named '{name}'; {}",
                     self.learned_summary().await
@@ -308,7 +308,7 @@ impl PolicyRegistry {
         }
         let Some(stored) = uploaded.iter().find(|v| v.version == wanted) else {
             return Err(ApiError::unprocessable(
-                "unknown-policy-version",
+                ProblemKind::UnknownPolicyVersion,
                 format!(
                     "policy '{LEARNED_PREFIX}{name}' has no version '{wanted}'; its versions: {}",
                     versions.join(", ")
@@ -415,7 +415,7 @@ impl PolicyRegistry {
             // Deleted (or replaced) since the list was read: read it again next time.
             self.forget(name);
             return Err(ApiError::unprocessable(
-                "unknown-policy-version",
+                ProblemKind::UnknownPolicyVersion,
                 format!(
                     "policy '{LEARNED_PREFIX}{name}' version '{}' was just deleted",
                     stored.version
@@ -517,7 +517,10 @@ impl PolicyRegistry {
         }
         let (policy, bytes) = load(name, bytes).await?;
         let policy = policy.map_err(|e| {
-            ApiError::unprocessable("invalid-policy", format!("the model does not load: {e}"))
+            ApiError::unprocessable(
+                ProblemKind::InvalidPolicy,
+                format!("the model does not load: {e}"),
+            )
         })?;
         let version = match version {
             Some(v) => v,
@@ -525,7 +528,7 @@ impl PolicyRegistry {
                 let v = policy.version().unwrap_or(DEFAULT_VERSION).to_owned();
                 check_version(&v).map_err(|_| {
                     ApiError::unprocessable(
-                        "invalid-policy-version",
+                        ProblemKind::InvalidPolicyVersion,
                         format!(
                             "the model's card has version {v:?}, which is not 1 to 64 letters, \
                              digits, '_', '-' and '.'; pass ?version="
@@ -710,7 +713,7 @@ fn baseline_info(name: &str) -> PolicyInfo {
 /// Checks a learned policy's bare name by the service's one name rule (the name is also a
 /// file stem in the policies directory).
 pub fn check_name(name: &str) -> Result<(), ApiError> {
-    super::names::check(name, "policy name", "invalid-policy-name")
+    super::names::check(name, "policy name", ProblemKind::InvalidPolicyName)
 }
 
 /// [`check_name`], and not a baseline's name (`GET /v1/policies/mpdm` must stay unambiguous).
@@ -725,7 +728,7 @@ fn check_new_name(name: &str) -> Result<(), ApiError> {
 
 /// Checks a version by the service's one name rule.
 pub fn check_version(version: &str) -> Result<(), ApiError> {
-    super::names::check(version, "policy version", "invalid-policy-version")
+    super::names::check(version, "policy version", ProblemKind::InvalidPolicyVersion)
 }
 
 /// Natural order of versions: runs of digits compare as numbers (`2 < 10`), other runs as
@@ -766,12 +769,15 @@ fn version_param(query: Option<&str>) -> Result<Option<String>, ApiError> {
         let (key, value) = pair.split_once('=').unwrap_or((pair, ""));
         if key != "version" {
             return Err(ApiError::unprocessable(
-                "invalid-query",
+                ProblemKind::InvalidQuery,
                 format!("unknown query parameter '{key}', expected only version"),
             ));
         }
         let decoded = percent_decode(value).ok_or_else(|| {
-            ApiError::unprocessable("invalid-query", format!("bad percent-encoding in {value:?}"))
+            ApiError::unprocessable(
+                ProblemKind::InvalidQuery,
+                format!("bad percent-encoding in {value:?}"),
+            )
         })?;
         check_version(&decoded)?;
         version = Some(decoded);
@@ -795,85 +801,6 @@ fn percent_decode(s: &str) -> Option<String> {
     }
     String::from_utf8(out).ok()
 }
-
-/// One version of a policy.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-pub struct PolicyVersion {
-    /// Name it with `dcmrta/<name>@<version>`.
-    pub version: String,
-    /// `builtin` (a baseline), `shipped` (a file of the policies directory) or `uploaded`
-    /// (stored in the database).
-    pub source: String,
-    /// Size of the ONNX model (0 for baselines).
-    pub size_bytes: u64,
-    /// Unix milliseconds of the upload.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub created_at_ms: Option<i64>,
-    /// The policy card: how it was trained and how it scores (for shipped policies the
-    /// `<name>.card.json` next to the model, else the card inside the model).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<Object>)]
-    pub card: Option<serde_json::Value>,
-}
-
-/// A policy and its versions.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[schema(example = json!({
-    "name": "dcmrta/A", "kind": "learned", "latest": "2",
-    "versions": [
-        {"version": "1", "source": "shipped", "size_bytes": 31764,
-         "card": {"name": "A", "version": "1", "hidden": 32, "layouts": ["A"]}},
-        {"version": "2", "source": "uploaded", "size_bytes": 31764, "created_at_ms": 1765767780000_i64}
-    ],
-    "card": null
-}))]
-pub struct PolicyInfo {
-    /// The name requests use: `mpdm`, or `dcmrta/A` (the registry's paths take `A`).
-    pub name: String,
-    /// `baseline` or `learned`.
-    pub kind: String,
-    /// The version a request without `@<version>` gets: the greatest in natural order.
-    pub latest: String,
-    /// Every version, in natural order (the latest last).
-    pub versions: Vec<PolicyVersion>,
-    /// The latest version's card, if it has one.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(value_type = Option<Object>)]
-    pub card: Option<serde_json::Value>,
-}
-
-/// All policies.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[schema(example = json!({"policies": [
-    {"name": "mpdm", "kind": "baseline", "latest": "0.1.0",
-     "versions": [{"version": "0.1.0", "source": "builtin", "size_bytes": 0}]},
-    {"name": "dcmrta/A", "kind": "learned", "latest": "1",
-     "versions": [{"version": "1", "source": "shipped", "size_bytes": 31764,
-                   "card": {"name": "A", "version": "1", "hidden": 32}}],
-     "card": {"name": "A", "version": "1", "hidden": 32}}
-]}))]
-pub struct PolicyList {
-    /// The baselines, then the learned policies by name.
-    pub policies: Vec<PolicyInfo>,
-}
-
-/// The answer to an upload.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[schema(example = json!({"name": "dcmrta/A", "version": "2", "source": "uploaded",
-    "size_bytes": 31764, "created_at_ms": 1765767780000_i64}))]
-pub struct PolicyUpload {
-    /// The policy's request name, `dcmrta/<name>`.
-    pub name: String,
-    /// The stored version.
-    #[serde(flatten)]
-    pub version: PolicyVersion,
-}
-
-/// An ONNX model with the `tasks`, `robots`, `free` → `logits` interface.
-#[derive(ToSchema)]
-#[expect(dead_code, reason = "only the OpenAPI schema of the upload body; axum reads Bytes")]
-#[schema(value_type = String, format = Binary)]
-pub struct OnnxModel(pub Vec<u8>);
 
 /// List every policy: the baselines and the learned policies with their versions and cards.
 #[utoipa::path(

@@ -27,18 +27,13 @@ use axum::http::header;
 use axum::response::{IntoResponse, Response};
 use futures_util::stream::FuturesUnordered;
 use futures_util::{Sink, SinkExt, Stream, StreamExt};
-use serde_json::{Map, Value};
+
+use dcmrta_api::{ClientMessage, RecordedOutcome, Reply, ServerMessage};
 
 use super::AppState;
-use super::allocate::{AllocateBody, allocate_one};
-use super::outcomes::{self, OutcomeBody};
+use super::allocate::allocate_one;
+use super::outcomes;
 use super::problem::{ApiError, Problem};
-
-/// A parsed message.
-enum Request {
-    Allocate(Box<AllocateBody>),
-    Outcome(String, OutcomeBody),
-}
 
 /// A WebSocket frame, as far as the session cares.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -57,164 +52,33 @@ pub enum Frame {
     GoingAway,
 }
 
-/// Answers one text message.
+/// Answers one text message: parsed in one typed pass ([`ClientMessage::parse`]), answered
+/// with a [`ServerMessage`].
 pub async fn answer(state: &AppState, text: &str) -> String {
-    // The common case, a well-formed allocation, is read in one typed pass, without a JSON
-    // tree of the message (a 100-robot message is hundreds of small maps); anything else
-    // takes the general path, which also words every error.
-    if let Some((seq, body)) = fast_allocate(text) {
-        return match allocate_one(state, &body).await {
-            Ok(decision) => match serde_json::to_string(&decision) {
-                // `{"seq":n,"type":"decision",` + the decision's own fields.
-                Ok(json) => match json.strip_prefix('{') {
-                    Some(fields) if fields != "}" => {
-                        format!("{{\"seq\":{seq},\"type\":\"decision\",{fields}")
-                    }
-                    _ => reply(Some(seq), Err(ApiError::Internal("empty decision".to_owned()))),
-                },
-                Err(e) => reply(Some(seq), Err(ApiError::Internal(e.to_string()))),
-            },
-            Err(e) => reply(Some(seq), Err(e)),
-        };
-    }
-    let (seq, result) = match parse_message(text) {
-        Ok((seq, Request::Allocate(body))) => (
-            seq,
-            allocate_one(state, &body)
-                .await
-                .map(|d| ("decision", serde_json::to_value(&d).unwrap_or(Value::Null))),
-        ),
-        Ok((seq, Request::Outcome(id, body))) => (
-            seq,
-            outcomes::record(state, &id, &body).await.map(|(created, o)| {
-                let mut v = serde_json::to_value(&o).unwrap_or(Value::Null);
-                v["created"] = Value::from(created);
-                ("outcome", v)
-            }),
-        ),
-        Err((seq, e)) => (seq, Err(e)),
-    };
-    reply(seq, result)
-}
-
-/// `{"seq": seq, "type": kind, ...value}` or `{"seq": seq, "type": "error", "problem": ...}`.
-fn reply(seq: Option<u64>, result: Result<(&str, Value), ApiError>) -> String {
-    let mut out = Map::new();
-    out.insert("seq".to_owned(), seq.map_or(Value::Null, Value::from));
-    match result {
-        Ok((kind, value)) => {
-            out.insert("type".to_owned(), Value::from(kind));
-            if let Value::Object(fields) = value {
-                out.extend(fields);
-            }
+    let (seq, reply) = match ClientMessage::parse(text) {
+        Ok(ClientMessage::Allocate { seq, body }) => {
+            (Some(seq), allocate_one(state, &body).await.map(Reply::Decision))
         }
-        Err(e) => {
-            out.insert("type".to_owned(), Value::from("error"));
-            out.insert(
-                "problem".to_owned(),
-                serde_json::to_value(e.problem()).unwrap_or(Value::Null),
-            );
-        }
-    }
-    Value::Object(out).to_string()
-}
-
-/// `{"seq": n, "type": "allocate", ...body}` read in one typed pass; `None` for anything
-/// else, including every message with an error (the general path words it).
-pub(super) fn fast_allocate(text: &str) -> Option<(u64, AllocateBody)> {
-    let m: AllocateMessage = serde_json::from_str(text).ok()?;
-    let body = AllocateBody {
-        layout: m.layout,
-        width: m.width,
-        height: m.height,
-        robots: m.robots,
-        queue: m.queue,
-        free_robot: m.free_robot,
-        policy: m.policy,
-        experiment: m.experiment,
-        fleet: m.fleet,
-        seed: m.seed,
-    };
-    Some((m.seq, body))
-}
-
-/// An `allocate` message: [`AllocateBody`]'s fields with `seq` and `type`. A second struct
-/// rather than `#[serde(flatten)]`, which buffers the whole message and cannot be combined
-/// with `deny_unknown_fields`; a test checks that every field of the body comes through.
-#[derive(serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-struct AllocateMessage {
-    seq: u64,
-    #[serde(rename = "type")]
-    _kind: AllocateTag,
-    layout: String,
-    width: Option<u32>,
-    height: Option<u32>,
-    robots: Vec<super::allocate::RobotBody>,
-    queue: Vec<super::allocate::TaskBody>,
-    free_robot: u64,
-    policy: Option<String>,
-    experiment: Option<String>,
-    fleet: Option<String>,
-    seed: Option<u64>,
-}
-
-#[derive(serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-enum AllocateTag {
-    Allocate,
-}
-
-type MessageError = (Option<u64>, ApiError);
-
-fn parse_message(text: &str) -> Result<(Option<u64>, Request), MessageError> {
-    let value: Value = serde_json::from_str(text)
-        .map_err(|e| (None, ApiError::MalformedJson(format!("message is not JSON: {e}"))))?;
-    let Value::Object(mut fields) = value else {
-        return Err((None, ApiError::InvalidBody("message is not a JSON object".to_owned())));
-    };
-    let seq = match fields.remove("seq") {
-        Some(v) => Some(v.as_u64().ok_or_else(|| {
-            (None, ApiError::InvalidBody(format!("seq must be an unsigned integer, got {v}")))
-        })?),
-        None => None,
-    };
-    let Some(seq) = seq else {
-        return Err((None, ApiError::InvalidBody("missing field `seq`".to_owned())));
-    };
-    let invalid = |e: serde_json::Error| (Some(seq), ApiError::InvalidBody(e.to_string()));
-    match fields.remove("type") {
-        Some(Value::String(t)) if t == "allocate" => {
-            let body = serde_json::from_value(Value::Object(fields)).map_err(invalid)?;
-            Ok((Some(seq), Request::Allocate(Box::new(body))))
-        }
-        Some(Value::String(t)) if t == "outcome" => {
-            let id = match fields.remove("decision_id") {
-                Some(Value::String(id)) => id,
-                Some(other) => {
-                    return Err((
-                        Some(seq),
-                        ApiError::InvalidBody(format!("decision_id must be a string, got {other}")),
-                    ));
-                }
-                None => {
-                    return Err((
-                        Some(seq),
-                        ApiError::InvalidBody("missing field `decision_id`".to_owned()),
-                    ));
-                }
-            };
-            let body = serde_json::from_value(Value::Object(fields)).map_err(invalid)?;
-            Ok((Some(seq), Request::Outcome(id, body)))
-        }
-        Some(other) => Err((
+        Ok(ClientMessage::Outcome { seq, decision_id, body }) => (
             Some(seq),
-            ApiError::InvalidBody(format!(
-                "unknown message type {other}, expected \"allocate\" or \"outcome\""
-            )),
-        )),
-        None => Err((Some(seq), ApiError::InvalidBody("missing field `type`".to_owned()))),
-    }
+            outcomes::record(state, &decision_id, &body)
+                .await
+                .map(|(created, outcome)| Reply::Outcome(RecordedOutcome { outcome, created })),
+        ),
+        Err(e) => (e.seq, Err(ApiError::from(e))),
+    };
+    let reply = reply.unwrap_or_else(|e| Reply::Error { problem: e.problem() });
+    message(ServerMessage { seq, reply })
+}
+
+/// The text of `message`.
+fn message(message: ServerMessage) -> String {
+    serde_json::to_string(&message).unwrap_or_else(|e| {
+        let problem = ApiError::Internal(format!("cannot write an answer: {e}")).problem();
+        let reply = Reply::Error { problem };
+        // A problem always serialises: strings and a number.
+        serde_json::to_string(&ServerMessage { seq: message.seq, reply }).unwrap_or_default()
+    })
 }
 
 /// Runs one session until the peer closes, the stream ends, or a ping goes unanswered.
@@ -258,8 +122,8 @@ pub async fn session<S, R, E>(
                     }
                     Some(Ok(Frame::Binary(_))) => {
                         let e = ApiError::InvalidBody("binary messages are not accepted; send JSON text".to_owned());
-                        let reply = serde_json::json!({"seq": null, "type": "error", "problem": e.problem()});
-                        if sink.send(Frame::Text(reply.to_string())).await.is_err() {
+                        let reply = message(ServerMessage { seq: None, reply: Reply::Error { problem: e.problem() } });
+                        if sink.send(Frame::Text(reply)).await.is_err() {
                             return;
                         }
                     }

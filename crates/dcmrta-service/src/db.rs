@@ -153,15 +153,15 @@ fn bind_decision<'q>(
 fn migrator(url: &str) -> Migrator {
     let migrations: [(&'static str, &'static str); 3] = if url.starts_with("postgres") {
         [
-            (include_str!("../../migrations/postgres/0001_init.sql"), "init (postgres)"),
-            (include_str!("../../migrations/postgres/0002_experiments.sql"), "experiments"),
-            (include_str!("../../migrations/postgres/0003_policies.sql"), "policies"),
+            (include_str!("../../../migrations/postgres/0001_init.sql"), "init (postgres)"),
+            (include_str!("../../../migrations/postgres/0002_experiments.sql"), "experiments"),
+            (include_str!("../../../migrations/postgres/0003_policies.sql"), "policies"),
         ]
     } else {
         [
-            (include_str!("../../migrations/sqlite/0001_init.sql"), "init (sqlite)"),
-            (include_str!("../../migrations/sqlite/0002_experiments.sql"), "experiments"),
-            (include_str!("../../migrations/sqlite/0003_policies.sql"), "policies"),
+            (include_str!("../../../migrations/sqlite/0001_init.sql"), "init (sqlite)"),
+            (include_str!("../../../migrations/sqlite/0002_experiments.sql"), "experiments"),
+            (include_str!("../../../migrations/sqlite/0003_policies.sql"), "policies"),
         ]
     };
     Migrator::with_migrations(

@@ -6,7 +6,7 @@
 //! everywhere: a policy name is also a file stem in the policies directory, and every name
 //! appears in URLs and logs.
 
-use super::problem::ApiError;
+use super::problem::{ApiError, ProblemKind};
 
 /// Longest name.
 pub const MAX_NAME_LEN: usize = 64;
@@ -24,13 +24,13 @@ pub fn is_valid(name: &str) -> bool {
         && bytes.iter().all(|&b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b'-' | b'.'))
 }
 
-/// Checks `name` as a `what` (`layout name`, `policy version`, ...): 422 with `slug`.
-pub fn check(name: &str, what: &str, slug: &'static str) -> Result<(), ApiError> {
+/// Checks `name` as a `what` (`layout name`, `policy version`, ...): 422 of `kind`.
+pub fn check(name: &str, what: &str, kind: ProblemKind) -> Result<(), ApiError> {
     if is_valid(name) {
         return Ok(());
     }
     let shown: String = name.chars().take(80).collect();
-    Err(ApiError::unprocessable(slug, format!("{what} {shown:?} must be {RULE}")))
+    Err(ApiError::unprocessable(kind, format!("{what} {shown:?} must be {RULE}")))
 }
 
 #[cfg(test)]
@@ -45,7 +45,7 @@ mod tests {
         for bad in ["", ".", "..", ".x", "-x", "_x", "a/b", "a b", "é", &"x".repeat(65), "a\0"] {
             assert!(!is_valid(bad), "{bad:?}");
         }
-        let e = check("..", "layout name", "invalid-layout-name").unwrap_err();
+        let e = check("..", "layout name", ProblemKind::InvalidLayoutName).unwrap_err();
         assert!(e.problem().detail.contains("beginning with a letter or a digit"));
     }
 }
