@@ -68,10 +68,11 @@ impl RemotePolicy {
         nav: &str,
     ) -> Result<Self, CliError> {
         let direct = layout.name() == "direct" || layout.name().starts_with("direct:");
+        let kind = nav.parse::<dcmrta_sim::NavKind>().map_err(CliError::Usage)?;
         let compatible = if direct {
-            nav == "direct"
+            kind == dcmrta_sim::NavKind::Direct
         } else {
-            matches!(nav, "astar" | "orca" | "astar-continuous")
+            kind.is_four_connected_grid()
         };
         if !compatible {
             return Err(CliError::Usage(format!(

@@ -8,7 +8,7 @@ use dcmrta_layout::Layout;
 use dcmrta_nav::{Connectivity, Direct, DistanceOracle, GridNav};
 use dcmrta_policy::OnnxPolicy;
 use dcmrta_sim::{
-    MotionConfig, MotionMode, Observer, Report, SimConfig, TaskMode, generate_tasks, parse_tasks,
+    MotionConfig, NavKind, Observer, Report, SimConfig, TaskMode, generate_tasks, parse_tasks,
     simulate, simulate_motion,
 };
 
@@ -40,32 +40,22 @@ pub enum Navigation {
     Motion(Arc<GridNav>, MotionConfig),
 }
 
-/// Names accepted by [`navigation`].
-pub const NAV_NAMES: &str = "direct, astar, astar8, orca or astar-continuous";
-
-/// The navigation `name` on `layout`.
+/// The navigation `name` ([`NavKind`]) on `layout`.
 pub fn navigation(name: &str, layout: &Arc<Layout>) -> Result<Navigation, CliError> {
+    let kind: NavKind = name.parse().map_err(CliError::Usage)?;
     let grid = |c| Arc::new(GridNav::new(Arc::clone(layout), c));
-    match name {
-        "direct" => Ok(Navigation::Metric(Arc::new(Direct))),
-        "astar" => Ok(Navigation::Metric(grid(Connectivity::Four))),
-        "astar8" => Ok(Navigation::Metric(grid(Connectivity::Eight))),
-        "orca" => {
-            Ok(Navigation::Motion(grid(Connectivity::Four), MotionConfig::new(MotionMode::Orca)))
-        }
-        "astar-continuous" => {
-            Ok(Navigation::Motion(grid(Connectivity::Four), MotionConfig::new(MotionMode::Free)))
-        }
-        other => {
-            Err(CliError::Usage(format!("unknown navigation '{other}', expected {NAV_NAMES}")))
-        }
-    }
+    Ok(match (kind, kind.motion()) {
+        (_, Some(mode)) => Navigation::Motion(grid(Connectivity::Four), MotionConfig::new(mode)),
+        (NavKind::Direct, None) => Navigation::Metric(Arc::new(Direct)),
+        (NavKind::Astar8, None) => Navigation::Metric(grid(Connectivity::Eight)),
+        (_, None) => Navigation::Metric(grid(Connectivity::Four)),
+    })
 }
 
 impl Navigation {
     /// Whether `name` is one of the continuous motion modes.
     pub fn is_motion(name: &str) -> bool {
-        matches!(name, "orca" | "astar-continuous")
+        name.parse::<NavKind>().is_ok_and(|k| k.motion().is_some())
     }
 
     /// Runs one simulation.

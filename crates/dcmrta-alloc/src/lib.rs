@@ -8,7 +8,6 @@
 //!
 //! Policies hold no per-run state (`&self`), so one instance can serve many simulations or
 //! requests at once; randomness comes from the caller's generator, which keeps runs seeded.
-#![warn(missing_docs)]
 
 mod baselines;
 mod lookahead;

@@ -37,7 +37,6 @@
 //! );
 //! # Ok::<(), dcmrta_layout::LayoutError>(())
 //! ```
-#![warn(missing_docs)]
 
 pub mod asprilo;
 pub mod builtin;

@@ -7,7 +7,6 @@
 //! cache). [`astar`] is a plain A* for one-off queries and as a reference in tests.
 //!
 //! Distances are in cells; at the simulator's speed of one cell per second they are also seconds.
-#![warn(missing_docs)]
 
 mod astar;
 mod connectivity;

@@ -133,8 +133,6 @@
 //! Scenario-level differences from RVO2's example programs are listed in the
 //! [`scenario`] module.
 
-#![warn(missing_docs)]
-
 mod agent;
 mod error;
 mod kdtree;

@@ -14,7 +14,6 @@
 //! - [`golden`]: golden input/output pairs of a shipped policy and [`check_golden`].
 //!
 //! Pure: no file is opened here; callers hand over bytes or values.
-#![warn(missing_docs)]
 
 pub mod card;
 pub mod features;

@@ -24,9 +24,10 @@ use dcmrta_api::{
 
 use super::AppState;
 use super::db::DecisionRow;
+use super::db::now_ms;
 use super::policies::Resolved;
 use super::problem::{ApiError, ApiJson, Problem, ProblemKind};
-use super::registry::{Entry, Map, now_ms};
+use super::registry::{Entry, Map};
 use dcmrta_api::{Experiment, Unit};
 
 /// The version reported for the baseline policies.
@@ -604,6 +605,17 @@ pub async fn allocate_batch(state: &AppState, body: &BatchBody) -> Result<BatchD
     }
     let decisions = decide_blocking(state, permit, scene, order).await?;
     Ok(BatchDecision { decisions })
+}
+
+/// The routes of this module: the body limit, and the client token when the server has one.
+pub fn router(state: &AppState) -> axum::Router<AppState> {
+    let body_limit = axum::extract::DefaultBodyLimit::max(state.limits.max_body_bytes);
+    let client = axum::middleware::from_fn_with_state(state.clone(), super::auth::client);
+    axum::Router::new()
+        .route("/v1/allocate", axum::routing::post(allocate))
+        .route("/v1/allocate/batch", axum::routing::post(batch))
+        .layer(body_limit)
+        .layer(client)
 }
 
 /// Allocate one task to the free robot.

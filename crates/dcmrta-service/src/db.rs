@@ -6,11 +6,15 @@
 //! and applied at start; the backend is chosen by the URL scheme.
 
 use std::borrow::Cow;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
 use sqlx::any::AnyPoolOptions;
 use sqlx::migrate::{Migration, MigrationType, Migrator};
 use sqlx::{AnyPool, Row, SqlStr};
+
+use crate::problem::ApiError;
 
 /// A connected, migrated database.
 #[derive(Debug, Clone)]
@@ -18,6 +22,8 @@ pub struct Db {
     pool: AnyPool,
     /// SQLite (else PostgreSQL): the decision log's insert differs.
     sqlite: bool,
+    /// Failed operations answered 503 ([`Db::unavailable`]), for `/metrics`.
+    errors: Arc<AtomicU64>,
 }
 
 /// A registered layout as stored.
@@ -182,6 +188,19 @@ fn migrator(url: &str) -> Migrator {
 }
 
 impl Db {
+    /// The 503 for a failed database operation: counted for `/metrics` and logged with its
+    /// cause, which the answer does not carry.
+    pub fn unavailable(&self, e: sqlx::Error) -> ApiError {
+        self.errors.fetch_add(1, Ordering::Relaxed);
+        tracing::warn!(error = %e, "database error");
+        ApiError::Unavailable("the database is unavailable; try again".to_owned())
+    }
+
+    /// Failed operations so far ([`Db::unavailable`]).
+    pub fn errors(&self) -> u64 {
+        self.errors.load(Ordering::Relaxed)
+    }
+
     /// Connects to `url` (`sqlite://file?mode=rwc`, `sqlite::memory:`, `postgres://...`) and
     /// applies the migrations.
     pub async fn connect(url: &str, max_connections: u32) -> Result<Db, sqlx::Error> {
@@ -197,7 +216,7 @@ impl Db {
             // makes the decision log's batched commits cheaper; the mode is kept in the file.
             sqlx::query("PRAGMA journal_mode = WAL").execute(&pool).await?;
         }
-        Ok(Db { pool, sqlite: !url.starts_with("postgres") })
+        Ok(Db { pool, sqlite: !url.starts_with("postgres"), errors: Arc::default() })
     }
 
     /// The pool, for modules that own their tables' queries (`policies`).
@@ -208,7 +227,11 @@ impl Db {
     /// Whether the database answers within a second (health checks must not hang on it).
     pub async fn ping(&self) -> bool {
         let query = sqlx::query("SELECT 1").execute(&self.pool);
-        matches!(tokio::time::timeout(Duration::from_secs(1), query).await, Ok(Ok(_)))
+        let ok = matches!(tokio::time::timeout(Duration::from_secs(1), query).await, Ok(Ok(_)));
+        if !ok {
+            self.errors.fetch_add(1, Ordering::Relaxed);
+        }
+        ok
     }
 
     /// The registered layout `name`, if any.
@@ -526,4 +549,11 @@ impl Db {
     pub async fn close(&self) {
         self.pool.close().await;
     }
+}
+
+/// Unix milliseconds now: the timestamps the tables store.
+pub fn now_ms() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| i64::try_from(d.as_millis()).unwrap_or(i64::MAX))
 }

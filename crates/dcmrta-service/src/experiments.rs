@@ -22,18 +22,18 @@ use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
 use axum::extract::{Path, State};
-use axum::http::{HeaderMap, StatusCode};
+use axum::http::StatusCode;
 
 use dcmrta_api::{
     Arm, ArmReport, Comparison, Experiment, ExperimentList, NewExperiment, Report, Unit,
 };
 
 use super::AppState;
+use super::auth::Admin;
+use super::db::now_ms;
 use super::db::{Db, StoredExperiment};
-use super::layouts::authorize;
 use super::problem::{ApiError, ApiJson, Problem, ProblemKind};
-use super::registry::{now_ms, unavailable};
-use super::stats::{Sample, welch};
+use dcmrta_stats::{Sample, arm_index, unit_hash, welch};
 
 /// Most arms of one experiment.
 pub const MAX_ARMS: usize = 16;
@@ -92,45 +92,10 @@ pub fn check_running(e: &Experiment) -> Result<(), ApiError> {
     }
 }
 
-/// The index of the arm of `e` that `unit` is assigned to.
+/// The index of the arm of `e` that `unit` is assigned to ([`dcmrta_stats::assign`]).
 pub fn arm_for(e: &Experiment, unit: &str) -> usize {
-    arm_index(&e.arms, unit_hash(&e.name, unit))
-}
-
-/// The assignment hash: 64-bit FNV-1a over the UTF-8 bytes of `experiment`, one 0 byte and
-/// `unit`, followed by the SplitMix64 finalizer (FNV-1a alone mixes its low bits poorly for
-/// ids that differ in their last digit, and the arm is taken from the low end of the range).
-/// Written down so that any client can predict its arm; never change it while experiments run.
-pub fn unit_hash(experiment: &str, unit: &str) -> u64 {
-    const OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
-    const PRIME: u64 = 0x0000_0100_0000_01b3;
-    let mut h = OFFSET;
-    for b in experiment.bytes().chain([0]).chain(unit.bytes()) {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(PRIME);
-    }
-    h ^= h >> 30;
-    h = h.wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    h ^= h >> 27;
-    h = h.wrapping_mul(0x94d0_49bb_1331_11eb);
-    h ^ (h >> 31)
-}
-
-/// The arm of `hash`: the first arm whose cumulative weight exceeds `hash mod total weight`.
-pub fn arm_index(arms: &[Arm], hash: u64) -> usize {
-    let total: u64 = arms.iter().map(|a| u64::from(a.weight)).sum();
-    if total == 0 {
-        return 0;
-    }
-    let mut r = hash % total;
-    for (i, a) in arms.iter().enumerate() {
-        let w = u64::from(a.weight);
-        if r < w {
-            return i;
-        }
-        r -= w;
-    }
-    arms.len() - 1
+    let weights: Vec<u32> = e.arms.iter().map(|a| a.weight).collect();
+    arm_index(&weights, unit_hash(&e.name, unit))
 }
 
 fn check_name(name: &str) -> Result<(), ApiError> {
@@ -229,7 +194,7 @@ impl ExperimentCache {
             Ok(s) => s,
             Err(e) => match cached {
                 Some((experiment, _)) => return Ok(experiment),
-                None => return Err(unavailable(e)),
+                None => return Err(db.unavailable(e)),
             },
         };
         let mut map = self.map.lock().unwrap_or_else(PoisonError::into_inner);
@@ -260,6 +225,16 @@ fn unknown_experiment(name: &str, kind: ProblemKind) -> ApiError {
     }
 }
 
+/// The routes of this module.
+pub fn router(state: &AppState) -> axum::Router<AppState> {
+    let body_limit = axum::extract::DefaultBodyLimit::max(state.limits.max_body_bytes);
+    axum::Router::new()
+        .route("/v1/experiments", axum::routing::post(create).get(list).layer(body_limit))
+        .route("/v1/experiments/{name}", axum::routing::get(get))
+        .route("/v1/experiments/{name}/stop", axum::routing::post(stop))
+        .route("/v1/experiments/{name}/report", axum::routing::get(report))
+}
+
 /// Create an experiment (admin).
 #[utoipa::path(
     post, path = "/v1/experiments", operation_id = "createExperiment", tag = "experiments",
@@ -276,11 +251,9 @@ fn unknown_experiment(name: &str, kind: ProblemKind) -> ApiError {
 )]
 pub async fn create(
     State(state): State<AppState>,
-    headers: HeaderMap,
+    _admin: Admin,
     body: Result<ApiJson<NewExperiment>, ApiError>,
 ) -> Result<(StatusCode, ApiJson<Experiment>), ApiError> {
-    // Authorise before looking at the body, so an unauthorised caller learns nothing from it.
-    authorize(&state, &headers)?;
     let ApiJson(body) = body?;
     // Every arm must name a policy this service can run: a baseline or a registered (shipped
     // or uploaded) learned policy, with its version if one is given.
@@ -289,7 +262,13 @@ pub async fn create(
     }
     let stored = parse_new(body, now_ms())?;
     let name = stored.name.clone();
-    if !state.registry.db().insert_experiment(&stored).await.map_err(unavailable)? {
+    if !state
+        .registry
+        .db()
+        .insert_experiment(&stored)
+        .await
+        .map_err(|e| state.registry.db().unavailable(e))?
+    {
         return Err(ApiError::Conflict(format!("an experiment named '{name}' exists already")));
     }
     state.experiments.forget(&name);
@@ -305,13 +284,19 @@ pub async fn create(
     )
 )]
 pub async fn list(State(state): State<AppState>) -> Result<ApiJson<ExperimentList>, ApiError> {
-    let stored = state.registry.db().experiments().await.map_err(unavailable)?;
+    let stored =
+        state.registry.db().experiments().await.map_err(|e| state.registry.db().unavailable(e))?;
     let experiments = stored.into_iter().map(from_stored).collect::<Result<_, _>>()?;
     Ok(ApiJson(ExperimentList { experiments }))
 }
 
 async fn fetch(state: &AppState, name: &str) -> Result<Experiment, ApiError> {
-    let stored = state.registry.db().experiment(name).await.map_err(unavailable)?;
+    let stored = state
+        .registry
+        .db()
+        .experiment(name)
+        .await
+        .map_err(|e| state.registry.db().unavailable(e))?;
     from_stored(stored.ok_or_else(|| unknown_experiment(name, ProblemKind::NotFound))?)
 }
 
@@ -348,10 +333,15 @@ pub async fn get(
 pub async fn stop(
     State(state): State<AppState>,
     Path(name): Path<String>,
-    headers: HeaderMap,
+    _admin: Admin,
 ) -> Result<ApiJson<Experiment>, ApiError> {
-    authorize(&state, &headers)?;
-    if !state.registry.db().stop_experiment(&name, now_ms()).await.map_err(unavailable)? {
+    if !state
+        .registry
+        .db()
+        .stop_experiment(&name, now_ms())
+        .await
+        .map_err(|e| state.registry.db().unavailable(e))?
+    {
         return Err(unknown_experiment(&name, ProblemKind::NotFound));
     }
     state.experiments.forget(&name);
@@ -375,8 +365,8 @@ pub async fn report(
     let experiment = fetch(&state, &name).await?;
     let db = state.registry.db();
     let decisions: HashMap<String, i64> =
-        db.decisions_per_arm(&name).await.map_err(unavailable)?.into_iter().collect();
-    let outcomes = db.outcomes_per_arm(&name).await.map_err(unavailable)?;
+        db.decisions_per_arm(&name).await.map_err(|e| db.unavailable(e))?.into_iter().collect();
+    let outcomes = db.outcomes_per_arm(&name).await.map_err(|e| db.unavailable(e))?;
     Ok(ApiJson(build_report(&experiment, &decisions, &outcomes)))
 }
 
@@ -499,23 +489,6 @@ mod tests {
             .collect()
     }
 
-    /// The hash is part of the API (clients may predict their arm): pinned values.
-    #[test]
-    fn unit_hash_is_pinned() {
-        assert_eq!(unit_hash("exp", "1"), unit_hash("exp", "1"));
-        assert_ne!(unit_hash("exp", "1"), unit_hash("exp", "2"));
-        // The separator keeps ("ab", "c") and ("a", "bc") apart.
-        assert_ne!(unit_hash("ab", "c"), unit_hash("a", "bc"));
-        let pinned: Vec<usize> = (0..16)
-            .map(|r| arm_index(&arms(&[1, 1]), unit_hash("rbts-vs-mpdm", &r.to_string())))
-            .collect();
-        assert_eq!(pinned, PINNED_ARMS);
-        assert_eq!(unit_hash("rbts-vs-mpdm", "1"), 5_284_456_229_880_735_556);
-    }
-
-    /// Computed independently (a Python transcription of the documented hash).
-    const PINNED_ARMS: [usize; 16] = [0, 0, 0, 0, 0, 1, 1, 1, 1, 0, 1, 0, 0, 1, 1, 0];
-
     fn experiment(arms: Vec<Arm>, min_outcomes: u64) -> Experiment {
         Experiment {
             name: "e".into(),
@@ -574,17 +547,5 @@ mod tests {
         let flat = [moments("p0", 40, 5.0, 0.0), moments("p1", 40, 5.0, 0.0)];
         let r = build_report(&experiment(arms(&[1, 1]), 30), &decisions, &flat);
         assert!(r.verdict.starts_with("No comparison is possible"), "{}", r.verdict);
-    }
-
-    #[test]
-    fn arms_are_drawn_in_proportion_to_their_weights() {
-        let a = arms(&[1, 3]);
-        let mut counts = [0usize; 2];
-        for r in 0..40_000 {
-            counts[arm_index(&a, unit_hash("w", &r.to_string()))] += 1;
-        }
-        // 10 000 expected in arm 0; the binomial sd is about 87.
-        assert!((9_600..=10_400).contains(&counts[0]), "{counts:?}");
-        assert_eq!(arm_index(&arms(&[5]), u64::MAX), 0);
     }
 }

@@ -5,14 +5,14 @@
 
 use axum::extract::rejection::StringRejection;
 use axum::extract::{Path, State};
-use axum::http::{HeaderMap, StatusCode, header};
-use subtle::ConstantTimeEq;
+use axum::http::StatusCode;
 
 use dcmrta_api::{LayoutDetail, LayoutInfo, LayoutList};
 
 use super::AppState;
+use super::auth::Admin;
 use super::problem::{ApiError, ApiJson, Problem};
-use super::registry::{Entry, Map, is_builtin, summary_counts, unavailable};
+use super::registry::{Entry, Map, is_builtin, summary_counts};
 
 fn info(entry: &Entry) -> LayoutInfo {
     let (width, height) = match &entry.map {
@@ -51,36 +51,13 @@ fn detail(entry: &Entry) -> LayoutDetail {
     }
 }
 
-/// Checks the admin bearer token.
-pub fn authorize(state: &AppState, headers: &HeaderMap) -> Result<(), ApiError> {
-    let Some(expected) = state.admin_token.as_deref() else {
-        return Err(ApiError::Unauthorized(
-            "layout writes are disabled: the server has no admin token (--admin-token)".to_owned(),
-        ));
-    };
-    check_bearer(headers, &[expected], "admin")
-}
-
-/// Checks that `headers` carry `Authorization: Bearer <t>` with `t` one of `accepted`
-/// (compared in constant time); `what` names the token in the message.
-pub fn check_bearer(headers: &HeaderMap, accepted: &[&str], what: &str) -> Result<(), ApiError> {
-    let Some(value) = headers.get(header::AUTHORIZATION) else {
-        return Err(ApiError::Unauthorized(format!(
-            "missing Authorization: Bearer <token> header (this server requires the {what} token)"
-        )));
-    };
-    let token = value.to_str().ok().and_then(|v| v.strip_prefix("Bearer ")).ok_or_else(|| {
-        ApiError::Unauthorized("malformed Authorization header: expected Bearer <token>".to_owned())
-    })?;
-    // Every candidate is compared, so the time does not tell which one matched.
-    let matched = accepted
-        .iter()
-        .fold(subtle::Choice::from(0), |any, t| any | token.as_bytes().ct_eq(t.as_bytes()));
-    if bool::from(matched) {
-        Ok(())
-    } else {
-        Err(ApiError::Unauthorized(format!("wrong {what} token")))
-    }
+/// The routes of this module.
+pub fn router(state: &AppState) -> axum::Router<AppState> {
+    let layout_limit = axum::extract::DefaultBodyLimit::max(state.limits.max_layout_bytes);
+    axum::Router::new().route("/v1/layouts", axum::routing::get(list)).route(
+        "/v1/layouts/{name}",
+        axum::routing::get(get).put(put).delete(delete).layer(layout_limit),
+    )
 }
 
 /// List the built-in and registered layouts.
@@ -106,7 +83,9 @@ pub async fn list(State(state): State<AppState>) -> Result<ApiJson<LayoutList>, 
         i.name = (*name).to_owned();
         layouts.push(i);
     }
-    for stored in state.registry.db().layouts().await.map_err(unavailable)? {
+    for stored in
+        state.registry.db().layouts().await.map_err(|e| state.registry.db().unavailable(e))?
+    {
         layouts.push(LayoutInfo {
             name: stored.name,
             builtin: false,
@@ -168,10 +147,9 @@ pub async fn get(
 pub async fn put(
     State(state): State<AppState>,
     Path(name): Path<String>,
-    headers: HeaderMap,
+    _admin: Admin,
     body: Result<String, StringRejection>,
 ) -> Result<(StatusCode, ApiJson<LayoutInfo>), ApiError> {
-    authorize(&state, &headers)?;
     let body = body.map_err(|e| {
         if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
             ApiError::TooLarge(format!(
@@ -205,9 +183,8 @@ pub async fn put(
 pub async fn delete(
     State(state): State<AppState>,
     Path(name): Path<String>,
-    headers: HeaderMap,
+    _admin: Admin,
 ) -> Result<StatusCode, ApiError> {
-    authorize(&state, &headers)?;
     if state.registry.delete(&name).await? {
         Ok(StatusCode::NO_CONTENT)
     } else {

@@ -8,9 +8,11 @@
 //! the service only parses requests, resolves layouts and logs decisions.
 
 pub mod allocate;
+pub mod auth;
 pub mod db;
 pub mod decision_log;
 pub mod experiments;
+pub mod health;
 pub mod layouts;
 pub mod metrics;
 pub mod names;
@@ -20,7 +22,6 @@ pub mod policies;
 pub mod problem;
 pub mod registry;
 pub mod server;
-pub mod stats;
 pub mod ws;
 
 #[cfg(test)]
@@ -33,18 +34,12 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
 use axum::Router;
-use axum::extract::{DefaultBodyLimit, Request, State};
-use axum::middleware::Next;
-use axum::response::{IntoResponse, Response};
-use axum::routing::{get, post};
-
-use dcmrta_api::{Health, Ready};
+use axum::response::IntoResponse;
 
 use self::decision_log::DecisionLog;
 use self::experiments::ExperimentCache;
 use self::metrics::Metrics;
 use self::policies::{PolicyRegistry, Shipped};
-use self::problem::{ApiError, ApiJson, Problem};
 use self::registry::Registry;
 
 /// Configurable limits.
@@ -250,108 +245,17 @@ impl Drain {
     }
 }
 
-/// Requires the client token (or the admin token) when the server has one.
-async fn client_auth(State(state): State<AppState>, request: Request, next: Next) -> Response {
-    if let Some(client) = state.client_token.as_deref() {
-        let accepted: Vec<&str> =
-            std::iter::once(client).chain(state.admin_token.as_deref()).collect();
-        if let Err(e) = layouts::check_bearer(request.headers(), &accepted, "client") {
-            return e.into_response();
-        }
-    }
-    next.run(request).await
-}
-
-/// Liveness, database state and decision log counters.
-#[utoipa::path(
-    get, path = "/healthz", operation_id = "healthz", tag = "service",
-    responses((status = 200, description = "The service answers", body = Health))
-)]
-pub async fn healthz(State(state): State<AppState>) -> ApiJson<Health> {
-    let database = if state.registry.db().ping().await { "ok" } else { "unavailable" };
-    ApiJson(Health {
-        status: "ok".to_owned(),
-        database: database.to_owned(),
-        version: env!("CARGO_PKG_VERSION").to_owned(),
-        decision_log: state.log.stats(),
-    })
-}
-
-/// Readiness: the database answers and the policies are loaded (the baselines and the shipped
-/// learned policies, which every replica loads at start); 503 otherwise, so a load balancer
-/// sends no traffic to a replica that could not log or look up layouts.
-#[utoipa::path(
-    get, path = "/readyz", operation_id = "readyz", tag = "service",
-    responses(
-        (status = 200, description = "Ready to serve", body = Ready),
-        (status = 503, description = "The database is unreachable or no policy is loaded", body = Problem, content_type = "application/problem+json"),
-    )
-)]
-pub async fn readyz(State(state): State<AppState>) -> Result<ApiJson<Ready>, ApiError> {
-    if !state.registry.db().ping().await {
-        metrics::count_db_error();
-        return Err(ApiError::Unavailable("not ready: the database does not answer".to_owned()));
-    }
-    let mut policies: Vec<String> = dcmrta_alloc::BASELINE_NAMES
-        .iter()
-        .filter(|n| allocate::policy(n).is_ok())
-        .map(|n| (*n).to_owned())
-        .collect();
-    policies.extend(state.policies.shipped());
-    if policies.is_empty() {
-        return Err(ApiError::Unavailable("not ready: no policy is loaded".to_owned()));
-    }
-    Ok(ApiJson(Ready { status: "ready".to_owned(), database: "ok".to_owned(), policies }))
-}
-
-/// Swagger UI answers a file it does not have with a bare 404; every error of the service is
-/// problem JSON, so this one is too.
-async fn docs_not_found(request: Request, next: Next) -> Response {
-    let path = request.uri().path().to_owned();
-    let response = next.run(request).await;
-    if response.status() == axum::http::StatusCode::NOT_FOUND {
-        return ApiError::NotFound(format!("no API page file at {path}")).into_response();
-    }
-    response
-}
-
-/// The service's routes.
+/// The service's routes: one router per resource, merged.
 pub fn app(state: AppState) -> Router {
-    let body_limit = DefaultBodyLimit::max(state.limits.max_body_bytes);
-    let layout_limit = DefaultBodyLimit::max(state.limits.max_layout_bytes);
-    let policy_limit = DefaultBodyLimit::max(state.limits.max_policy_bytes);
-    let client = axum::middleware::from_fn_with_state(state.clone(), client_auth);
-    // The API page: Swagger UI's own files, reading the description from /openapi.json.
-    let docs = utoipa_swagger_ui::SwaggerUi::new("/docs")
-        .config(utoipa_swagger_ui::Config::new(["/openapi.json"]));
     Router::new()
-        .route("/v1/allocate", post(allocate::allocate).layer(body_limit).layer(client.clone()))
-        .route("/v1/allocate/batch", post(allocate::batch).layer(body_limit).layer(client.clone()))
-        .route("/v1/layouts", get(layouts::list))
-        .route(
-            "/v1/layouts/{name}",
-            get(layouts::get).put(layouts::put).delete(layouts::delete).layer(layout_limit),
-        )
-        .route("/v1/policies", get(policies::list))
-        .route(
-            "/v1/policies/{name}",
-            get(policies::get).put(policies::put).delete(policies::delete).layer(policy_limit),
-        )
-        .route("/v1/ws", get(ws::handler).layer(client.clone()))
-        .route(
-            "/v1/experiments",
-            post(experiments::create).get(experiments::list).layer(body_limit),
-        )
-        .route("/v1/experiments/{name}", get(experiments::get))
-        .route("/v1/experiments/{name}/stop", post(experiments::stop))
-        .route("/v1/experiments/{name}/report", get(experiments::report))
-        .route("/v1/decisions/{id}/outcome", post(outcomes::post).layer(body_limit).layer(client))
-        .route("/healthz", get(healthz))
-        .route("/readyz", get(readyz))
-        .route("/metrics", get(metrics::serve))
-        .route("/openapi.json", get(openapi::serve))
-        .route("/problems/{slug}", get(problem::problem_type))
-        .merge(Router::from(docs).layer(axum::middleware::from_fn(docs_not_found)))
+        .merge(allocate::router(&state))
+        .merge(ws::router(&state))
+        .merge(outcomes::router(&state))
+        .merge(layouts::router(&state))
+        .merge(policies::router(&state))
+        .merge(experiments::router(&state))
+        .merge(health::router())
+        .merge(openapi::router())
         .fallback(problem::not_found)
         .method_not_allowed_fallback(problem::method_not_allowed)
         .route_layer(axum::middleware::from_fn_with_state(state.clone(), metrics::mark_route))

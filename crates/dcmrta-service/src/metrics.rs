@@ -29,15 +29,6 @@ use axum::response::{IntoResponse, Response};
 
 use super::AppState;
 
-/// Database errors of this process (a static: the database helpers that count them have no
-/// state at hand).
-static DB_ERRORS: AtomicU64 = AtomicU64::new(0);
-
-/// Counts one failed database operation.
-pub fn count_db_error() {
-    DB_ERRORS.fetch_add(1, Ordering::Relaxed);
-}
-
 /// Upper bounds of the decision-time histogram, seconds.
 const BUCKETS: [f64; 12] =
     [25e-6, 50e-6, 100e-6, 250e-6, 500e-6, 1e-3, 2.5e-3, 5e-3, 10e-3, 25e-3, 100e-3, 1.0];
@@ -176,7 +167,7 @@ impl Metrics {
                 "dcmrta_db_errors_total",
                 "counter",
                 "Failed database operations.",
-                (DB_ERRORS.load(Ordering::Relaxed) + log.failed_attempts).to_string(),
+                (state.registry.db().errors() + log.failed_attempts).to_string(),
             ),
         ];
         for (name, kind, help, value) in gauges {

@@ -42,8 +42,8 @@ use dcmrta_api::{
         super::experiments::report,
         super::outcomes::post,
         super::problem::problem_type,
-        super::healthz,
-        super::readyz,
+        super::health::healthz,
+        super::health::readyz,
         super::metrics::serve,
         serve,
     ),
@@ -115,4 +115,28 @@ pub fn json() -> String {
 )]
 pub async fn serve() -> Response {
     ([(axum::http::header::CONTENT_TYPE, "application/json")], json()).into_response()
+}
+
+/// The API's own description: `/openapi.json`, the interactive page at `/docs` and the
+/// problem types at `/problems/{slug}`.
+pub fn router() -> axum::Router<super::AppState> {
+    // The API page: Swagger UI's own files, reading the description from /openapi.json.
+    let docs = utoipa_swagger_ui::SwaggerUi::new("/docs")
+        .config(utoipa_swagger_ui::Config::new(["/openapi.json"]));
+    axum::Router::new()
+        .route("/openapi.json", axum::routing::get(serve))
+        .route("/problems/{slug}", axum::routing::get(super::problem::problem_type))
+        .merge(axum::Router::from(docs).layer(axum::middleware::from_fn(docs_not_found)))
+}
+
+/// Swagger UI answers a file it does not have with a bare 404; every error of the service is
+/// problem JSON, so this one is too.
+async fn docs_not_found(request: axum::extract::Request, next: axum::middleware::Next) -> Response {
+    let path = request.uri().path().to_owned();
+    let response = next.run(request).await;
+    if response.status() == axum::http::StatusCode::NOT_FOUND {
+        return super::problem::ApiError::NotFound(format!("no API page file at {path}"))
+            .into_response();
+    }
+    response
 }

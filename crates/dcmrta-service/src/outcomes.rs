@@ -18,8 +18,8 @@ use super::AppState;
 use super::db::StoredOutcome;
 use dcmrta_api::{Outcome, OutcomeBody};
 
+use super::db::now_ms;
 use super::problem::{ApiError, ApiJson, Problem, ProblemKind};
-use super::registry::{now_ms, unavailable};
 
 impl From<StoredOutcome> for Outcome {
     fn from(o: StoredOutcome) -> Self {
@@ -65,7 +65,7 @@ pub async fn record(
     let mut delay = Duration::from_millis(5);
     let mut waited = Duration::ZERO;
     let (experiment, arm) = loop {
-        if let Some(found) = db.decision_arm(&id).await.map_err(unavailable)? {
+        if let Some(found) = db.decision_arm(&id).await.map_err(|e| db.unavailable(e))? {
             break found;
         }
         if waited >= state.limits.outcome_wait {
@@ -84,7 +84,7 @@ pub async fn record(
         completion_s: body.completion_s,
         reported_at_ms: now_ms(),
     };
-    match db.insert_outcome(&new).await.map_err(unavailable)? {
+    match db.insert_outcome(&new).await.map_err(|e| db.unavailable(e))? {
         None => Ok((true, new.into())),
         Some(old) if old.ttd == new.ttd && old.completion_s == new.completion_s => {
             Ok((false, old.into()))
@@ -96,6 +96,16 @@ pub async fn record(
             old.completion_s.map_or("none".to_owned(), |c| c.to_string())
         ))),
     }
+}
+
+/// The routes of this module: the body limit, and the client token when the server has one.
+pub fn router(state: &AppState) -> axum::Router<AppState> {
+    let body_limit = axum::extract::DefaultBodyLimit::max(state.limits.max_body_bytes);
+    let client = axum::middleware::from_fn_with_state(state.clone(), super::auth::client);
+    axum::Router::new()
+        .route("/v1/decisions/{id}/outcome", axum::routing::post(post))
+        .layer(body_limit)
+        .layer(client)
 }
 
 /// Report the observed outcome of a decision.

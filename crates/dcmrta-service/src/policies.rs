@@ -35,19 +35,19 @@ use std::time::{Duration, Instant};
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
 use axum::extract::{Path, RawQuery, State};
-use axum::http::{HeaderMap, StatusCode};
+use axum::http::StatusCode;
 use dcmrta_alloc::{BASELINE_NAMES, Policy, baseline};
 use dcmrta_policy::{Card, OnnxPolicy};
 use sqlx::Row;
 
 use super::AppState;
+use super::auth::Admin;
 use dcmrta_api::{OnnxModel, PolicyInfo, PolicyList, PolicyUpload, PolicyVersion};
 
 use super::allocate::POLICY_VERSION;
 use super::db::Db;
-use super::layouts::authorize;
+use super::db::now_ms;
 use super::problem::{ApiError, ApiJson, Problem, ProblemKind};
-use super::registry::{now_ms, unavailable};
 
 /// The prefix of learned policies' names in requests.
 pub const LEARNED_PREFIX: &str = "dcmrta/";
@@ -360,7 +360,7 @@ impl PolicyRegistry {
                     tracing::warn!(error = %e, policy = name, "database error; shipped only");
                     Ok(Arc::from(Vec::new()))
                 }
-                None => Err(unavailable(e)),
+                None => Err(self.db.unavailable(e)),
             },
         }
     }
@@ -410,7 +410,7 @@ impl PolicyRegistry {
         .bind(stored.revision.clone())
         .fetch_optional(self.db.pool())
         .await
-        .map_err(unavailable)?;
+        .map_err(|e| self.db.unavailable(e))?;
         let Some(row) = row else {
             // Deleted (or replaced) since the list was read: read it again next time.
             self.forget(name);
@@ -422,7 +422,7 @@ impl PolicyRegistry {
                 ),
             ));
         };
-        let bytes: Vec<u8> = row.try_get(0).map_err(unavailable)?;
+        let bytes: Vec<u8> = row.try_get(0).map_err(|e| self.db.unavailable(e))?;
         let policy = load(name, bytes).await?.0.map_err(|e| {
             ApiError::Internal(format!(
                 "stored policy '{LEARNED_PREFIX}{name}@{}' no longer loads: {e}",
@@ -452,11 +452,14 @@ impl PolicyRegistry {
         )
         .fetch_all(self.db.pool())
         .await
-        .map_err(unavailable)?;
+        .map_err(|e| self.db.unavailable(e))?;
         let mut uploaded: BTreeMap<String, Vec<StoredVersion>> = BTreeMap::new();
         for r in &rows {
-            let name: String = r.try_get(0).map_err(unavailable)?;
-            uploaded.entry(name).or_default().push(stored_version(r, 1).map_err(unavailable)?);
+            let name: String = r.try_get(0).map_err(|e| self.db.unavailable(e))?;
+            uploaded
+                .entry(name)
+                .or_default()
+                .push(stored_version(r, 1).map_err(|e| self.db.unavailable(e))?);
         }
         for name in self.shipped.models.keys() {
             uploaded.entry(name.clone()).or_default();
@@ -476,7 +479,7 @@ impl PolicyRegistry {
         if check_name(name).is_err() {
             return Ok(None);
         }
-        let stored = stored_versions(&self.db, name).await.map_err(unavailable)?;
+        let stored = stored_versions(&self.db, name).await.map_err(|e| self.db.unavailable(e))?;
         if stored.is_empty() && !self.shipped.models.contains_key(name) {
             return Ok(None);
         }
@@ -575,7 +578,7 @@ impl PolicyRegistry {
         .bind(stored.created_at_ms)
         .execute(self.db.pool())
         .await
-        .map_err(unavailable)?;
+        .map_err(|e| self.db.unavailable(e))?;
         if done.rows_affected() == 0 {
             let existing = sqlx::query(
                 "SELECT model, version, revision, created_at_ms, size_bytes, card FROM policies \
@@ -585,14 +588,18 @@ impl PolicyRegistry {
             .bind(version.clone())
             .fetch_optional(self.db.pool())
             .await
-            .map_err(unavailable)?;
+            .map_err(|e| self.db.unavailable(e))?;
             // Deleted again in between: a retry will insert it.
             let Some(existing) = existing else { return Err(conflict()) };
-            let existing_bytes: Vec<u8> = existing.try_get(0).map_err(unavailable)?;
+            let existing_bytes: Vec<u8> =
+                existing.try_get(0).map_err(|e| self.db.unavailable(e))?;
             if existing_bytes != bytes {
                 return Err(conflict());
             }
-            return Ok((stored_version(&existing, 1).map_err(unavailable)?.describe(), false));
+            return Ok((
+                stored_version(&existing, 1).map_err(|e| self.db.unavailable(e))?.describe(),
+                false,
+            ));
         }
         let model = Arc::new(Model {
             version: version.clone(),
@@ -648,7 +655,7 @@ impl PolicyRegistry {
                     .await
             }
         }
-        .map_err(unavailable)?;
+        .map_err(|e| self.db.unavailable(e))?;
         self.forget(name);
         if done.rows_affected() == 0 && version.is_none() && self.shipped.models.contains_key(name)
         {
@@ -802,6 +809,15 @@ fn percent_decode(s: &str) -> Option<String> {
     String::from_utf8(out).ok()
 }
 
+/// The routes of this module.
+pub fn router(state: &AppState) -> axum::Router<AppState> {
+    let policy_limit = axum::extract::DefaultBodyLimit::max(state.limits.max_policy_bytes);
+    axum::Router::new().route("/v1/policies", axum::routing::get(list)).route(
+        "/v1/policies/{name}",
+        axum::routing::get(get).put(put).delete(delete).layer(policy_limit),
+    )
+}
+
 /// List every policy: the baselines and the learned policies with their versions and cards.
 #[utoipa::path(
     get, path = "/v1/policies", operation_id = "listPolicies", tag = "policies",
@@ -862,10 +878,9 @@ pub async fn put(
     State(state): State<AppState>,
     Path(name): Path<String>,
     RawQuery(query): RawQuery,
-    headers: HeaderMap,
+    _admin: Admin,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<(StatusCode, ApiJson<PolicyUpload>), ApiError> {
-    authorize_policies(&state, &headers)?;
     let body = body.map_err(|e| {
         if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
             ApiError::TooLarge(format!(
@@ -906,9 +921,8 @@ pub async fn delete(
     State(state): State<AppState>,
     Path(name): Path<String>,
     RawQuery(query): RawQuery,
-    headers: HeaderMap,
+    _admin: Admin,
 ) -> Result<StatusCode, ApiError> {
-    authorize_policies(&state, &headers)?;
     let version = version_param(query.as_deref())?;
     if state.policies.delete(&name, version.as_deref()).await? {
         Ok(StatusCode::NO_CONTENT)
@@ -916,13 +930,4 @@ pub async fn delete(
         let which = version.map_or(String::new(), |v| format!(" version '{v}'"));
         Err(ApiError::NotFound(format!("no uploaded policy '{name}'{which}")))
     }
-}
-
-fn authorize_policies(state: &AppState, headers: &HeaderMap) -> Result<(), ApiError> {
-    if state.admin_token.is_none() {
-        return Err(ApiError::Unauthorized(
-            "policy uploads are disabled: the server has no admin token (--admin-token)".to_owned(),
-        ));
-    }
-    authorize(state, headers)
 }

@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 use dcmrta_layout::{BUILTIN_NAMES, BuiltinSpec, Cell, CellKind, Layout, LayoutError, MAX_SIDE};
 use dcmrta_nav::{Connectivity, Direct, DistanceOracle, GridNav};
 
-use super::db::{Db, StoredLayout};
+use super::db::{Db, StoredLayout, now_ms};
 use super::problem::{ApiError, ProblemKind};
 
 /// What distances are measured on.
@@ -304,7 +304,7 @@ impl Registry {
             // A stale copy is better than failing the decision while the database is down.
             Err(e) => match cached {
                 Some((entry, _)) => return Ok(Some(entry)),
-                None => return Err(unavailable(e)),
+                None => return Err(self.db.unavailable(e)),
             },
         };
         let Some(revision) = revision else {
@@ -317,7 +317,7 @@ impl Registry {
             self.remember(name, Arc::clone(&entry));
             return Ok(Some(entry));
         }
-        let Some(stored) = self.db.layout(name).await.map_err(unavailable)? else {
+        let Some(stored) = self.db.layout(name).await.map_err(|e| self.db.unavailable(e))? else {
             self.forget(name);
             return Ok(None);
         };
@@ -341,7 +341,7 @@ impl Registry {
             revision: uuid::Uuid::new_v4().to_string(),
             updated_at_ms: now_ms(),
         };
-        let existed = self.db.put_layout(&stored).await.map_err(unavailable)?;
+        let existed = self.db.put_layout(&stored).await.map_err(|e| self.db.unavailable(e))?;
         let entry = self.grid_entry(name, layout.with_name(name), Some(stored.revision));
         self.remember(name, Arc::clone(&entry));
         Ok((entry, existed))
@@ -354,7 +354,7 @@ impl Registry {
                 "'{name}' is a built-in layout; built-ins cannot be replaced or deleted"
             )));
         }
-        let existed = self.db.delete_layout(name).await.map_err(unavailable)?;
+        let existed = self.db.delete_layout(name).await.map_err(|e| self.db.unavailable(e))?;
         self.forget(name);
         Ok(existed)
     }
@@ -399,18 +399,4 @@ fn unknown_layout(name: &str) -> ApiError {
                 .join(", ")
         ),
     )
-}
-
-/// The database error as a 503 (logged with its cause).
-pub fn unavailable(e: sqlx::Error) -> ApiError {
-    super::metrics::count_db_error();
-    tracing::warn!(error = %e, "database error");
-    ApiError::Unavailable("the database is unavailable; try again".to_owned())
-}
-
-/// Unix milliseconds now.
-pub fn now_ms() -> i64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| i64::try_from(d.as_millis()).unwrap_or(i64::MAX))
 }

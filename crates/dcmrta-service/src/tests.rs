@@ -1085,12 +1085,9 @@ async fn requests_are_routed_to_arms_by_a_sticky_hash() {
     }
     let mut arms_seen = std::collections::HashSet::new();
     for robot in 1..=10u64 {
-        let expected = ["mpdm", "rbts"][super::experiments::arm_index(
-            &[
-                dcmrta_api::Arm { policy: "mpdm".into(), weight: 1 },
-                dcmrta_api::Arm { policy: "rbts".into(), weight: 1 },
-            ],
-            super::experiments::unit_hash("by-robot", &robot.to_string()),
+        let expected = ["mpdm", "rbts"][dcmrta_stats::arm_index(
+            &[1, 1],
+            dcmrta_stats::unit_hash("by-robot", &robot.to_string()),
         )];
         for _ in 0..2 {
             let r = post(&app, "/v1/allocate", &experiment_body("by-robot", robot)).await;

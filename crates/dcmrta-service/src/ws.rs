@@ -147,6 +147,12 @@ pub async fn session<S, R, E>(
     let _ = sink.send(if going_away { Frame::GoingAway } else { Frame::Close }).await;
 }
 
+/// The routes of this module: the client token when the server has one.
+pub fn router(state: &AppState) -> axum::Router<AppState> {
+    let client = axum::middleware::from_fn_with_state(state.clone(), super::auth::client);
+    axum::Router::new().route("/v1/ws", axum::routing::get(handler)).layer(client)
+}
+
 /// Allocation over a WebSocket (see the module documentation for the messages).
 #[utoipa::path(
     get, path = "/v1/ws", operation_id = "websocket", tag = "allocation",

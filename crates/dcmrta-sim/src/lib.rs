@@ -10,9 +10,9 @@
 //!
 //! Nothing here does I/O or reads the clock: the caller passes text in and gets values out, so
 //! the same seed gives the same report everywhere.
-#![warn(missing_docs)]
 
 pub mod motion;
+pub mod nav_kind;
 pub mod rng;
 pub mod sim;
 pub mod stats;
@@ -22,6 +22,7 @@ pub mod trace;
 pub mod walls;
 
 pub use motion::{MotionConfig, MotionMode, MotionStats, simulate_motion};
+pub use nav_kind::NavKind;
 pub use sim::{DecisionRecord, QueuedTaskRecord, Report, SimConfig, SimError, simulate};
 pub use tasks::{TaskError, TaskMode, generate_tasks, parse_tasks};
 pub use trace::{Frame, FrameRecorder, Observer, RobotFrame, RobotPhase};

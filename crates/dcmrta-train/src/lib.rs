@@ -8,7 +8,6 @@
 //! ONNX file through `dcmrta-policy`. Its library does no I/O; worker threads run only when
 //! [`train::Trainer::rollouts`] is asked for them. The `dcmrta-train` binary is the edge:
 //! arguments, files, progress.
-#![warn(missing_docs)]
 
 pub mod model;
 pub mod rollout;

@@ -16,7 +16,6 @@
 //! the `sans-serif` family and leave the font to the viewer.
 //!
 //! All pictures share one [`palette`], so a test can find robots and shelves by colour.
-#![warn(missing_docs)]
 
 mod curve;
 mod draw;
