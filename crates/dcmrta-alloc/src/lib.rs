@@ -48,6 +48,20 @@ pub struct RobotState {
     pub destination: Option<Cell>,
 }
 
+impl RobotState {
+    /// The assignment rule shared by the simulator's dispatcher and the service's batch
+    /// endpoint: a robot that took `task` is busy for `busy` seconds and then free at the
+    /// task's drop cell.
+    pub fn assigned(self, task: &Task, busy: f64) -> RobotState {
+        RobotState {
+            id: self.id,
+            position: task.destination,
+            remaining_time: busy,
+            destination: Some(task.destination),
+        }
+    }
+}
+
 /// One "robot free" decision to make.
 pub struct AllocationRequest<'a> {
     /// Simulation (or wall) time of the event, in seconds.
@@ -182,3 +196,29 @@ pub fn baseline(name: &str) -> Option<Box<dyn Policy>> {
 
 /// Names accepted by [`baseline`].
 pub const BASELINE_NAMES: &[&str] = &["random", "mpdm", "rbts", "lookahead"];
+
+#[cfg(test)]
+mod tests {
+    use dcmrta_layout::Cell;
+
+    use crate::{RobotState, Task};
+
+    /// A robot that takes a task keeps its id, is reported at the drop cell with the drop as
+    /// its destination, and is busy for the given time.
+    #[test]
+    fn assigned_robot_is_busy_until_the_drop() {
+        let robot =
+            RobotState { id: 7, position: Cell::new(1, 2), remaining_time: 0.0, destination: None };
+        let task = Task { id: 3, origin: Cell::new(4, 2), destination: Cell::new(9, 5) };
+        let after = robot.assigned(&task, 12.5);
+        assert_eq!(
+            after,
+            RobotState {
+                id: 7,
+                position: Cell::new(9, 5),
+                remaining_time: 12.5,
+                destination: Some(Cell::new(9, 5)),
+            }
+        );
+    }
+}
