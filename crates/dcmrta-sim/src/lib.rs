@@ -12,7 +12,10 @@
 //! the same seed gives the same report everywhere.
 #![warn(missing_docs)]
 
+pub mod config;
+mod dispatch;
 pub mod motion;
+pub mod report;
 pub mod rng;
 pub mod sim;
 pub mod stats;
@@ -21,7 +24,9 @@ pub mod tasks;
 pub mod trace;
 pub mod walls;
 
-pub use motion::{MotionConfig, MotionMode, MotionStats, simulate_motion};
-pub use sim::{DecisionRecord, QueuedTaskRecord, Report, SimConfig, SimError, simulate};
+pub use config::{MotionConfig, MotionMode, SimConfig, SimError};
+pub use motion::simulate_motion;
+pub use report::{DecisionRecord, MotionStats, QueuedTaskRecord, Report};
+pub use sim::simulate;
 pub use tasks::{TaskError, TaskMode, generate_tasks, parse_tasks};
 pub use trace::{Frame, FrameRecorder, Observer, RobotFrame, RobotPhase};

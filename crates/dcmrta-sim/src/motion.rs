@@ -27,109 +27,17 @@ use std::collections::{HashMap, HashSet};
 use dcmrta_alloc::{Policy, RobotState, Task};
 use dcmrta_layout::{Cell, Layout};
 use dcmrta_nav::{DistanceOracle, GridNav};
-use dcmrta_orca::{AgentParams, Simulator, Vector};
+use dcmrta_orca::{Simulator, Vector};
 use rand::Rng;
-use serde::Serialize;
 
+pub use crate::config::{MotionConfig, MotionMode};
+use crate::config::{SimConfig, SimError, prepare};
+use crate::dispatch::{Assignment, Dispatcher, initial_states};
+pub use crate::report::MotionStats;
+use crate::report::{Report, Totals, report};
 use crate::rng::{Stream, stream};
-use crate::sim::{
-    Assignment, Dispatcher, Report, SimConfig, SimError, Totals, initial_states, prepare, report,
-};
 use crate::trace::{Frame, Observer, RobotFrame, RobotPhase};
 use crate::walls::wall_polygons;
-
-/// How robots move between cells.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum MotionMode {
-    /// A* paths with ORCA collision avoidance between robots and against walls.
-    Orca,
-    /// A* paths followed at top speed; robots ignore each other (collisions are only counted).
-    Free,
-}
-
-impl MotionMode {
-    /// The name used for `--nav`: `orca` or `astar-continuous`.
-    pub fn nav_name(self) -> &'static str {
-        match self {
-            MotionMode::Orca => "orca",
-            MotionMode::Free => "astar-continuous",
-        }
-    }
-}
-
-/// Parameters of the continuous modes (see the module doc for the units).
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct MotionConfig {
-    /// ORCA or free path following.
-    pub mode: MotionMode,
-    /// Robot radius, speed and ORCA parameters, in cells and seconds.
-    pub agent: AgentParams,
-    /// Simulation step in seconds.
-    pub time_step: f64,
-    /// A robot is at its pickup or drop when its centre is this close to the cell centre (or
-    /// when it is inside that cell and counts as stuck).
-    pub goal_tolerance: f64,
-    /// Distance at which a robot moves on to its next waypoint.
-    pub waypoint_tolerance: f64,
-    /// Seconds without progress after which a robot counts as stuck and recovers.
-    pub stuck_after: f64,
-    /// Simulated-time cap; `None` for `1000 + 20 · tasks · (width + height) / robots` seconds.
-    pub max_time: Option<f64>,
-    /// Threads for the ORCA velocity computation (results are identical for any count).
-    pub threads: usize,
-}
-
-impl MotionConfig {
-    /// The defaults for `mode`: radius 0.4 cells, top speed 1 cell/s, Δt 0.25 s, neighbour
-    /// distance 3 cells, 10 neighbours, time horizons 2 s (robots) and 1 s (walls), goal
-    /// tolerance 0.5 cells (the robot is over its goal cell), stuck after 30 s without progress.
-    pub fn new(mode: MotionMode) -> Self {
-        Self {
-            mode,
-            agent: AgentParams {
-                neighbor_dist: 3.0,
-                max_neighbors: 10,
-                time_horizon: 2.0,
-                time_horizon_obst: 1.0,
-                radius: 0.4,
-                max_speed: 1.0,
-            },
-            time_step: 0.25,
-            goal_tolerance: 0.5,
-            waypoint_tolerance: 0.5,
-            stuck_after: 30.0,
-            max_time: None,
-            threads: 1,
-        }
-    }
-}
-
-/// What the continuous modes add to a [`Report`].
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct MotionStats {
-    /// ORCA or free.
-    pub mode: MotionMode,
-    /// Robot radius in cells.
-    pub radius: f64,
-    /// Simulation step in seconds.
-    pub time_step: f64,
-    /// Steps simulated.
-    pub steps: u64,
-    /// Robot pairs whose disks overlapped by more than 1% of the radius, counted once per
-    /// contiguous overlap interval.
-    pub robot_collisions: u64,
-    /// Robots that penetrated a wall by more than 1% of the radius, once per interval.
-    pub wall_collisions: u64,
-    /// Deepest robot–robot overlap seen, as a fraction of the radius.
-    pub max_overlap: f64,
-    /// Times a robot was found stuck and recovered.
-    pub stuck_events: u64,
-    /// Tasks delivered.
-    pub completed: usize,
-    /// Whether the run hit the time cap before every task was delivered.
-    pub incomplete: bool,
-}
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Phase {
@@ -260,28 +168,11 @@ pub fn simulate_motion(
     motion: &MotionConfig,
     mut observer: Option<&mut dyn Observer>,
 ) -> Result<Report, SimError> {
+    motion.check()?;
     let a = motion.agent;
-    let params_ok = a.radius > 0.0
-        && a.radius < 0.5
-        && a.max_speed > 0.0
-        && motion.time_step > 0.0
-        && motion.goal_tolerance > 0.0
-        && motion.stuck_after > 0.0
-        && [a.radius, a.max_speed, motion.time_step, motion.goal_tolerance, motion.stuck_after]
-            .iter()
-            .all(|v| v.is_finite());
-    if !params_ok {
-        return Err(SimError::Config(
-            "motion parameters must be finite and positive, with a radius below half a cell".into(),
-        ));
-    }
     let starts = prepare(layout, tasks, config)?;
     let dt = motion.time_step;
-    let max_time = motion.max_time.unwrap_or_else(|| {
-        1000.0
-            + 20.0 * tasks.len() as f64 * f64::from(layout.width() + layout.height())
-                / config.robots as f64
-    });
+    let max_time = motion.time_cap(layout, tasks.len(), config.robots);
     let mut orca = match motion.mode {
         MotionMode::Free => None,
         MotionMode::Orca => {
@@ -324,18 +215,7 @@ pub fn simulate_motion(
         Dispatcher::new(nav, policy, (layout.width(), layout.height()), tasks, config)?;
     let mut wander_rng = stream(config.seed, Stream::Noise);
 
-    let mut stats = MotionStats {
-        mode: motion.mode,
-        radius: a.radius,
-        time_step: dt,
-        steps: 0,
-        robot_collisions: 0,
-        wall_collisions: 0,
-        max_overlap: 0.0,
-        stuck_events: 0,
-        completed: 0,
-        incomplete: false,
-    };
+    let mut stats = MotionStats::new(motion);
     let mut ttd = 0.0;
     let mut waits = Vec::with_capacity(tasks.len());
     let mut busy_steps = 0u64;

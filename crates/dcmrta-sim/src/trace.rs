@@ -9,7 +9,7 @@
 use dcmrta_layout::Cell;
 use serde::Serialize;
 
-use crate::sim::DecisionRecord;
+use crate::report::DecisionRecord;
 
 /// What a robot is doing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
