@@ -74,16 +74,14 @@ pub fn simulate(
     let mut ttd = 0.0;
     let mut makespan = 0.0f64;
     let mut waits = Vec::with_capacity(tasks.len());
-    let interval = observer.as_ref().and_then(|o| o.frame_interval());
-    let mut plans: Vec<Option<Plan>> = vec![None; robots.len()];
-    let mut next_frame = 0.0f64;
+    let mut frames = observer
+        .as_ref()
+        .and_then(|o| o.frame_interval())
+        .map(|every| EventFrames::new(every, robots.len()));
     while !dispatcher.is_empty() {
         let FreeEvent { time: now, robot } = events.pop().expect("every robot has a pending event");
-        if let (Some(dt), Some(obs)) = (interval, observer.as_deref_mut()) {
-            while next_frame <= now {
-                obs.frame(&event_frame(next_frame, &robots, &plans, &dispatcher));
-                next_frame += dt;
-            }
+        if let (Some(f), Some(obs)) = (frames.as_mut(), observer.as_deref_mut()) {
+            f.up_to(now, &robots, &dispatcher, obs);
         }
         for (r, &f) in robots.iter_mut().zip(&free_at) {
             r.remaining_time = (f - now).max(0.0);
@@ -103,34 +101,14 @@ pub fn simulate(
         let done = now + duration;
         makespan = makespan.max(done);
         free_at[robot] = done;
-        if interval.is_some() {
-            let from = robots[robot].position;
-            let line =
-                |a: Cell, b: Cell| Polyline::through(&nav.path(a, b).unwrap_or_else(|| vec![a, b]));
-            plans[robot] = Some(Plan {
-                start: now,
-                k,
-                done,
-                task,
-                to_pickup: line(from, task.origin),
-                to_drop: line(task.origin, task.destination),
-            });
+        if let Some(f) = frames.as_mut() {
+            f.plans[robot] = Some(Plan::new(nav, robots[robot].position, task, now, k, done));
         }
-        robots[robot].position = task.destination;
-        robots[robot].destination = Some(task.destination);
+        robots[robot] = robots[robot].assigned(&task, duration);
         events.push(FreeEvent { time: done, robot });
     }
-    if let (Some(dt), Some(obs)) = (interval, observer) {
-        let mut last = f64::NEG_INFINITY;
-        while next_frame <= makespan {
-            obs.frame(&event_frame(next_frame, &robots, &plans, &dispatcher));
-            last = next_frame;
-            next_frame += dt;
-        }
-        // One frame at the very end, so that a replay covers the whole run.
-        if last < makespan {
-            obs.frame(&event_frame(makespan, &robots, &plans, &dispatcher));
-        }
+    if let (Some(f), Some(obs)) = (frames, observer) {
+        f.finish(makespan, &robots, &dispatcher, obs);
     }
 
     Ok(report(
@@ -153,6 +131,81 @@ struct Plan {
     task: Task,
     to_pickup: Polyline,
     to_drop: Polyline,
+}
+
+impl Plan {
+    /// The plan of a robot at `from` that took `task` at `start`, reaches the pickup `k`
+    /// seconds later and is done at `done`, along the paths of `nav` (straight lines where it
+    /// has none).
+    fn new(
+        nav: &dyn DistanceOracle,
+        from: Cell,
+        task: Task,
+        start: f64,
+        k: f64,
+        done: f64,
+    ) -> Self {
+        let line =
+            |a: Cell, b: Cell| Polyline::through(&nav.path(a, b).unwrap_or_else(|| vec![a, b]));
+        Plan {
+            start,
+            k,
+            done,
+            task,
+            to_pickup: line(from, task.origin),
+            to_drop: line(task.origin, task.destination),
+        }
+    }
+}
+
+/// The frames of an event-driven run: one every `every` seconds, each taken before the
+/// decisions of its time, and one at the very end.
+struct EventFrames {
+    /// Seconds between frames.
+    every: f64,
+    /// Time of the next frame.
+    next: f64,
+    /// Every robot's latest plan, by index.
+    plans: Vec<Option<Plan>>,
+}
+
+impl EventFrames {
+    /// The first frame at time 0, for `robots` robots without plans.
+    fn new(every: f64, robots: usize) -> Self {
+        Self { every, next: 0.0, plans: vec![None; robots] }
+    }
+
+    /// Hands `obs` the frames due up to `now`, the decisions of `now` not yet made, and
+    /// returns the time of the last of them (`None` if none was due).
+    fn up_to(
+        &mut self,
+        now: f64,
+        robots: &[RobotState],
+        dispatcher: &Dispatcher<'_>,
+        obs: &mut dyn Observer,
+    ) -> Option<f64> {
+        let mut last = None;
+        while self.next <= now {
+            obs.frame(&event_frame(self.next, robots, &self.plans, dispatcher));
+            last = Some(self.next);
+            self.next += self.every;
+        }
+        last
+    }
+
+    /// Hands `obs` the frames due up to `end`, the end of the run, and one at `end` itself
+    /// unless it was due, so that a replay covers the whole run.
+    fn finish(
+        mut self,
+        end: f64,
+        robots: &[RobotState],
+        dispatcher: &Dispatcher<'_>,
+        obs: &mut dyn Observer,
+    ) {
+        if self.up_to(end, robots, dispatcher, obs).is_none_or(|last| last < end) {
+            obs.frame(&event_frame(end, robots, &self.plans, dispatcher));
+        }
+    }
 }
 
 /// Where every robot is at `time` if it drives its paths at one cell per second.
