@@ -1,0 +1,229 @@
+//! The state of a continuous run and its steps: hand tasks to the free robots, move every
+//! robot, count collisions, handle arrivals and robots that are stuck.
+
+use dcmrta_alloc::{Policy, RobotState, Task};
+use dcmrta_nav::DistanceOracle;
+use dcmrta_orca::Simulator;
+use rand_chacha::ChaCha8Rng;
+
+use super::collisions::Collisions;
+use super::mover::{Mover, Phase};
+use super::paths::{Site, cell_of};
+use super::{step, stuck};
+use crate::config::{SimConfig, SimError, prepare};
+use crate::dispatch::{Assignment, Dispatcher, initial_states};
+use crate::report::{MotionStats, Totals};
+use crate::rng::{Stream, stream};
+use crate::trace::{Frame, Observer, RobotFrame, RobotPhase};
+
+/// A continuous run in progress.
+pub(super) struct Run<'a> {
+    site: Site<'a>,
+    /// Simulated-time cap.
+    max_time: f64,
+    /// Steps between frames, if the observer asked for frames.
+    frame_every: Option<u64>,
+    /// The ORCA simulator, in ORCA mode; its agents are the robots, by index.
+    orca: Option<Simulator>,
+    movers: Vec<Mover>,
+    /// What policies see of the robots, refreshed from `movers` before every decision.
+    states: Vec<RobotState>,
+    /// Robots that became free in the last step, lowest index first.
+    free: Vec<usize>,
+    dispatcher: Dispatcher<'a>,
+    /// Draws the directions stuck robots wander in.
+    wander_rng: ChaCha8Rng,
+    collisions: Collisions,
+    stats: MotionStats,
+    /// Sum of the travel delays of the tasks picked up.
+    ttd: f64,
+    /// Wait (queue entry to pickup) of every task picked up.
+    waits: Vec<f64>,
+    /// Robot-steps spent busy.
+    busy_steps: u64,
+    /// Time of the last delivery.
+    makespan: f64,
+    /// Steps simulated, and the simulated time they make.
+    step: u64,
+    now: f64,
+}
+
+impl<'a> Run<'a> {
+    /// All robots free at their start cells at time 0 and the queue filled; frames every
+    /// `frame_every` steps if given.
+    pub fn new(
+        site: Site<'a>,
+        policy: &'a dyn Policy,
+        tasks: &'a [Task],
+        config: &SimConfig,
+        frame_every: Option<u64>,
+    ) -> Result<Self, SimError> {
+        let layout = site.layout;
+        let starts = prepare(layout, tasks, config)?;
+        let max_time = site.motion.time_cap(layout, tasks.len(), config.robots);
+        let orca = step::orca_for(layout, &starts, site.motion)?;
+        let dispatcher =
+            Dispatcher::new(site.nav, policy, (layout.width(), layout.height()), tasks, config)?;
+        Ok(Run {
+            site,
+            max_time,
+            frame_every,
+            orca,
+            movers: starts.iter().map(|&s| Mover::at(s)).collect(),
+            states: initial_states(&starts),
+            free: (0..starts.len()).collect(),
+            dispatcher,
+            wander_rng: stream(config.seed, Stream::Noise),
+            collisions: Collisions::new(starts.len(), frame_every.is_some()),
+            stats: MotionStats::new(site.motion),
+            ttd: 0.0,
+            waits: Vec::with_capacity(tasks.len()),
+            busy_steps: 0,
+            makespan: 0.0,
+            step: 0,
+            now: 0.0,
+        })
+    }
+
+    /// Steps until every task is delivered or the time cap is reached.
+    pub fn until_done(&mut self, observer: &mut Option<&mut dyn Observer>) -> Result<(), SimError> {
+        loop {
+            self.hand_out(observer)?;
+            let finished =
+                self.dispatcher.is_empty() && self.movers.iter().all(|m| m.phase == Phase::Idle);
+            let capped = self.now >= self.max_time;
+            self.frame(observer, finished || capped);
+            if finished {
+                return Ok(());
+            }
+            if capped {
+                self.stats.incomplete = true;
+                return Ok(());
+            }
+            self.advance()?;
+        }
+    }
+
+    /// What the run adds up to, and its motion statistics.
+    pub fn finish(mut self) -> (Totals, MotionStats) {
+        self.stats.steps = self.step;
+        // On a complete run the loop ends at the last delivery, so `now` is the makespan; on an
+        // incomplete one it is the time cap.
+        debug_assert!(self.stats.incomplete || self.now == self.makespan);
+        let totals = Totals {
+            ttd: self.ttd,
+            waits: self.waits,
+            end: self.now,
+            busy: self.busy_steps as f64 * self.site.motion.time_step,
+            decisions: self.dispatcher.decisions(),
+        };
+        (totals, self.stats)
+    }
+
+    /// Hands out tasks to the robots that are free now, lowest index first, while there are
+    /// tasks.
+    fn hand_out(&mut self, observer: &mut Option<&mut dyn Observer>) -> Result<(), SimError> {
+        for &i in &self.free {
+            if self.dispatcher.is_empty() {
+                break;
+            }
+            refresh_states(&mut self.states, &self.movers, self.site.nav);
+            let Assignment { task, l, entered, k: _ } =
+                self.dispatcher.assign(self.now, i, &self.states, observer)?;
+            let m = &mut self.movers[i];
+            m.set_course(self.site.course(m.cell, task.origin)?, self.now);
+            m.phase = Phase::ToPickup;
+            m.task = Some(task);
+            m.assigned_at = self.now;
+            m.entered = entered;
+            m.l = l;
+        }
+        self.free.clear();
+        Ok(())
+    }
+
+    /// Hands `obs` a frame every `frame_every` steps, and at the `last` one so that a replay
+    /// covers the run.
+    fn frame(&mut self, observer: &mut Option<&mut dyn Observer>, last: bool) {
+        let (Some(every), Some(obs)) = (self.frame_every, observer.as_deref_mut()) else { return };
+        if !(self.step.is_multiple_of(every) || last) {
+            return;
+        }
+        let robots = self
+            .movers
+            .iter()
+            .enumerate()
+            .map(|(i, m)| {
+                let (phase, goal) = match (m.phase, m.task) {
+                    (Phase::ToPickup, Some(t)) => (RobotPhase::ToPickup, Some(t.origin)),
+                    (Phase::ToDrop, Some(t)) => (RobotPhase::ToDrop, Some(t.destination)),
+                    _ => (RobotPhase::Idle, None),
+                };
+                RobotFrame { id: i as u32, x: m.pos.x, y: m.pos.y, phase, goal }
+            })
+            .collect();
+        let collisions = self.collisions.take_started();
+        obs.frame(&Frame { time: self.now, robots, queue: self.dispatcher.queued(), collisions });
+    }
+
+    /// One time step: robots move, collisions are counted, arrivals and stuck robots handled.
+    fn advance(&mut self) -> Result<(), SimError> {
+        let site = self.site;
+        self.busy_steps += self.movers.iter().filter(|m| m.phase != Phase::Idle).count() as u64;
+        let prefs = step::preferred_velocities(&mut self.movers, site, self.now);
+        step::advance(&mut self.movers, self.orca.as_mut(), &prefs, site.motion);
+        self.step += 1;
+        self.now = self.step as f64 * site.motion.time_step;
+        for m in self.movers.iter_mut() {
+            m.cell = cell_of(site.layout, m.pos, m.cell);
+        }
+        self.collisions.count(site, &self.movers, &mut self.stats);
+        self.arrivals()
+    }
+
+    /// Robots at their pickup start carrying (their travel delay is the time since they were
+    /// assigned); robots at their drop become free. The others' progress is tracked, and the
+    /// stuck ones recover. Lowest index first.
+    fn arrivals(&mut self) -> Result<(), SimError> {
+        let (site, now) = (self.site, self.now);
+        for (i, m) in self.movers.iter_mut().enumerate() {
+            let (Some(task), Some(goal)) = (m.task, m.goal()) else { continue };
+            if !stuck::arrived(m, goal, now, site.motion) {
+                if stuck::track_progress(m, goal, now, site, &mut self.wander_rng)? {
+                    self.stats.stuck_events += 1;
+                }
+            } else if m.phase == Phase::ToPickup {
+                self.ttd += now - m.assigned_at;
+                self.waits.push(now - m.entered);
+                m.phase = Phase::ToDrop;
+                m.set_course(site.course(task.origin, task.destination)?, now);
+            } else {
+                self.stats.completed += 1;
+                self.makespan = now;
+                m.phase = Phase::Idle;
+                m.task = None;
+                self.free.push(i);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Updates what policies see: each robot's cell, remaining time (A* distance to its goal, plus
+/// the task length while driving to the pickup) and destination.
+fn refresh_states(states: &mut [RobotState], movers: &[Mover], nav: &dyn DistanceOracle) {
+    for (s, m) in states.iter_mut().zip(movers) {
+        s.position = m.cell;
+        let (remaining, destination) = match (m.phase, m.task) {
+            (Phase::ToPickup, Some(t)) => {
+                (nav.distance(m.cell, t.origin).unwrap_or(0.0) + m.l, Some(t.destination))
+            }
+            (Phase::ToDrop, Some(t)) => {
+                (nav.distance(m.cell, t.destination).unwrap_or(0.0), Some(t.destination))
+            }
+            _ => (0.0, None),
+        };
+        s.remaining_time = remaining;
+        s.destination = destination;
+    }
+}

@@ -1,0 +1,128 @@
+//! One step of motion: every robot's preferred velocity (busy robots steer along their
+//! course, idle ones make way), turned into velocities by ORCA or taken as they are, and
+//! positions advanced.
+
+use dcmrta_layout::{Cell, Layout};
+use dcmrta_orca::{Simulator, Vector};
+
+use super::mover::{Mover, Phase};
+use super::paths::{Site, centre, segment_clear};
+use crate::config::{MotionConfig, MotionMode, SimError};
+use crate::walls::wall_polygons;
+
+/// The ORCA simulator for a run in ORCA mode, with the layout's walls as obstacles and one
+/// agent per robot at its start; `None` in free mode.
+pub(super) fn orca_for(
+    layout: &Layout,
+    starts: &[Cell],
+    motion: &MotionConfig,
+) -> Result<Option<Simulator>, SimError> {
+    match motion.mode {
+        MotionMode::Free => return Ok(None),
+        MotionMode::Orca => {}
+    }
+    let mut sim = Simulator::new(motion.time_step, motion.agent)
+        .map_err(|e| SimError::Config(format!("ORCA: {e}")))?;
+    for polygon in wall_polygons(layout) {
+        let vertices: Vec<Vector> = polygon.iter().map(|&(x, y)| Vector::new(x, y)).collect();
+        sim.add_obstacle(&vertices).map_err(|e| SimError::Config(format!("ORCA obstacle: {e}")))?;
+    }
+    sim.process_obstacles();
+    for &s in starts {
+        sim.add_agent(centre(s)).map_err(|e| SimError::Config(format!("ORCA agent: {e}")))?;
+    }
+    Ok(Some(sim))
+}
+
+/// Every robot's preferred velocity at `now`, by robot index.
+pub(super) fn preferred_velocities(movers: &mut [Mover], site: Site<'_>, now: f64) -> Vec<Vector> {
+    let a = site.motion.agent;
+    let mut prefs = Vec::with_capacity(movers.len());
+    for i in 0..movers.len() {
+        let v = if movers[i].phase == Phase::Idle {
+            yield_velocity(movers, i, a.radius, a.max_speed)
+        } else {
+            steer(&mut movers[i], site, now)
+        };
+        prefs.push(v);
+    }
+    prefs
+}
+
+/// A busy robot's preferred velocity: at top speed towards its next waypoint, slowing to stop
+/// on the last one, and mixed with its wander direction while it recovers from being stuck.
+fn steer(m: &mut Mover, Site { layout, motion, .. }: Site<'_>, now: f64) -> Vector {
+    let a = motion.agent;
+    // Move on once near the waypoint, but only when the way to the next one is clear: turning
+    // early must not cut a corner into a shelf.
+    while m.next + 1 < m.waypoints.len()
+        && (m.waypoints[m.next] - m.pos).norm() < motion.waypoint_tolerance
+        && segment_clear(layout, m.pos, m.waypoints[m.next + 1], a.radius)
+    {
+        m.next += 1;
+    }
+    let d = m.waypoints[m.next] - m.pos;
+    let dist = d.norm();
+    let last = m.next + 1 == m.waypoints.len();
+    let mut v = Vector::zeros();
+    if dist > 1e-9 {
+        let speed = if last { a.max_speed.min(dist / motion.time_step) } else { a.max_speed };
+        v = d * (speed / dist);
+    }
+    if now < m.wander_until {
+        v = (v + m.wander * a.max_speed) * 0.5;
+    }
+    v
+}
+
+/// An idle robot's preferred velocity: it stands still, but steps out of the way of busy
+/// robots that come within three radii, as parked warehouse robots yield. Without this an idle
+/// robot left in an aisle at the end of a run can block a busy one for good (ORCA lets an agent
+/// whose preferred velocity is zero move only as much as reciprocity forces it to).
+fn yield_velocity(movers: &[Mover], i: usize, r: f64, max_speed: f64) -> Vector {
+    let reach = 3.0 * r;
+    let me = movers[i].pos;
+    let mut push = Vector::zeros();
+    for (j, other) in movers.iter().enumerate() {
+        if j == i || other.phase == Phase::Idle {
+            continue;
+        }
+        let away = me - other.pos;
+        let d = away.norm();
+        if d < reach && d > 1e-9 {
+            push += away * ((reach - d) / (reach * d));
+        }
+    }
+    let n = push.norm();
+    if n > 1.0 { push * (0.5 * max_speed / n) } else { push * (0.5 * max_speed) }
+}
+
+/// Moves every robot one step at the velocity ORCA makes of its preferred one (`orca`), or at
+/// its preferred velocity (free mode).
+pub(super) fn advance(
+    movers: &mut [Mover],
+    orca: Option<&mut Simulator>,
+    prefs: &[Vector],
+    motion: &MotionConfig,
+) {
+    match orca {
+        Some(sim) => {
+            for (i, v) in prefs.iter().enumerate() {
+                sim.set_pref_velocity(i, *v).expect("agent indices match robots");
+            }
+            if motion.threads > 1 {
+                sim.step_parallel(motion.threads);
+            } else {
+                sim.step();
+            }
+            for (i, m) in movers.iter_mut().enumerate() {
+                m.pos = sim.position(i);
+            }
+        }
+        None => {
+            for (m, v) in movers.iter_mut().zip(prefs) {
+                m.pos += v * motion.time_step;
+            }
+        }
+    }
+}
