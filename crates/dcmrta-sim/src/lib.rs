@@ -2,9 +2,15 @@
 //!
 //! - [`tasks`]: seeded task streams (the paper's "designated" generator, in Gaussian-cluster and
 //!   region modes) and task lists parsed from CSV or JSON text.
+//! - [`config`]: what a run is given ([`SimConfig`], [`MotionConfig`]), the checks made before
+//!   it starts, and why it can fail ([`SimError`]).
 //! - [`sim`]: the event-driven simulator for the direct and A* modes: robots become free one at
 //!   a time, a [`dcmrta_alloc::Policy`] picks a task, the navigation metric gives the travel
 //!   delay.
+//! - [`motion`]: the continuous modes: robots follow A* paths in continuous space, with ORCA
+//!   collision avoidance or without it. Both simulators allocate through one dispatcher.
+//! - [`report`]: what a run reports ([`Report`]) and the record of each decision
+//!   ([`DecisionRecord`]); [`trace`]: observers of decisions and frames for replays.
 //! - [`stats`]: mean and 95% confidence intervals over seeds.
 //! - [`table`]: the paper's Table I as a grid of runs, aggregated and rendered as markdown/CSV.
 //!
