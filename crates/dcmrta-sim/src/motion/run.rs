@@ -18,6 +18,7 @@ use crate::trace::{Frame, Observer, RobotFrame, RobotPhase};
 
 /// A continuous run in progress.
 pub(super) struct Run<'a> {
+    /// The layout, A* on it and the motion parameters.
     site: Site<'a>,
     /// Simulated-time cap.
     max_time: f64,
@@ -25,15 +26,19 @@ pub(super) struct Run<'a> {
     frame_every: Option<u64>,
     /// The ORCA simulator, in ORCA mode; its agents are the robots, by index.
     orca: Option<Simulator>,
+    /// The robots, by index.
     movers: Vec<Mover>,
     /// What policies see of the robots, refreshed from `movers` before every decision.
     states: Vec<RobotState>,
     /// Robots that became free in the last step, lowest index first.
     free: Vec<usize>,
+    /// The visible queue and the policy.
     dispatcher: Dispatcher<'a>,
     /// Draws the directions stuck robots wander in.
     wander_rng: ChaCha8Rng,
+    /// Overlaps and wall contacts carried from step to step.
     collisions: Collisions,
+    /// Collisions, stuck robots and deliveries so far.
     stats: MotionStats,
     /// Sum of the travel delays of the tasks picked up.
     ttd: f64,
@@ -43,8 +48,9 @@ pub(super) struct Run<'a> {
     busy_steps: u64,
     /// Time of the last delivery.
     makespan: f64,
-    /// Steps simulated, and the simulated time they make.
+    /// Steps simulated.
     step: u64,
+    /// Simulated time: `step` time steps.
     now: f64,
 }
 
@@ -142,8 +148,8 @@ impl<'a> Run<'a> {
         Ok(())
     }
 
-    /// Hands `obs` a frame every `frame_every` steps, and at the `last` one so that a replay
-    /// covers the run.
+    /// Hands the observer a frame every `frame_every` steps, and one when the run ends here
+    /// (`last`), so that a replay covers the whole run.
     fn frame(&mut self, observer: &mut Option<&mut dyn Observer>, last: bool) {
         let (Some(every), Some(obs)) = (self.frame_every, observer.as_deref_mut()) else { return };
         if !(self.step.is_multiple_of(every) || last) {
