@@ -2,17 +2,27 @@
 //!
 //! - [`tasks`]: seeded task streams (the paper's "designated" generator, in Gaussian-cluster and
 //!   region modes) and task lists parsed from CSV or JSON text.
+//! - [`config`]: what a run is given ([`SimConfig`], [`MotionConfig`]), the checks made before
+//!   it starts, and why it can fail ([`SimError`]).
 //! - [`sim`]: the event-driven simulator for the direct and A* modes: robots become free one at
 //!   a time, a [`dcmrta_alloc::Policy`] picks a task, the navigation metric gives the travel
 //!   delay.
-//! - [`stats`]: mean and 95% confidence intervals over seeds.
+//! - [`motion`]: the continuous modes: robots follow A* paths in continuous space, with ORCA
+//!   collision avoidance or without it. Both simulators allocate through one dispatcher.
+//! - [`report`]: what a run reports ([`Report`]) and the record of each decision
+//!   ([`DecisionRecord`]); [`trace`]: observers of decisions and frames for replays.
+//! - [`nav_kind`]: the navigation modes by name ([`NavKind`]).
+//! - [`stats`]: mean and 95% confidence intervals over seeds (from `dcmrta-stats`).
 //! - [`table`]: the paper's Table I as a grid of runs, aggregated and rendered as markdown/CSV.
 //!
 //! Nothing here does I/O or reads the clock: the caller passes text in and gets values out, so
 //! the same seed gives the same report everywhere.
 
+pub mod config;
+mod dispatch;
 pub mod motion;
 pub mod nav_kind;
+pub mod report;
 pub mod rng;
 pub mod sim;
 pub mod stats;
@@ -21,8 +31,10 @@ pub mod tasks;
 pub mod trace;
 pub mod walls;
 
-pub use motion::{MotionConfig, MotionMode, MotionStats, simulate_motion};
+pub use config::{MotionConfig, MotionMode, SimConfig, SimError};
+pub use motion::simulate_motion;
 pub use nav_kind::NavKind;
-pub use sim::{DecisionRecord, QueuedTaskRecord, Report, SimConfig, SimError, simulate};
+pub use report::{DecisionRecord, MotionStats, QueuedTaskRecord, Report};
+pub use sim::simulate;
 pub use tasks::{TaskError, TaskMode, generate_tasks, parse_tasks};
 pub use trace::{Frame, FrameRecorder, Observer, RobotFrame, RobotPhase};

@@ -17,147 +17,17 @@
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
-use dcmrta_alloc::{AllocationRequest, Policy, PolicyError, RobotState, Task};
+use dcmrta_alloc::{Policy, RobotState, Task};
 use dcmrta_layout::{Cell, Layout};
 use dcmrta_nav::DistanceOracle;
-use rand::seq::index::sample;
-use serde::Serialize;
-use thiserror::Error;
 
+use crate::config::prepare;
+pub use crate::config::{SimConfig, SimError, start_cells};
+use crate::dispatch::{Assignment, Dispatcher, initial_states};
+pub use crate::report::{DecisionRecord, QueuedTaskRecord, Report};
+use crate::report::{Totals, report};
 use crate::rng::{Stream, standard_normal, stream};
-use crate::stats::percentile;
 use crate::trace::{Frame, Observer, Polyline, RobotFrame, RobotPhase};
-
-/// Parameters of one run.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct SimConfig {
-    /// Number of robots `M`.
-    pub robots: usize,
-    /// Visible queue length `N` (the paper uses 10).
-    pub queue: usize,
-    /// Run seed: robot starts, policy randomness and noise are drawn from its streams.
-    pub seed: u64,
-    /// Add execution-time noise N(0.25, 0.25) s, clipped at 0, to each task, as the authors'
-    /// code does. Off by default.
-    pub noise: bool,
-    /// Start cells, one per robot; `None` draws distinct cells of the main area from the seed.
-    pub starts: Option<Vec<Cell>>,
-}
-
-impl Default for SimConfig {
-    fn default() -> Self {
-        Self { robots: 10, queue: 10, seed: 1, noise: false, starts: None }
-    }
-}
-
-/// The outcome of a run. Everything in it follows from the inputs and the seed.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Report {
-    /// Layout name.
-    pub layout: String,
-    /// Navigation metric name.
-    pub nav: String,
-    /// Policy name.
-    pub policy: String,
-    /// Number of robots.
-    pub robots: usize,
-    /// Number of tasks completed.
-    pub tasks: usize,
-    /// Visible queue length.
-    pub queue: usize,
-    /// Run seed.
-    pub seed: u64,
-    /// Total travel delay: the sum over tasks of the time from assignment to arrival at the
-    /// pickup, in seconds (the paper's metric).
-    pub ttd: f64,
-    /// Mean travel delay per task.
-    pub mean_ttd: f64,
-    /// Time at which the last task was completed.
-    pub makespan: f64,
-    /// Mean wait per task: from the task's entry into the visible queue to its pickup.
-    pub mean_wait: f64,
-    /// 95th percentile (nearest rank) of the wait per task.
-    pub p95_wait: f64,
-    /// Busy time (driving to pickups and carrying) over `robots × makespan`.
-    pub utilisation: f64,
-    /// Number of allocation decisions made (one per task).
-    pub decisions: usize,
-    /// Collisions, stuck robots and completion, for the continuous motion modes only.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub motion: Option<crate::motion::MotionStats>,
-}
-
-/// One queued task as the policy saw it, for the decision log.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct QueuedTaskRecord {
-    /// Task id.
-    pub id: u64,
-    /// Pickup cell.
-    pub origin: Cell,
-    /// Drop cell.
-    pub destination: Cell,
-    /// Distance from the free robot to the pickup (`null` if unreachable).
-    pub k: Option<f64>,
-    /// Task length, pickup to drop.
-    pub l: f64,
-}
-
-/// One allocation decision, for auditing a run.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct DecisionRecord {
-    /// Time of the decision.
-    pub time: f64,
-    /// Id of the free robot.
-    pub robot: u32,
-    /// Its position.
-    pub position: Cell,
-    /// The visible queue, oldest first.
-    pub queue: Vec<QueuedTaskRecord>,
-    /// Id of the chosen task.
-    pub chosen: u64,
-    /// Travel delay of the chosen task by the navigation metric (`k` of the chosen task). In
-    /// the event-driven modes this is the realised delay; in the continuous modes the realised
-    /// delay comes from the motion and is summed in the report.
-    pub ttd: f64,
-}
-
-/// Why a run could not be completed.
-#[derive(Debug, Clone, PartialEq, Error)]
-pub enum SimError {
-    /// A parameter is out of range.
-    #[error("invalid configuration: {0}")]
-    Config(String),
-    /// A task's cell is not in the layout's main area.
-    #[error("task {id}: {which} {cell} is not a reachable free cell of layout '{layout}'")]
-    BadTask {
-        /// Task id.
-        id: u64,
-        /// `origin` or `destination`.
-        which: &'static str,
-        /// The cell.
-        cell: Cell,
-        /// Layout name.
-        layout: String,
-    },
-    /// The navigation metric cannot connect two cells the run needs.
-    #[error("no path from {from} to {to}")]
-    Unreachable {
-        /// Start.
-        from: Cell,
-        /// Goal.
-        to: Cell,
-    },
-    /// The policy failed or returned an index outside the queue.
-    #[error("policy '{policy}' failed at t = {time}: {error}")]
-    Policy {
-        /// Policy name.
-        policy: String,
-        /// Time of the decision.
-        time: f64,
-        /// What went wrong.
-        error: PolicyError,
-    },
-}
 
 /// A robot becoming free: ordered so that `BinaryHeap` pops the earliest time, then the lowest
 /// robot index.
@@ -179,20 +49,6 @@ impl PartialOrd for FreeEvent {
     fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
         Some(self.cmp(other))
     }
-}
-
-/// Seeded distinct start cells in the layout's main area.
-pub fn start_cells(layout: &Layout, robots: usize, seed: u64) -> Result<Vec<Cell>, SimError> {
-    let area = layout.main_area();
-    if robots > area.len() {
-        return Err(SimError::Config(format!(
-            "cannot place {robots} robots on the {} reachable free cells of layout '{}'",
-            area.len(),
-            layout.name()
-        )));
-    }
-    let mut rng = stream(seed, Stream::Starts);
-    Ok(sample(&mut rng, area.len(), robots).into_iter().map(|i| area[i]).collect())
 }
 
 /// Runs `tasks` through the simulator and reports. `observer`, if given, sees every decision
@@ -218,16 +74,14 @@ pub fn simulate(
     let mut ttd = 0.0;
     let mut makespan = 0.0f64;
     let mut waits = Vec::with_capacity(tasks.len());
-    let interval = observer.as_ref().and_then(|o| o.frame_interval());
-    let mut plans: Vec<Option<Plan>> = vec![None; robots.len()];
-    let mut next_frame = 0.0f64;
+    let mut frames = observer
+        .as_ref()
+        .and_then(|o| o.frame_interval())
+        .map(|every| EventFrames::new(every, robots.len()));
     while !dispatcher.is_empty() {
         let FreeEvent { time: now, robot } = events.pop().expect("every robot has a pending event");
-        if let (Some(dt), Some(obs)) = (interval, observer.as_deref_mut()) {
-            while next_frame <= now {
-                obs.frame(&event_frame(next_frame, &robots, &plans, &dispatcher));
-                next_frame += dt;
-            }
+        if let (Some(f), Some(obs)) = (frames.as_mut(), observer.as_deref_mut()) {
+            f.up_to(now, &robots, &dispatcher, obs);
         }
         for (r, &f) in robots.iter_mut().zip(&free_at) {
             r.remaining_time = (f - now).max(0.0);
@@ -247,34 +101,14 @@ pub fn simulate(
         let done = now + duration;
         makespan = makespan.max(done);
         free_at[robot] = done;
-        if interval.is_some() {
-            let from = robots[robot].position;
-            let line =
-                |a: Cell, b: Cell| Polyline::through(&nav.path(a, b).unwrap_or_else(|| vec![a, b]));
-            plans[robot] = Some(Plan {
-                start: now,
-                k,
-                done,
-                task,
-                to_pickup: line(from, task.origin),
-                to_drop: line(task.origin, task.destination),
-            });
+        if let Some(f) = frames.as_mut() {
+            f.plans[robot] = Some(Plan::new(nav, robots[robot].position, task, now, k, done));
         }
-        robots[robot].position = task.destination;
-        robots[robot].destination = Some(task.destination);
+        robots[robot] = robots[robot].assigned(&task, duration);
         events.push(FreeEvent { time: done, robot });
     }
-    if let (Some(dt), Some(obs)) = (interval, observer) {
-        let mut last = f64::NEG_INFINITY;
-        while next_frame <= makespan {
-            obs.frame(&event_frame(next_frame, &robots, &plans, &dispatcher));
-            last = next_frame;
-            next_frame += dt;
-        }
-        // One frame at the very end, so that a replay covers the whole run.
-        if last < makespan {
-            obs.frame(&event_frame(makespan, &robots, &plans, &dispatcher));
-        }
+    if let (Some(f), Some(obs)) = (frames, observer) {
+        f.finish(makespan, &robots, &dispatcher, obs);
     }
 
     Ok(report(
@@ -288,52 +122,6 @@ pub fn simulate(
     ))
 }
 
-/// What a run adds up to, for [`report`].
-pub(crate) struct Totals {
-    /// Sum of the travel delays of the tasks picked up.
-    pub ttd: f64,
-    /// Wait (queue entry to pickup) of every task picked up.
-    pub waits: Vec<f64>,
-    /// When the run ended: the last delivery, or the time cap.
-    pub end: f64,
-    /// Robot-seconds spent busy.
-    pub busy: f64,
-    /// Decisions made.
-    pub decisions: usize,
-}
-
-/// The report of a run; means are over the tasks picked up (all of them unless a continuous
-/// run hit its time cap).
-pub(crate) fn report(
-    layout: &Layout,
-    nav: &str,
-    policy: &dyn Policy,
-    tasks: &[Task],
-    config: &SimConfig,
-    totals: Totals,
-    motion: Option<crate::motion::MotionStats>,
-) -> Report {
-    let Totals { ttd, waits, end, busy, decisions } = totals;
-    let picked = waits.len().max(1) as f64;
-    Report {
-        layout: layout.name().to_string(),
-        nav: nav.to_string(),
-        policy: policy.name().to_string(),
-        robots: config.robots,
-        tasks: tasks.len(),
-        queue: config.queue,
-        seed: config.seed,
-        ttd,
-        mean_ttd: ttd / picked,
-        makespan: end,
-        mean_wait: waits.iter().sum::<f64>() / picked,
-        p95_wait: percentile(&waits, 95.0).unwrap_or(0.0),
-        utilisation: if end > 0.0 { busy / (config.robots as f64 * end) } else { 0.0 },
-        decisions,
-        motion,
-    }
-}
-
 /// An event-driven robot's current task, for placing it along its path in frames.
 #[derive(Clone)]
 struct Plan {
@@ -343,6 +131,81 @@ struct Plan {
     task: Task,
     to_pickup: Polyline,
     to_drop: Polyline,
+}
+
+impl Plan {
+    /// The plan of a robot at `from` that took `task` at `start`, reaches the pickup `k`
+    /// seconds later and is done at `done`, along the paths of `nav` (straight lines where it
+    /// has none).
+    fn new(
+        nav: &dyn DistanceOracle,
+        from: Cell,
+        task: Task,
+        start: f64,
+        k: f64,
+        done: f64,
+    ) -> Self {
+        let line =
+            |a: Cell, b: Cell| Polyline::through(&nav.path(a, b).unwrap_or_else(|| vec![a, b]));
+        Plan {
+            start,
+            k,
+            done,
+            task,
+            to_pickup: line(from, task.origin),
+            to_drop: line(task.origin, task.destination),
+        }
+    }
+}
+
+/// The frames of an event-driven run: one every `every` seconds, each taken before the
+/// decisions of its time, and one at the very end.
+struct EventFrames {
+    /// Seconds between frames.
+    every: f64,
+    /// Time of the next frame.
+    next: f64,
+    /// Every robot's latest plan, by index.
+    plans: Vec<Option<Plan>>,
+}
+
+impl EventFrames {
+    /// The first frame at time 0, for `robots` robots without plans.
+    fn new(every: f64, robots: usize) -> Self {
+        Self { every, next: 0.0, plans: vec![None; robots] }
+    }
+
+    /// Hands `obs` the frames due up to `now`, the decisions of `now` not yet made, and
+    /// returns the time of the last of them (`None` if none was due).
+    fn up_to(
+        &mut self,
+        now: f64,
+        robots: &[RobotState],
+        dispatcher: &Dispatcher<'_>,
+        obs: &mut dyn Observer,
+    ) -> Option<f64> {
+        let mut last = None;
+        while self.next <= now {
+            obs.frame(&event_frame(self.next, robots, &self.plans, dispatcher));
+            last = Some(self.next);
+            self.next += self.every;
+        }
+        last
+    }
+
+    /// Hands `obs` the frames due up to `end`, the end of the run, and one at `end` itself
+    /// unless it was due, so that a replay covers the whole run.
+    fn finish(
+        mut self,
+        end: f64,
+        robots: &[RobotState],
+        dispatcher: &Dispatcher<'_>,
+        obs: &mut dyn Observer,
+    ) {
+        if self.up_to(end, robots, dispatcher, obs).is_none_or(|last| last < end) {
+            obs.frame(&event_frame(end, robots, &self.plans, dispatcher));
+        }
+    }
 }
 
 /// Where every robot is at `time` if it drives its paths at one cell per second.
@@ -371,215 +234,6 @@ fn event_frame(
         })
         .collect();
     Frame { time, robots, queue: dispatcher.queued(), collisions: Vec::new() }
-}
-
-/// Checks the configuration and tasks against the layout and returns the robots' start cells.
-pub(crate) fn prepare(
-    layout: &Layout,
-    tasks: &[Task],
-    config: &SimConfig,
-) -> Result<Vec<Cell>, SimError> {
-    if config.robots == 0 {
-        return Err(SimError::Config("at least one robot is needed".into()));
-    }
-    if config.queue == 0 {
-        return Err(SimError::Config("the queue must hold at least one task".into()));
-    }
-    if tasks.is_empty() {
-        return Err(SimError::Config("at least one task is needed".into()));
-    }
-    for t in tasks {
-        for (which, cell) in [("origin", t.origin), ("destination", t.destination)] {
-            if !layout.in_main_area(cell) {
-                return Err(SimError::BadTask {
-                    id: t.id,
-                    which,
-                    cell,
-                    layout: layout.name().into(),
-                });
-            }
-        }
-    }
-    match &config.starts {
-        None => start_cells(layout, config.robots, config.seed),
-        Some(s) if s.len() != config.robots => Err(SimError::Config(format!(
-            "{} start cells given for {} robots",
-            s.len(),
-            config.robots
-        ))),
-        Some(s) => match s.iter().find(|c| !layout.in_main_area(**c)) {
-            Some(bad) => {
-                Err(SimError::Config(format!("start cell {bad} is not a reachable free cell")))
-            }
-            None => Ok(s.clone()),
-        },
-    }
-}
-
-/// Free robots at their start cells.
-pub(crate) fn initial_states(starts: &[Cell]) -> Vec<RobotState> {
-    starts
-        .iter()
-        .enumerate()
-        .map(|(i, &position)| RobotState {
-            id: i as u32,
-            position,
-            remaining_time: 0.0,
-            destination: None,
-        })
-        .collect()
-}
-
-/// A task in the visible queue.
-struct Queued {
-    task: Task,
-    /// Task length, pickup to drop.
-    l: f64,
-    /// When it entered the visible queue.
-    entered: f64,
-}
-
-/// What the dispatcher gave a free robot.
-pub(crate) struct Assignment {
-    /// The task.
-    pub task: Task,
-    /// Its length, pickup to drop, by the metric.
-    pub l: f64,
-    /// When it entered the visible queue.
-    pub entered: f64,
-    /// The metric's distance from the robot to the pickup.
-    pub k: f64,
-}
-
-/// The visible queue and the policy: shared by the event-driven and the continuous simulator,
-/// so both allocate in exactly the same way.
-pub(crate) struct Dispatcher<'a> {
-    nav: &'a dyn DistanceOracle,
-    policy: &'a dyn Policy,
-    extent: (u32, u32),
-    capacity: usize,
-    stream: std::slice::Iter<'a, Task>,
-    queue: Vec<Queued>,
-    visible: Vec<Task>,
-    rng: rand_chacha::ChaCha8Rng,
-    decisions: usize,
-}
-
-impl<'a> Dispatcher<'a> {
-    /// A dispatcher whose queue holds the first tasks of the stream at time 0.
-    pub fn new(
-        nav: &'a dyn DistanceOracle,
-        policy: &'a dyn Policy,
-        extent: (u32, u32),
-        tasks: &'a [Task],
-        config: &SimConfig,
-    ) -> Result<Self, SimError> {
-        let mut d = Dispatcher {
-            nav,
-            policy,
-            extent,
-            capacity: config.queue,
-            stream: tasks.iter(),
-            queue: Vec::with_capacity(config.queue),
-            visible: Vec::with_capacity(config.queue),
-            rng: stream(config.seed, Stream::Policy),
-            decisions: 0,
-        };
-        d.refill(0.0)?;
-        Ok(d)
-    }
-
-    /// Whether every task has been handed out.
-    pub fn is_empty(&self) -> bool {
-        self.queue.is_empty()
-    }
-
-    /// Decisions made so far.
-    pub fn decisions(&self) -> usize {
-        self.decisions
-    }
-
-    /// The visible queue as (pickup, drop) pairs, oldest first.
-    pub fn queued(&self) -> Vec<(Cell, Cell)> {
-        self.queue.iter().map(|q| (q.task.origin, q.task.destination)).collect()
-    }
-
-    fn refill(&mut self, now: f64) -> Result<(), SimError> {
-        while self.queue.len() < self.capacity {
-            let Some(&task) = self.stream.next() else { break };
-            // Pickup-to-drop length, asked as drop-to-pickup: equal on the undirected grid,
-            // and it keeps every field the grid metric computes rooted at a pickup.
-            let l = self
-                .nav
-                .distance(task.destination, task.origin)
-                .ok_or(SimError::Unreachable { from: task.origin, to: task.destination })?;
-            self.queue.push(Queued { task, l, entered: now });
-        }
-        Ok(())
-    }
-
-    /// Asks the policy for robot `robot`'s next task, logs the decision, takes the task out
-    /// of the queue and refills it. The queue must not be empty.
-    pub fn assign(
-        &mut self,
-        now: f64,
-        robot: usize,
-        robots: &[RobotState],
-        observer: &mut Option<&mut dyn Observer>,
-    ) -> Result<Assignment, SimError> {
-        self.visible.clear();
-        self.visible.extend(self.queue.iter().map(|q| q.task));
-        let request = AllocationRequest {
-            time: now,
-            free_robot: robot,
-            robots,
-            queue: &self.visible,
-            nav: self.nav,
-            extent: self.extent,
-        };
-        let policy = self.policy;
-        let policy_error =
-            |error| SimError::Policy { policy: policy.name().into(), time: now, error };
-        let choice = policy.choose(&request, &mut self.rng).map_err(policy_error)?;
-        if choice.index >= self.queue.len() {
-            return Err(policy_error(PolicyError::Failed(format!(
-                "chose index {} of a {}-task queue",
-                choice.index,
-                self.queue.len()
-            ))));
-        }
-        let from = robots[robot].position;
-        let chosen = self.queue[choice.index].task;
-        let k = self
-            .nav
-            .distance(from, chosen.origin)
-            .ok_or(SimError::Unreachable { from, to: chosen.origin })?;
-        if let Some(obs) = observer.as_mut() {
-            let record = DecisionRecord {
-                time: now,
-                robot: robots[robot].id,
-                position: from,
-                queue: self
-                    .queue
-                    .iter()
-                    .map(|q| QueuedTaskRecord {
-                        id: q.task.id,
-                        origin: q.task.origin,
-                        destination: q.task.destination,
-                        k: self.nav.distance(from, q.task.origin),
-                        l: q.l,
-                    })
-                    .collect(),
-                chosen: chosen.id,
-                ttd: k,
-            };
-            obs.decision(&record);
-        }
-        let Queued { task, l, entered } = self.queue.remove(choice.index);
-        self.decisions += 1;
-        self.refill(now)?;
-        Ok(Assignment { task, l, entered, k })
-    }
 }
 
 #[cfg(test)]
