@@ -296,8 +296,9 @@ impl Policy for RemotePolicy {
             experiment: self.experiment.clone(),
             fleet: self.fleet.clone(),
             // JSON numbers above 2^53 lose precision; keep the seed exact.
-            seed: (self.name == "random" || self.experiment.is_some())
-                .then(|| rng.next_u64() >> 11),
+            seed: (self.experiment.is_some()
+                || dcmrta_alloc::baseline(&self.name).is_some_and(|p| p.draws_randomness()))
+            .then(|| rng.next_u64() >> 11),
         };
         let message = ClientMessage::Allocate { seq, body: Box::new(body) };
         let decision = match self.ask(&message, socket).map_err(PolicyError::Failed)? {

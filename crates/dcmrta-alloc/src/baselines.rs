@@ -13,6 +13,10 @@ impl Policy for RandomPolicy {
         "random"
     }
 
+    fn draws_randomness(&self) -> bool {
+        true
+    }
+
     fn choose(
         &self,
         request: &AllocationRequest<'_>,
@@ -160,6 +164,14 @@ mod tests {
     /// Closest other robot: T0: R1 √(49+16)=8.062, R2 √(9+16)=5 → 5 → regret 0.
     /// T1: R1 4, R2 10 → 4 → regret −2. T2: R1 √(100+49)=12.2, R2 1 → 1 → regret −6.
     /// MPDM picks T0 (k=5). RBTS picks T0 (regret 0).
+    #[test]
+    fn only_random_draws_randomness() {
+        for name in crate::BASELINE_NAMES {
+            let p = crate::baseline(name).unwrap();
+            assert_eq!(p.draws_randomness(), *name == "random", "{name}");
+        }
+    }
+
     #[test]
     fn hand_computed_direct() {
         let robots = [robot(0, 0, 0), robot(1, 10, 0), robot(2, 0, 8)];

@@ -169,6 +169,12 @@ pub trait Policy: Send + Sync {
     fn cost(&self, robots: usize, tasks: usize) -> u64 {
         (robots as u64).saturating_add(tasks as u64)
     }
+
+    /// Whether the choice depends on the caller's generator (so a caller that wants the
+    /// decision reproducible must fix and report its seed); `false` for deterministic policies.
+    fn draws_randomness(&self) -> bool {
+        false
+    }
 }
 
 /// The index of the largest finite score; ties go to the lowest index (the oldest task).

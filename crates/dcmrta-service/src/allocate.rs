@@ -282,7 +282,7 @@ impl Scene {
             .collect();
         let seed = policies
             .iter()
-            .any(|p| p.policy.name() == "random")
+            .any(|p| p.policy.draws_randomness())
             .then(|| input.seed.unwrap_or_else(fresh_seed));
         Ok(Scene {
             entry,
@@ -365,12 +365,8 @@ impl Scene {
             .collect();
         let latency_us = u64::try_from(start.elapsed().as_micros()).unwrap_or(u64::MAX);
         let busy = distances[choice.index].k + distances[choice.index].l;
-        self.robots[free] = RobotState {
-            id: robot.id,
-            position: task.destination,
-            remaining_time: busy,
-            destination: Some(task.destination),
-        };
+        // The batch rule the simulator's dispatcher applies too.
+        self.robots[free] = robot.assigned(&task, busy);
         self.queue.remove(choice.index);
         let decision = Decision {
             decision_id,
@@ -378,7 +374,7 @@ impl Scene {
             task_id: task.id,
             policy: policy.name().to_owned(),
             version: resolved.version.clone(),
-            seed: self.seed.filter(|_| policy.name() == "random"),
+            seed: self.seed.filter(|_| policy.draws_randomness()),
             experiment: self.experiment.as_ref().map(|e| e.name.clone()),
             // The arm as the experiment names it: for `dcmrta/A@2` the policy's own name
             // lacks the version, and reports match decisions to arms by this text.
