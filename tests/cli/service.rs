@@ -1163,10 +1163,7 @@ fn a_connection_beyond_the_limit_gets_503_and_the_server_recovers() {
         assert!(head.lines().any(|l| l == line), "no {line:?} in {head}");
     }
     let problem: Value = serde_json::from_str(body).unwrap();
-    assert_eq!(
-        problem["type"], "https://dcmrta.invalid/problems/too-many-connections",
-        "{problem}"
-    );
+    assert_eq!(problem["type"], "/problems/too-many-connections", "{problem}");
     assert_eq!(problem["status"], 503);
     // The connections already open are served.
     write!(held[0], "GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n").unwrap();
@@ -1205,10 +1202,7 @@ fn a_websocket_session_beyond_the_limit_gets_503() {
         assert_eq!(response.headers()["content-type"], "application/problem+json");
         assert_eq!(response.headers()["retry-after"], "1");
         let problem: Value = serde_json::from_slice(response.body().as_deref().unwrap()).unwrap();
-        assert_eq!(
-            problem["type"], "https://dcmrta.invalid/problems/too-many-sessions",
-            "{problem}"
-        );
+        assert_eq!(problem["type"], "/problems/too-many-sessions", "{problem}");
         first.close(None).await.unwrap();
         while let Some(Ok(_)) = first.next().await {}
         let mut reopened = None;

@@ -26,7 +26,7 @@ use super::AppState;
 use super::db::DecisionRow;
 use super::db::now_ms;
 use super::policies::Resolved;
-use super::problem::{ApiError, ApiJson, Problem, ProblemKind};
+use super::problem::{ApiError, ApiJson, ProblemKind};
 use super::registry::{Entry, Map};
 use dcmrta_api::{Experiment, Unit};
 
@@ -621,12 +621,6 @@ pub fn router(state: &AppState) -> axum::Router<AppState> {
     security((), ("client_token" = [])),
     responses(
         (status = 200, description = "The decision", body = Decision),
-        (status = 401, description = "The server requires a client token (--client-token) and the request has none or a wrong one", body = Problem, content_type = "application/problem+json"),
-        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body, robots or tasks over the limit", body = Problem, content_type = "application/problem+json"),
-        (status = 415, description = "Not application/json", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Unusable request: unknown layout, policy or robot, empty queue, duplicate ids, invalid numbers, off-grid, blocked or unreachable cells", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "The layout database is unavailable, too many decisions are in flight (overloaded), or the decision timed out", body = Problem, content_type = "application/problem+json"),
     )
 )]
 pub async fn allocate(
@@ -643,12 +637,6 @@ pub async fn allocate(
     security((), ("client_token" = [])),
     responses(
         (status = 200, description = "One decision per free robot", body = BatchDecision),
-        (status = 401, description = "The server requires a client token (--client-token) and the request has none or a wrong one", body = Problem, content_type = "application/problem+json"),
-        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body, robots or tasks over the limit", body = Problem, content_type = "application/problem+json"),
-        (status = 415, description = "Not application/json", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Unusable request (as for /v1/allocate, and more free robots than tasks or repeated free robots)", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "The layout database is unavailable, too many decisions are in flight (overloaded), or the decision timed out", body = Problem, content_type = "application/problem+json"),
     )
 )]
 pub async fn batch(

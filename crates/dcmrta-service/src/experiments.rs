@@ -32,7 +32,7 @@ use super::AppState;
 use super::auth::Admin;
 use super::db::now_ms;
 use super::db::{Db, StoredExperiment};
-use super::problem::{ApiError, ApiJson, Problem, ProblemKind};
+use super::problem::{ApiError, ApiJson, ProblemKind};
 use dcmrta_stats::{Sample, arm_index, unit_hash, welch};
 
 /// Most arms of one experiment.
@@ -241,11 +241,6 @@ pub fn router(state: &AppState) -> axum::Router<AppState> {
     request_body = NewExperiment,
     responses(
         (status = 201, description = "Created", body = Experiment),
-        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 401, description = "Missing, malformed or wrong admin token", body = Problem, content_type = "application/problem+json"),
-        (status = 409, description = "An experiment of that name exists", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Invalid name, arms (fewer than 2, unknown or repeated policy, weight out of range), times or min_outcomes", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "The database is unavailable", body = Problem, content_type = "application/problem+json"),
     ),
     security(("admin_token" = []))
 )]
@@ -280,7 +275,6 @@ pub async fn create(
     get, path = "/v1/experiments", operation_id = "listExperiments", tag = "experiments",
     responses(
         (status = 200, description = "All experiments, newest first", body = ExperimentList),
-        (status = 503, description = "The database is unavailable", body = Problem, content_type = "application/problem+json"),
     )
 )]
 pub async fn list(State(state): State<AppState>) -> Result<ApiJson<ExperimentList>, ApiError> {
@@ -306,8 +300,6 @@ async fn fetch(state: &AppState, name: &str) -> Result<Experiment, ApiError> {
     params(("name" = String, Path, description = "Experiment name")),
     responses(
         (status = 200, description = "The experiment", body = Experiment),
-        (status = 404, description = "No such experiment", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "The database is unavailable", body = Problem, content_type = "application/problem+json"),
     )
 )]
 pub async fn get(
@@ -324,9 +316,6 @@ pub async fn get(
     params(("name" = String, Path, description = "Experiment name")),
     responses(
         (status = 200, description = "The stopped experiment", body = Experiment),
-        (status = 401, description = "Missing, malformed or wrong admin token", body = Problem, content_type = "application/problem+json"),
-        (status = 404, description = "No such experiment", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "The database is unavailable", body = Problem, content_type = "application/problem+json"),
     ),
     security(("admin_token" = []))
 )]
@@ -354,8 +343,6 @@ pub async fn stop(
     params(("name" = String, Path, description = "Experiment name")),
     responses(
         (status = 200, description = "Per-arm statistics, comparisons with the control and a verdict", body = Report),
-        (status = 404, description = "No such experiment", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "The database is unavailable", body = Problem, content_type = "application/problem+json"),
     )
 )]
 pub async fn report(

@@ -5,7 +5,7 @@ use axum::extract::State;
 use axum::routing::get;
 use dcmrta_api::{Health, Ready};
 
-use crate::problem::{ApiError, ApiJson, Problem};
+use crate::problem::{ApiError, ApiJson};
 use crate::{AppState, allocate, metrics};
 
 /// The routes of this module.
@@ -38,7 +38,6 @@ pub async fn healthz(State(state): State<AppState>) -> ApiJson<Health> {
     get, path = "/readyz", operation_id = "readyz", tag = "service",
     responses(
         (status = 200, description = "Ready to serve", body = Ready),
-        (status = 503, description = "The database is unreachable or no policy is loaded", body = Problem, content_type = "application/problem+json"),
     )
 )]
 pub async fn readyz(State(state): State<AppState>) -> Result<ApiJson<Ready>, ApiError> {

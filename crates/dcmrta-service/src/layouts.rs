@@ -11,7 +11,7 @@ use dcmrta_api::{LayoutDetail, LayoutInfo, LayoutList};
 
 use super::AppState;
 use super::auth::Admin;
-use super::problem::{ApiError, ApiJson, Problem};
+use super::problem::{ApiError, ApiJson};
 use super::registry::{Entry, Map, is_builtin, summary_counts};
 
 fn info(entry: &Entry) -> LayoutInfo {
@@ -65,7 +65,6 @@ pub fn router(state: &AppState) -> axum::Router<AppState> {
     get, path = "/v1/layouts", operation_id = "listLayouts", tag = "layouts",
     responses(
         (status = 200, description = "All layouts", body = LayoutList),
-        (status = 503, description = "The layout database is unavailable", body = Problem, content_type = "application/problem+json"),
     )
 )]
 pub async fn list(State(state): State<AppState>) -> Result<ApiJson<LayoutList>, ApiError> {
@@ -103,8 +102,6 @@ pub async fn list(State(state): State<AppState>) -> Result<ApiJson<LayoutList>, 
     params(("name" = String, Path, description = "Layout name")),
     responses(
         (status = 200, description = "The layout", body = LayoutDetail),
-        (status = 404, description = "No such layout", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "The layout database is unavailable", body = Problem, content_type = "application/problem+json"),
     )
 )]
 pub async fn get(
@@ -135,12 +132,6 @@ pub async fn get(
     responses(
         (status = 200, description = "Replaced", body = LayoutInfo),
         (status = 201, description = "Created", body = LayoutInfo),
-        (status = 400, description = "The text does not parse (line and column in the detail)", body = Problem, content_type = "application/problem+json"),
-        (status = 401, description = "Missing, malformed or wrong admin token", body = Problem, content_type = "application/problem+json"),
-        (status = 409, description = "A built-in layout", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body over the layout size limit", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Invalid name or invalid layout (no free cell, unreachable pickup or drop, bad dimensions)", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "The layout database is unavailable", body = Problem, content_type = "application/problem+json"),
     ),
     security(("admin_token" = []))
 )]
@@ -173,10 +164,6 @@ pub async fn put(
     params(("name" = String, Path, description = "Layout name")),
     responses(
         (status = 204, description = "Deleted"),
-        (status = 401, description = "Missing, malformed or wrong admin token", body = Problem, content_type = "application/problem+json"),
-        (status = 404, description = "No such registered layout", body = Problem, content_type = "application/problem+json"),
-        (status = 409, description = "A built-in layout", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "The layout database is unavailable", body = Problem, content_type = "application/problem+json"),
     ),
     security(("admin_token" = []))
 )]

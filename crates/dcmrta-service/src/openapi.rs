@@ -53,7 +53,7 @@ use dcmrta_api::{
         NewExperiment, Arm, Unit, Experiment, ExperimentList, Report, ArmReport, Comparison,
         OutcomeBody, Outcome, PolicyList, PolicyInfo, PolicyVersion, PolicyUpload, OnnxModel, ProblemType
     )),
-    modifiers(&BearerTokens, &BodyTimeouts)
+    modifiers(&BearerTokens, &BodyTimeouts, &ProblemResponses)
 )]
 pub struct ApiDoc;
 
@@ -67,6 +67,182 @@ impl Modify for BearerTokens {
                 name,
                 SecurityScheme::Http(HttpBuilder::new().scheme(HttpAuthScheme::Bearer).build()),
             );
+        }
+    }
+}
+
+use dcmrta_api::ProblemKind::{self, *};
+
+/// The problems each operation answers, by operation id: the one place they are listed. The
+/// OpenAPI description gets one response per status from it ([`ProblemResponses`]), naming
+/// each problem type; a test checks that every operation is listed.
+pub const PROBLEMS: &[(&str, &[ProblemKind])] = &[
+    ("allocate", ALLOCATE),
+    ("allocateBatch", BATCH),
+    ("websocket", &[Unauthorized, TooManySessions]),
+    (
+        "postOutcome",
+        &[
+            MalformedJson,
+            Unauthorized,
+            NotFound,
+            Conflict,
+            UnsupportedMediaType,
+            InvalidBody,
+            InvalidNumber,
+            Unavailable,
+        ],
+    ),
+    ("listLayouts", &[Unavailable]),
+    ("getLayout", &[NotFound, Unavailable]),
+    (
+        "putLayout",
+        &[
+            LayoutSyntax,
+            Unauthorized,
+            Conflict,
+            TooLarge,
+            InvalidLayoutName,
+            InvalidLayout,
+            Unavailable,
+        ],
+    ),
+    ("deleteLayout", &[Unauthorized, NotFound, Conflict, Unavailable]),
+    ("listPolicies", &[Unavailable]),
+    ("getPolicy", &[NotFound, Unavailable]),
+    (
+        "putPolicy",
+        &[
+            MalformedJson,
+            Unauthorized,
+            Conflict,
+            TooLarge,
+            InvalidPolicyName,
+            InvalidPolicyVersion,
+            InvalidPolicy,
+            InvalidQuery,
+            Unavailable,
+        ],
+    ),
+    ("deletePolicy", &[Unauthorized, NotFound, Conflict, InvalidQuery, Unavailable]),
+    (
+        "createExperiment",
+        &[
+            MalformedJson,
+            Unauthorized,
+            Conflict,
+            UnsupportedMediaType,
+            InvalidBody,
+            InvalidExperimentName,
+            InvalidArms,
+            InvalidMinOutcomes,
+            InvalidTime,
+            UnknownPolicy,
+            UnknownPolicyVersion,
+            Unavailable,
+        ],
+    ),
+    ("listExperiments", &[Unavailable]),
+    ("getExperiment", &[NotFound, Unavailable]),
+    ("stopExperiment", &[Unauthorized, NotFound, Unavailable]),
+    ("experimentReport", &[NotFound, Unavailable]),
+    ("problemType", &[NotFound]),
+    ("healthz", &[]),
+    ("readyz", &[Unavailable]),
+    ("metrics", &[]),
+    ("openapi", &[]),
+];
+
+/// What `POST /v1/allocate` can answer besides its decision.
+const ALLOCATE: &[ProblemKind] = &[
+    MalformedJson,
+    Unauthorized,
+    TooLarge,
+    UnsupportedMediaType,
+    InvalidBody,
+    PolicyOrExperiment,
+    EmptyQueue,
+    UnknownRobot,
+    DuplicateId,
+    InvalidId,
+    InvalidNumber,
+    OffGrid,
+    BlockedCell,
+    UnreachableCell,
+    TooExpensive,
+    UnknownLayout,
+    InvalidSize,
+    LayoutTooLarge,
+    UnknownPolicy,
+    UnknownPolicyVersion,
+    UnknownExperiment,
+    ExperimentNotRunning,
+    MissingFleet,
+    Unavailable,
+    Overloaded,
+    Timeout,
+];
+
+/// A batch answers what one allocation does, and two problems of its own.
+const BATCH: &[ProblemKind] = &[
+    MalformedJson,
+    Unauthorized,
+    TooLarge,
+    UnsupportedMediaType,
+    InvalidBody,
+    PolicyOrExperiment,
+    EmptyQueue,
+    NoFreeRobot,
+    NotEnoughTasks,
+    UnknownRobot,
+    DuplicateId,
+    InvalidId,
+    InvalidNumber,
+    OffGrid,
+    BlockedCell,
+    UnreachableCell,
+    TooExpensive,
+    UnknownLayout,
+    InvalidSize,
+    LayoutTooLarge,
+    UnknownPolicy,
+    UnknownPolicyVersion,
+    UnknownExperiment,
+    ExperimentNotRunning,
+    MissingFleet,
+    Unavailable,
+    Overloaded,
+    Timeout,
+];
+
+/// Adds each operation's problem responses from [`PROBLEMS`]: one per status, its description
+/// listing the problem types (`/problems/{slug}`) a client may meet there.
+struct ProblemResponses;
+
+impl Modify for ProblemResponses {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        for item in openapi.paths.paths.values_mut() {
+            let operations =
+                [&mut item.get, &mut item.post, &mut item.put, &mut item.patch, &mut item.delete];
+            for operation in operations.into_iter().flatten() {
+                let id = operation.operation_id.as_deref().unwrap_or_default();
+                let kinds = PROBLEMS.iter().find(|(op, _)| *op == id).map_or(&[][..], |e| e.1);
+                let mut statuses: Vec<u16> = kinds.iter().map(|k| k.status()).collect();
+                statuses.sort_unstable();
+                statuses.dedup();
+                for status in statuses {
+                    let listed: Vec<String> = kinds
+                        .iter()
+                        .filter(|k| k.status() == status)
+                        .map(|k| format!("{} ({})", k.uri(), k.title()))
+                        .collect();
+                    let response = ResponseBuilder::new()
+                        .description(listed.join("; "))
+                        .content(PROBLEM_JSON, Content::new(Some(Ref::from_schema_name("Problem"))))
+                        .build();
+                    operation.responses.responses.insert(status.to_string(), response.into());
+                }
+            }
         }
     }
 }
@@ -139,4 +315,26 @@ async fn docs_not_found(request: axum::extract::Request, next: axum::middleware:
             .into_response();
     }
     response
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_operation_lists_its_problems_once() {
+        let doc = ApiDoc::openapi();
+        let mut ids = Vec::new();
+        for item in doc.paths.paths.values() {
+            let operations = [&item.get, &item.post, &item.put, &item.patch, &item.delete];
+            ids.extend(operations.into_iter().flatten().filter_map(|o| o.operation_id.clone()));
+        }
+        for id in &ids {
+            assert!(PROBLEMS.iter().any(|(op, _)| op == id), "{id} is not in PROBLEMS");
+        }
+        for (op, _) in PROBLEMS {
+            assert!(ids.iter().any(|id| id == op), "PROBLEMS lists {op}, which is no operation");
+            assert_eq!(PROBLEMS.iter().filter(|(o, _)| o == op).count(), 1, "{op} twice");
+        }
+    }
 }

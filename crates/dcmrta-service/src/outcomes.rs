@@ -19,7 +19,7 @@ use super::db::StoredOutcome;
 use dcmrta_api::{Outcome, OutcomeBody};
 
 use super::db::now_ms;
-use super::problem::{ApiError, ApiJson, Problem, ProblemKind};
+use super::problem::{ApiError, ApiJson, ProblemKind};
 
 impl From<StoredOutcome> for Outcome {
     fn from(o: StoredOutcome) -> Self {
@@ -116,13 +116,7 @@ pub fn router(state: &AppState) -> axum::Router<AppState> {
     security((), ("client_token" = [])),
     responses(
         (status = 201, description = "Recorded", body = Outcome),
-        (status = 401, description = "The server requires a client token (--client-token) and the request has none or a wrong one", body = Problem, content_type = "application/problem+json"),
         (status = 200, description = "The same outcome was recorded before", body = Outcome),
-        (status = 400, description = "Malformed JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 404, description = "No such decision (after waiting briefly for a decision still being logged)", body = Problem, content_type = "application/problem+json"),
-        (status = 409, description = "A different outcome was recorded before", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "ttd or completion_s not a finite number ≥ 0, or unknown fields", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "The database is unavailable", body = Problem, content_type = "application/problem+json"),
     )
 )]
 pub async fn post(

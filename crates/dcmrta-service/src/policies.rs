@@ -47,7 +47,7 @@ use dcmrta_api::{OnnxModel, PolicyInfo, PolicyList, PolicyUpload, PolicyVersion}
 use super::allocate::POLICY_VERSION;
 use super::db::Db;
 use super::db::now_ms;
-use super::problem::{ApiError, ApiJson, Problem, ProblemKind};
+use super::problem::{ApiError, ApiJson, ProblemKind};
 
 /// The prefix of learned policies' names in requests.
 pub const LEARNED_PREFIX: &str = "dcmrta/";
@@ -823,7 +823,6 @@ pub fn router(state: &AppState) -> axum::Router<AppState> {
     get, path = "/v1/policies", operation_id = "listPolicies", tag = "policies",
     responses(
         (status = 200, description = "All policies", body = PolicyList),
-        (status = 503, description = "The database is unavailable", body = Problem, content_type = "application/problem+json"),
     )
 )]
 pub async fn list(State(state): State<AppState>) -> Result<ApiJson<PolicyList>, ApiError> {
@@ -836,8 +835,6 @@ pub async fn list(State(state): State<AppState>) -> Result<ApiJson<PolicyList>, 
     params(("name" = String, Path, description = "A baseline (`mpdm`) or a learned policy's bare name (`A` for `dcmrta/A`; `dcmrta%2FA` works too)", example = "A")),
     responses(
         (status = 200, description = "The policy", body = PolicyInfo),
-        (status = 404, description = "No such policy", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "The database is unavailable", body = Problem, content_type = "application/problem+json"),
     )
 )]
 pub async fn get(
@@ -865,12 +862,6 @@ pub async fn get(
     responses(
         (status = 200, description = "The same bytes are stored under this version already", body = PolicyUpload),
         (status = 201, description = "Stored", body = PolicyUpload),
-        (status = 400, description = "The body could not be read", body = Problem, content_type = "application/problem+json"),
-        (status = 401, description = "Missing, malformed or wrong admin token", body = Problem, content_type = "application/problem+json"),
-        (status = 409, description = "A baseline's name, or the version exists with other bytes", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Body over the policy size limit", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Invalid name, version or query, or the model does not load (the loader's reason in the detail)", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "The database is unavailable", body = Problem, content_type = "application/problem+json"),
     ),
     security(("admin_token" = []))
 )]
@@ -909,11 +900,6 @@ pub async fn put(
     ),
     responses(
         (status = 204, description = "Deleted"),
-        (status = 401, description = "Missing, malformed or wrong admin token", body = Problem, content_type = "application/problem+json"),
-        (status = 404, description = "No such uploaded policy or version", body = Problem, content_type = "application/problem+json"),
-        (status = 409, description = "A baseline or a shipped version", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Invalid query", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "The database is unavailable", body = Problem, content_type = "application/problem+json"),
     ),
     security(("admin_token" = []))
 )]

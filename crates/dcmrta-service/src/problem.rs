@@ -259,7 +259,6 @@ pub async fn method_not_allowed(request: Request) -> ApiError {
     params(("slug" = String, Path, description = "The last segment of a problem's `type`")),
     responses(
         (status = 200, description = "The problem type", body = dcmrta_api::ProblemType),
-        (status = 404, description = "No such problem type", body = Problem, content_type = "application/problem+json"),
     )
 )]
 pub async fn problem_type(

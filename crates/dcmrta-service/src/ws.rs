@@ -33,7 +33,7 @@ use dcmrta_api::{ClientMessage, RecordedOutcome, Reply, ServerMessage};
 use super::AppState;
 use super::allocate::allocate_one;
 use super::outcomes;
-use super::problem::{ApiError, Problem};
+use super::problem::ApiError;
 
 /// A WebSocket frame, as far as the session cares.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -160,9 +160,7 @@ pub fn router(state: &AppState) -> axum::Router<AppState> {
     security((), ("client_token" = [])),
     responses(
         (status = 101, description = "Switching to the WebSocket protocol"),
-        (status = 401, description = "The server requires a client token (--client-token) and the request has none or a wrong one", body = Problem, content_type = "application/problem+json"),
         (status = 400, description = "Not a WebSocket upgrade request"),
-        (status = 503, description = "The server has as many WebSocket sessions open as it allows (--max-ws-sessions); retry after the Retry-After seconds", body = Problem, content_type = "application/problem+json"),
     )
 )]
 pub async fn handler(State(state): State<AppState>, upgrade: WebSocketUpgrade) -> Response {
