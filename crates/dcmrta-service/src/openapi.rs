@@ -76,13 +76,13 @@ use dcmrta_api::ProblemKind::{self, *};
 /// The problems each operation answers, by operation id: the one place they are listed. The
 /// OpenAPI description gets one response per status from it ([`ProblemResponses`]), naming
 /// each problem type; a test checks that every operation is listed.
-pub const PROBLEMS: &[(&str, &[ProblemKind])] = &[
-    ("allocate", ALLOCATE),
-    ("allocateBatch", BATCH),
-    ("websocket", &[Unauthorized, TooManySessions]),
+pub const PROBLEMS: &[(&str, &[&[ProblemKind]])] = &[
+    ("allocate", &[ALLOCATE]),
+    ("allocateBatch", &[ALLOCATE, BATCH_ONLY]),
+    ("websocket", &[&[Unauthorized, TooManySessions]]),
     (
         "postOutcome",
-        &[
+        &[&[
             MalformedJson,
             Unauthorized,
             NotFound,
@@ -91,13 +91,13 @@ pub const PROBLEMS: &[(&str, &[ProblemKind])] = &[
             InvalidBody,
             InvalidNumber,
             Unavailable,
-        ],
+        ]],
     ),
-    ("listLayouts", &[Unavailable]),
-    ("getLayout", &[NotFound, Unavailable]),
+    ("listLayouts", &[&[Unavailable]]),
+    ("getLayout", &[&[NotFound, Unavailable]]),
     (
         "putLayout",
-        &[
+        &[&[
             LayoutSyntax,
             Unauthorized,
             Conflict,
@@ -105,14 +105,14 @@ pub const PROBLEMS: &[(&str, &[ProblemKind])] = &[
             InvalidLayoutName,
             InvalidLayout,
             Unavailable,
-        ],
+        ]],
     ),
-    ("deleteLayout", &[Unauthorized, NotFound, Conflict, Unavailable]),
-    ("listPolicies", &[Unavailable]),
-    ("getPolicy", &[NotFound, Unavailable]),
+    ("deleteLayout", &[&[Unauthorized, NotFound, Conflict, Unavailable]]),
+    ("listPolicies", &[&[Unavailable]]),
+    ("getPolicy", &[&[NotFound, Unavailable]]),
     (
         "putPolicy",
-        &[
+        &[&[
             MalformedJson,
             Unauthorized,
             Conflict,
@@ -122,12 +122,12 @@ pub const PROBLEMS: &[(&str, &[ProblemKind])] = &[
             InvalidPolicy,
             InvalidQuery,
             Unavailable,
-        ],
+        ]],
     ),
-    ("deletePolicy", &[Unauthorized, NotFound, Conflict, InvalidQuery, Unavailable]),
+    ("deletePolicy", &[&[Unauthorized, NotFound, Conflict, InvalidQuery, Unavailable]]),
     (
         "createExperiment",
-        &[
+        &[&[
             MalformedJson,
             Unauthorized,
             Conflict,
@@ -140,15 +140,15 @@ pub const PROBLEMS: &[(&str, &[ProblemKind])] = &[
             UnknownPolicy,
             UnknownPolicyVersion,
             Unavailable,
-        ],
+        ]],
     ),
-    ("listExperiments", &[Unavailable]),
-    ("getExperiment", &[NotFound, Unavailable]),
-    ("stopExperiment", &[Unauthorized, NotFound, Unavailable]),
-    ("experimentReport", &[NotFound, Unavailable]),
-    ("problemType", &[NotFound]),
+    ("listExperiments", &[&[Unavailable]]),
+    ("getExperiment", &[&[NotFound, Unavailable]]),
+    ("stopExperiment", &[&[Unauthorized, NotFound, Unavailable]]),
+    ("experimentReport", &[&[NotFound, Unavailable]]),
+    ("problemType", &[&[NotFound]]),
     ("healthz", &[]),
-    ("readyz", &[Unavailable]),
+    ("readyz", &[&[Unavailable]]),
     ("metrics", &[]),
     ("openapi", &[]),
 ];
@@ -184,36 +184,7 @@ const ALLOCATE: &[ProblemKind] = &[
 ];
 
 /// A batch answers what one allocation does, and two problems of its own.
-const BATCH: &[ProblemKind] = &[
-    MalformedJson,
-    Unauthorized,
-    TooLarge,
-    UnsupportedMediaType,
-    InvalidBody,
-    PolicyOrExperiment,
-    EmptyQueue,
-    NoFreeRobot,
-    NotEnoughTasks,
-    UnknownRobot,
-    DuplicateId,
-    InvalidId,
-    InvalidNumber,
-    OffGrid,
-    BlockedCell,
-    UnreachableCell,
-    TooExpensive,
-    UnknownLayout,
-    InvalidSize,
-    LayoutTooLarge,
-    UnknownPolicy,
-    UnknownPolicyVersion,
-    UnknownExperiment,
-    ExperimentNotRunning,
-    MissingFleet,
-    Unavailable,
-    Overloaded,
-    Timeout,
-];
+const BATCH_ONLY: &[ProblemKind] = &[NoFreeRobot, NotEnoughTasks];
 
 /// Adds each operation's problem responses from [`PROBLEMS`]: one per status, its description
 /// listing the problem types (`/problems/{slug}`) a client may meet there.
@@ -226,7 +197,11 @@ impl Modify for ProblemResponses {
                 [&mut item.get, &mut item.post, &mut item.put, &mut item.patch, &mut item.delete];
             for operation in operations.into_iter().flatten() {
                 let id = operation.operation_id.as_deref().unwrap_or_default();
-                let kinds = PROBLEMS.iter().find(|(op, _)| *op == id).map_or(&[][..], |e| e.1);
+                let kinds: Vec<ProblemKind> = PROBLEMS
+                    .iter()
+                    .filter(|(op, _)| *op == id)
+                    .flat_map(|(_, lists)| lists.iter().copied().flatten().copied())
+                    .collect();
                 let mut statuses: Vec<u16> = kinds.iter().map(|k| k.status()).collect();
                 statuses.sort_unstable();
                 statuses.dedup();
