@@ -18,8 +18,8 @@
 //! statistics from the outcomes table), so it counts the work of every replica.
 
 use std::collections::{HashMap, HashSet};
-use std::sync::{Arc, Mutex, PoisonError};
-use std::time::{Duration, Instant};
+use std::sync::Arc;
+use std::time::Duration;
 
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
@@ -30,6 +30,7 @@ use dcmrta_api::{
 
 use super::AppState;
 use super::auth::Admin;
+use super::cache::{Cached, Expiring, stale_or_unavailable};
 use super::db::now_ms;
 use super::db::{Db, StoredExperiment};
 use super::problem::{ApiError, ApiJson, ProblemKind};
@@ -163,55 +164,39 @@ fn parse_new(e: NewExperiment, now: i64) -> Result<StoredExperiment, ApiError> {
     })
 }
 
-struct Cached {
-    experiment: Arc<Experiment>,
-    checked: Instant,
-}
-
 /// The experiments one replica has looked up, each kept for `ttl`.
 pub struct ExperimentCache {
-    ttl: Duration,
-    map: Mutex<HashMap<String, Cached>>,
+    cache: Expiring<Arc<Experiment>>,
 }
 
 impl ExperimentCache {
     /// An empty cache whose entries are re-read from the database after `ttl`.
     pub fn new(ttl: Duration) -> Self {
-        ExperimentCache { ttl, map: Mutex::new(HashMap::new()) }
+        ExperimentCache { cache: Expiring::new(ttl) }
     }
 
     /// The experiment `name` for routing a request: from the cache while fresh, else from the
     /// database (a stale copy is used while the database is unavailable).
     pub async fn get(&self, db: &Db, name: &str) -> Result<Arc<Experiment>, ApiError> {
-        let cached = {
-            let map = self.map.lock().unwrap_or_else(PoisonError::into_inner);
-            map.get(name).map(|c| (Arc::clone(&c.experiment), c.checked.elapsed() < self.ttl))
-        };
-        if let Some((e, true)) = &cached {
-            return Ok(Arc::clone(e));
+        let cached = self.cache.peek(name);
+        if let Some(Cached { value, fresh: true }) = &cached {
+            return Ok(Arc::clone(value));
         }
         let stored = match db.experiment(name).await {
             Ok(s) => s,
-            Err(e) => match cached {
-                Some((experiment, _)) => return Ok(experiment),
-                None => return Err(db.unavailable(e)),
-            },
+            Err(e) => return stale_or_unavailable(cached, db, e),
         };
-        let mut map = self.map.lock().unwrap_or_else(PoisonError::into_inner);
         let Some(stored) = stored else {
-            map.remove(name);
+            self.cache.forget(name);
             return Err(unknown_experiment(name, ProblemKind::UnknownExperiment));
         };
         let experiment = Arc::new(from_stored(stored)?);
-        map.insert(
-            name.to_owned(),
-            Cached { experiment: Arc::clone(&experiment), checked: Instant::now() },
-        );
+        self.cache.put(name, Arc::clone(&experiment));
         Ok(experiment)
     }
 
     fn forget(&self, name: &str) {
-        self.map.lock().unwrap_or_else(PoisonError::into_inner).remove(name);
+        self.cache.forget(name);
     }
 }
 

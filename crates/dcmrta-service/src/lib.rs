@@ -9,6 +9,7 @@
 
 pub mod allocate;
 pub mod auth;
+pub mod cache;
 pub mod db;
 pub mod decision_log;
 pub mod experiments;

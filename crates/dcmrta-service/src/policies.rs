@@ -30,7 +30,7 @@ use std::cmp::Ordering;
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path as FsPath;
 use std::sync::{Arc, Mutex, PoisonError};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
@@ -45,8 +45,8 @@ use super::auth::Admin;
 use dcmrta_api::{OnnxModel, PolicyInfo, PolicyList, PolicyUpload, PolicyVersion};
 
 use super::allocate::POLICY_VERSION;
-use super::db::Db;
-use super::db::now_ms;
+use super::cache::{Cached, Expiring, stale_or_unavailable};
+use super::db::{Db, now_ms};
 use super::problem::{ApiError, ApiJson, ProblemKind};
 
 /// The prefix of learned policies' names in requests.
@@ -222,18 +222,12 @@ impl StoredVersion {
     }
 }
 
-struct Listed {
-    versions: Arc<[StoredVersion]>,
-    checked: Instant,
-}
-
 /// Every policy one service instance can decide with.
 pub struct PolicyRegistry {
     db: Db,
-    ttl: Duration,
     shipped: Shipped,
     /// Uploaded versions per name, as last read from the database.
-    listed: Mutex<HashMap<String, Listed>>,
+    listed: Expiring<Arc<[StoredVersion]>>,
     /// Loaded uploaded models per (name, version).
     loaded: Mutex<HashMap<(String, String), Arc<Model>>>,
 }
@@ -250,9 +244,8 @@ impl PolicyRegistry {
     pub fn new(db: Db, ttl: Duration, shipped: Shipped) -> Self {
         PolicyRegistry {
             db,
-            ttl,
             shipped,
-            listed: Mutex::new(HashMap::new()),
+            listed: Expiring::new(ttl),
             loaded: Mutex::new(HashMap::new()),
         }
     }
@@ -339,12 +332,9 @@ impl PolicyRegistry {
 
     /// The uploaded versions of `name`, from the cache while fresh, else from the database.
     async fn uploaded_versions(&self, name: &str) -> Result<Arc<[StoredVersion]>, ApiError> {
-        let cached = {
-            let listed = self.listed.lock().unwrap_or_else(PoisonError::into_inner);
-            listed.get(name).map(|l| (Arc::clone(&l.versions), l.checked.elapsed() < self.ttl))
-        };
-        if let Some((versions, true)) = &cached {
-            return Ok(Arc::clone(versions));
+        let cached = self.listed.peek(name);
+        if let Some(Cached { value, fresh: true }) = &cached {
+            return Ok(Arc::clone(value));
         }
         match stored_versions(&self.db, name).await {
             Ok(versions) => {
@@ -354,14 +344,11 @@ impl PolicyRegistry {
             }
             // Stale knowledge is better than failing decisions while the database is down;
             // without any, the shipped versions still serve.
-            Err(e) => match cached {
-                Some((versions, _)) => Ok(versions),
-                None if self.shipped.models.contains_key(name) => {
-                    tracing::warn!(error = %e, policy = name, "database error; shipped only");
-                    Ok(Arc::from(Vec::new()))
-                }
-                None => Err(self.db.unavailable(e)),
-            },
+            Err(e) if cached.is_none() && self.shipped.models.contains_key(name) => {
+                tracing::warn!(error = %e, policy = name, "database error; shipped only");
+                Ok(Arc::from(Vec::new()))
+            }
+            Err(e) => stale_or_unavailable(cached, &self.db, e),
         }
     }
 
@@ -375,18 +362,17 @@ impl PolicyRegistry {
                         && matches!(&model.origin, Origin::Uploaded { revision, .. } if *revision == s.revision)
                 })
         });
-        let mut listed = self.listed.lock().unwrap_or_else(PoisonError::into_inner);
         // Only names the database holds are kept: a miss is not remembered, so requests
         // naming ever new unknown policies cannot grow the cache (each costs one lookup).
         if versions.is_empty() {
-            listed.remove(name);
+            self.listed.forget(name);
         } else {
-            listed.insert(name.to_owned(), Listed { versions, checked: Instant::now() });
+            self.listed.put(name, versions);
         }
     }
 
     fn forget(&self, name: &str) {
-        self.listed.lock().unwrap_or_else(PoisonError::into_inner).remove(name);
+        self.listed.forget(name);
         self.loaded.lock().unwrap_or_else(PoisonError::into_inner).retain(|(n, _), _| n != name);
     }
 
@@ -614,7 +600,7 @@ impl PolicyRegistry {
         let described = model.describe();
         // The next request re-reads the version list, so this replica sees the upload at
         // once; the model itself is already loaded.
-        self.listed.lock().unwrap_or_else(PoisonError::into_inner).remove(name);
+        self.listed.forget(name);
         self.loaded
             .lock()
             .unwrap_or_else(PoisonError::into_inner)

@@ -10,11 +10,12 @@
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, PoisonError};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use dcmrta_layout::{BUILTIN_NAMES, BuiltinSpec, Cell, CellKind, Layout, LayoutError, MAX_SIDE};
 use dcmrta_nav::{Connectivity, Direct, DistanceOracle, GridNav};
 
+use super::cache::{Cached, Expiring, stale_or_unavailable};
 use super::db::{Db, StoredLayout, now_ms};
 use super::problem::{ApiError, ProblemKind};
 
@@ -130,11 +131,6 @@ pub fn check_new_name(name: &str) -> Result<(), ApiError> {
     super::names::check(name, "layout name", ProblemKind::InvalidLayoutName)
 }
 
-struct Cached {
-    entry: Arc<Entry>,
-    checked: Instant,
-}
-
 /// The layouts of one service instance.
 pub struct Registry {
     db: Db,
@@ -144,7 +140,7 @@ pub struct Registry {
     builtins: Mutex<HashMap<&'static str, Arc<Entry>>>,
     /// Generated layouts by canonical name (`gen:64x64`), least recently used first out.
     generated: Mutex<lru::LruCache<String, Arc<Entry>>>,
-    registered: Mutex<HashMap<String, Cached>>,
+    registered: Expiring<Arc<Entry>>,
 }
 
 impl Registry {
@@ -159,7 +155,7 @@ impl Registry {
             generated: Mutex::new(lru::LruCache::new(
                 std::num::NonZeroUsize::new(MAX_GENERATED).unwrap_or(std::num::NonZeroUsize::MIN),
             )),
-            registered: Mutex::new(HashMap::new()),
+            registered: Expiring::new(ttl),
         }
     }
 
@@ -292,29 +288,22 @@ impl Registry {
 
     /// A registered layout, from the local cache while fresh, else from the database.
     pub async fn registered(&self, name: &str) -> Result<Option<Arc<Entry>>, ApiError> {
-        let cached = {
-            let map = self.registered.lock().unwrap_or_else(PoisonError::into_inner);
-            map.get(name).map(|c| (Arc::clone(&c.entry), c.checked.elapsed() < self.ttl))
-        };
-        if let Some((entry, true)) = &cached {
-            return Ok(Some(Arc::clone(entry)));
+        let cached = self.registered.peek(name);
+        if let Some(Cached { value, fresh: true }) = &cached {
+            return Ok(Some(Arc::clone(value)));
         }
         let revision = match self.db.layout_revision(name).await {
             Ok(r) => r,
-            // A stale copy is better than failing the decision while the database is down.
-            Err(e) => match cached {
-                Some((entry, _)) => return Ok(Some(entry)),
-                None => return Err(self.db.unavailable(e)),
-            },
+            Err(e) => return stale_or_unavailable(cached, &self.db, e).map(Some),
         };
         let Some(revision) = revision else {
             self.forget(name);
             return Ok(None);
         };
-        if let Some((entry, _)) = cached
+        if let Some(Cached { value: entry, .. }) = cached
             && entry.revision.as_deref() == Some(revision.as_str())
         {
-            self.remember(name, Arc::clone(&entry));
+            self.registered.put(name, Arc::clone(&entry));
             return Ok(Some(entry));
         }
         let Some(stored) = self.db.layout(name).await.map_err(|e| self.db.unavailable(e))? else {
@@ -360,12 +349,11 @@ impl Registry {
     }
 
     fn remember(&self, name: &str, entry: Arc<Entry>) {
-        let mut map = self.registered.lock().unwrap_or_else(PoisonError::into_inner);
-        map.insert(name.to_owned(), Cached { entry, checked: Instant::now() });
+        self.registered.put(name, entry);
     }
 
     fn forget(&self, name: &str) {
-        self.registered.lock().unwrap_or_else(PoisonError::into_inner).remove(name);
+        self.registered.forget(name);
     }
 }
 
