@@ -615,7 +615,13 @@ async fn writes_are_refused_without_a_configured_token() {
         Body::from(ISLAND_MAP),
     )
     .await;
-    assert_problem(&r, 401, "unauthorized", "layout writes are disabled", "no token");
+    assert_problem(
+        &r,
+        401,
+        "unauthorized",
+        "is disabled: the server has no admin token",
+        "no token",
+    );
 }
 
 #[tokio::test]
@@ -866,7 +872,7 @@ async fn websocket_session_answers_every_message_and_survives_errors() {
             replies[4]["problem"]["detail"]
                 .as_str()
                 .unwrap()
-                .contains("unknown message type \"subscribe\"")
+                .contains("unknown variant `subscribe`")
         );
     }
 }
@@ -884,7 +890,7 @@ async fn websocket_session_pings_and_closes_a_silent_peer() {
 /// `cargo run -p dcmrta -- serve --print-openapi > openapi/openapi.json`.
 #[test]
 fn committed_openapi_matches_the_code() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/openapi/openapi.json");
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../openapi/openapi.json");
     let committed = std::fs::read_to_string(path).unwrap_or_default();
     assert!(
         committed == super::openapi::json(),

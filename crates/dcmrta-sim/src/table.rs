@@ -272,7 +272,8 @@ mod tests {
         assert_eq!(t.lines[0].improvement[1], None);
         let md = t.to_markdown();
         assert!(
-            md.contains("| X | 10 | 150.0 ± 635.3 | **140.0 ± 635.3** | 7.50 ± 31.76 |"),
+            // t(1) = 12.7062: 12.7062 · 50 = 635.3 and 12.7062 · 2.5 = 31.77.
+            md.contains("| X | 10 | 150.0 ± 635.3 | **140.0 ± 635.3** | 7.50 ± 31.77 |"),
             "{md}"
         );
         let csv = t.to_csv();
