@@ -67,7 +67,11 @@ impl RemotePolicy {
         layout: &Layout,
         nav: &str,
     ) -> Result<Self, CliError> {
-        let direct = layout.name() == "direct" || layout.name().starts_with("direct:");
+        let direct = matches!(
+            dcmrta_layout::BuiltinSpec::parse(layout.name()),
+            Ok(dcmrta_layout::BuiltinSpec::Fixed("direct")
+                | dcmrta_layout::BuiltinSpec::Direct { .. })
+        );
         let kind = nav.parse::<dcmrta_sim::NavKind>().map_err(CliError::Usage)?;
         let compatible = if direct {
             kind == dcmrta_sim::NavKind::Direct
