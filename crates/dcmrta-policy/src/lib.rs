@@ -12,8 +12,10 @@
 //!   validates and optimises once; [`ModelError`].
 //! - [`card`]: the [`Card`] of a shipped policy (how it was trained, how it scores).
 //! - [`golden`]: golden input/output pairs of a shipped policy and [`check_golden`].
+//! - [`shipped`](mod@shipped): the shipped policies' models and cards, compiled in.
 //!
-//! Pure: no file is opened here; callers hand over bytes or values.
+//! Pure: no file is opened here; callers hand over bytes or values (the shipped policies are
+//! bytes included at build time).
 #![warn(missing_docs)]
 
 pub mod card;
@@ -22,6 +24,7 @@ pub mod golden;
 pub mod model;
 pub mod net;
 pub mod onnx;
+pub mod shipped;
 #[cfg(test)]
 mod tests;
 
@@ -34,6 +37,7 @@ pub use golden::{GOLDEN_TOLERANCE, Golden, check_golden, golden};
 pub use model::{ModelError, OnnxPolicy};
 pub use net::{Dense, Init, Network};
 pub use onnx::export;
+pub use shipped::{ShippedPolicy, shipped, shipped_policy};
 
 /// A greedy policy over the plain-Rust forward of a [`Network`].
 #[derive(Debug, Clone)]
