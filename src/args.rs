@@ -208,8 +208,8 @@ pub struct CollisionArgs {
     /// Number of robots.
     #[arg(long, default_value_t = 10)]
     pub robots: usize,
-    /// Policy: random, mpdm, rbts, lookahead, dcmrta/<name> (a shipped learned policy,
-    /// `policies/<name>.onnx` or under $DCMRTA_POLICIES_DIR) or an ONNX file `*.onnx`.
+    /// Policy: random, mpdm, rbts, lookahead, dcmrta/<name> (a learned policy: built in, or
+    /// `<name>.onnx` of $DCMRTA_POLICIES_DIR, which comes first) or an ONNX file `*.onnx`.
     #[arg(long, default_value = "mpdm")]
     pub policy: String,
     /// Seeds: `A..B` (inclusive) or a comma list.
@@ -324,8 +324,8 @@ pub struct SimArgs {
     /// Number of robots.
     #[arg(long, default_value_t = 10)]
     pub robots: usize,
-    /// Policy: random, mpdm, rbts, lookahead, dcmrta/<name> (a shipped learned policy,
-    /// `policies/<name>.onnx` or under $DCMRTA_POLICIES_DIR) or an ONNX file `*.onnx`.
+    /// Policy: random, mpdm, rbts, lookahead, dcmrta/<name> (a learned policy: built in, or
+    /// `<name>.onnx` of $DCMRTA_POLICIES_DIR, which comes first) or an ONNX file `*.onnx`.
     #[arg(long, default_value = "mpdm")]
     pub policy: String,
     /// Run seed (tasks, robot starts, policy randomness, noise).
@@ -385,7 +385,7 @@ pub struct TableArgs {
     #[arg(long, default_value = "1..10")]
     pub seeds: String,
     /// Policies, comma-separated; one column each: random, mpdm, rbts, lookahead,
-    /// dcmrta/<name> (`policies/<name>.onnx` or under $DCMRTA_POLICIES_DIR), `*.onnx` files,
+    /// dcmrta/<name> (built in, or `<name>.onnx` of $DCMRTA_POLICIES_DIR), `*.onnx` files,
     /// or `dcmrta`: each row's own shipped policy (`dcmrta/Direct`, `dcmrta/A`, ...).
     #[arg(long, default_value = "mpdm,rbts", value_delimiter = ',')]
     pub policies: Vec<String>,

@@ -88,20 +88,19 @@ impl Navigation {
     }
 }
 
-/// The environment variable that overrides [`POLICIES_DIR`].
+/// The environment variable naming a directory of learned policies that add to or replace
+/// the built-in ones.
 pub const POLICIES_DIR_VAR: &str = "DCMRTA_POLICIES_DIR";
-/// Where `dcmrta/<name>` policies are looked up, relative to the current directory.
-pub const POLICIES_DIR: &str = "policies";
 
-/// The directory of the shipped policies: `$DCMRTA_POLICIES_DIR`, else `policies`.
-pub fn policies_dir() -> PathBuf {
-    std::env::var_os(POLICIES_DIR_VAR)
-        .filter(|d| !d.is_empty())
-        .map_or_else(|| PathBuf::from(POLICIES_DIR), PathBuf::from)
+/// The directory of `$DCMRTA_POLICIES_DIR`, if it is set and not empty: its `<name>.onnx`
+/// files are `dcmrta/<name>`, before the built-in policies.
+pub fn policies_dir() -> Option<PathBuf> {
+    std::env::var_os(POLICIES_DIR_VAR).filter(|d| !d.is_empty()).map(PathBuf::from)
 }
 
-/// The policy `name`: a baseline, a shipped learned policy `dcmrta/<name>` (the file
-/// `<policies dir>/<name>.onnx`, see [`policies_dir`]) or an ONNX model file `*.onnx`.
+/// The policy `name`: a baseline, a learned policy `dcmrta/<name>` or an ONNX model file
+/// `*.onnx`. `dcmrta/<name>` is `<name>.onnx` of [`policies_dir`] when that directory has it,
+/// else the built-in policy `<name>` ([`dcmrta_policy::shipped`]).
 ///
 /// The policy's name, and so its table column, is `name` as given.
 pub fn policy(name: &str) -> Result<Box<dyn Policy>, CliError> {
@@ -115,24 +114,38 @@ pub fn policy(name: &str) -> Result<Box<dyn Policy>, CliError> {
                 "bad policy '{name}': expected dcmrta/<name> with a plain name"
             )));
         }
-        let path = policies_dir().join(format!("{stem}.onnx"));
-        if !path.exists() {
-            let dir = policies_dir();
-            let shipped = shipped_names(&dir);
-            let known = if shipped.is_empty() {
-                format!(
-                    "there is no policy in {} (run from the repository root, or set {POLICIES_DIR_VAR} to the directory of the shipped policies)",
+        let dir = policies_dir();
+        if let Some(dir) = &dir {
+            if !dir.is_dir() {
+                return Err(CliError::Usage(format!(
+                    "{POLICIES_DIR_VAR} is {}, which is not a directory",
                     dir.display()
-                )
-            } else {
-                format!("the policies in {} are {}", dir.display(), shipped.join(", "))
-            };
-            return Err(CliError::Usage(format!(
-                "unknown policy '{name}': {} does not exist; {known}",
-                path.display()
-            )));
+                )));
+            }
+            let path = dir.join(format!("{stem}.onnx"));
+            if path.exists() {
+                return onnx_policy(name, &path);
+            }
         }
-        return onnx_policy(name, &path);
+        if let Some(shipped) = dcmrta_policy::shipped_policy(stem) {
+            let policy = OnnxPolicy::from_bytes(name, shipped.model).map_err(|e| {
+                CliError::Usage(format!("cannot load the built-in policy '{name}': {e}"))
+            })?;
+            return Ok(Box::new(policy));
+        }
+        let builtin: Vec<String> =
+            dcmrta_policy::shipped().iter().map(|p| format!("dcmrta/{}", p.name)).collect();
+        let extra = match &dir {
+            None => format!("set {POLICIES_DIR_VAR} to a directory with {stem}.onnx to add it"),
+            Some(dir) => match dir_names(dir).as_slice() {
+                [] => format!("{} ({POLICIES_DIR_VAR}) has no policy", dir.display()),
+                names => format!("{} ({POLICIES_DIR_VAR}) has {}", dir.display(), names.join(", ")),
+            },
+        };
+        return Err(CliError::Usage(format!(
+            "unknown policy '{name}': the built-in policies are {}; {extra}",
+            builtin.join(", ")
+        )));
     }
     if name.ends_with(".onnx") {
         return onnx_policy(name, Path::new(name));
@@ -144,7 +157,7 @@ pub fn policy(name: &str) -> Result<Box<dyn Policy>, CliError> {
 }
 
 /// `dcmrta/<stem>` for every `<stem>.onnx` in `dir`, sorted; none when `dir` is unreadable.
-fn shipped_names(dir: &Path) -> Vec<String> {
+fn dir_names(dir: &Path) -> Vec<String> {
     let mut names: Vec<String> = std::fs::read_dir(dir)
         .into_iter()
         .flatten()

@@ -1,5 +1,6 @@
 //! End-to-end tests of the `dcmrta` binary: what a user types, what they see.
 
+mod policies;
 mod replay;
 mod service;
 
@@ -246,7 +247,7 @@ fn errors_are_messages_with_status_2() {
     );
     check_error(
         &["sim", "--policy", "dcmrta/Nope"],
-        "unknown policy 'dcmrta/Nope': policies/Nope.onnx does not exist; the policies in policies are dcmrta/A, dcmrta/B",
+        "unknown policy 'dcmrta/Nope': the built-in policies are dcmrta/A, dcmrta/B,",
     );
     check_error(&["sim", "--tasks", "0"], "--tasks must be at least 1");
     check_error(&["sim", "--queue", "0"], "the queue must hold at least one task");
