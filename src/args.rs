@@ -105,10 +105,11 @@ pub struct ServeArgs {
     /// Largest policy (ONNX model) upload, in bytes.
     #[arg(long, env = "DCMRTA_MAX_POLICY_BYTES", default_value_t = 16 << 20)]
     pub max_policy_bytes: usize,
-    /// Directory of the shipped learned policies: every `NAME.onnx` in it (with its
-    /// `NAME.card.json`) is loaded at start as `dcmrta/NAME`; a missing directory is none.
-    #[arg(long, env = "DCMRTA_POLICIES_DIR", default_value = "policies")]
-    pub policies_dir: PathBuf,
+    /// Directory of learned policies to serve besides the built-in ones (default: none):
+    /// every `NAME.onnx` in it (with its `NAME.card.json`) is loaded at start as `dcmrta/NAME`,
+    /// in place of the built-in policy of that name if there is one.
+    #[arg(long, env = "DCMRTA_POLICIES_DIR")]
+    pub policies_dir: Option<PathBuf>,
     /// Most robots in one request.
     #[arg(long, env = "DCMRTA_MAX_ROBOTS", default_value_t = 1000)]
     pub max_robots: usize,

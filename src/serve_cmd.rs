@@ -23,19 +23,13 @@ pub fn run(args: &ServeArgs) -> Result<(), CliError> {
     init_logging(&args.log_format);
     // Before the runtime starts: loading validates and optimises every model, and an unusable
     // file must stop the start, naming it, before anything listens.
-    let shipped = Shipped::load_dir(&args.policies_dir).map_err(CliError::Usage)?;
-    if shipped.is_empty() {
-        tracing::info!(
-            dir = %args.policies_dir.display(),
-            "no learned policy in the policies directory; serving the baselines"
-        );
-    } else {
-        tracing::info!(
-            dir = %args.policies_dir.display(),
-            policies = %shipped.describe().join(", "),
-            "loaded the shipped policies"
-        );
-    }
+    let dir = args.policies_dir.as_deref().filter(|d| !d.as_os_str().is_empty());
+    let shipped = Shipped::builtin_and_dir(dir).map_err(CliError::Usage)?;
+    tracing::info!(
+        dir = %dir.map_or_else(|| "none (built-in only)".to_owned(), |d| d.display().to_string()),
+        policies = %shipped.describe().join(", "),
+        "loaded the shipped policies"
+    );
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()

@@ -9,13 +9,15 @@
 //! too. Names are 1–64 characters of `A–Z a–z 0–9 _ - .`, not starting with `.` and not a
 //! baseline's name; versions are 1–64 of the same characters.
 //!
-//! **Sources.** At start the service loads every `*.onnx` file of its policies directory
-//! ([`Shipped::load_dir`]); those live in this replica's memory and cannot be replaced or
-//! deleted through the API. Uploads are validated by loading them (the loader is the one
-//! definition of a valid model) and stored in the database's `policies` table, so every
-//! replica serves them. A version is immutable: uploading an existing one again is accepted
-//! only with identical bytes. Where a shipped file and an upload have the same name and
-//! version, the shipped file wins (it is what the operator deployed with the binary).
+//! **Sources.** At start the service loads the policies compiled into the binary
+//! ([`Shipped::builtin`]) and every `*.onnx` file of its policies directory, if it has one
+//! ([`Shipped::load_dir`]; a file replaces the built-in policy of its name); those live in
+//! this replica's memory and cannot be replaced or deleted through the API. Uploads are
+//! validated by loading them (the loader is the one definition of a valid model) and stored in
+//! the database's `policies` table, so every replica serves them. A version is immutable:
+//! uploading an existing one again is accepted only with identical bytes. Where a shipped
+//! policy and an upload have the same name and version, the shipped one wins (it is what the
+//! operator deployed with the binary).
 //!
 //! **Latest.** A name's latest version is the greatest in natural order: runs of digits compare
 //! as numbers, so `2 < 10`, and ISO dates (`2026-12-15`) order by time.
@@ -67,7 +69,7 @@ pub struct Resolved {
 /// Where a learned policy version comes from.
 #[derive(Debug, Clone, PartialEq)]
 enum Origin {
-    /// A file of this replica's policies directory.
+    /// Built into the binary, or a file of this replica's policies directory.
     Shipped {
         /// The model's bytes, to tell an identical upload from a conflicting one.
         bytes: Arc<[u8]>,
@@ -117,24 +119,46 @@ impl Model {
     }
 }
 
-/// The learned policies of the policies directory, loaded once at start.
+/// The shipped learned policies, loaded once at start: the built-in ones
+/// ([`dcmrta_policy::shipped`]) and those of a policies directory.
 #[derive(Default)]
 pub struct Shipped {
     models: BTreeMap<String, Arc<Model>>,
 }
 
 impl Shipped {
+    /// The policies compiled into the binary, each `dcmrta/<name>` with its card file's card
+    /// (which has the evaluation the card inside the model lacks), else the model's own. The
+    /// version is the card's, else [`DEFAULT_VERSION`].
+    pub fn builtin() -> Result<Shipped, String> {
+        let mut models = BTreeMap::new();
+        for p in dcmrta_policy::shipped() {
+            let what = format!("built-in policy {LEARNED_PREFIX}{}", p.name);
+            let card_label = format!("the card of {what}");
+            let card = p.card.map(|text| (text, card_label.as_str()));
+            let model = load_model(p.name, p.model.to_vec(), card, &what, &what)?;
+            models.insert(p.name.to_owned(), Arc::new(model));
+        }
+        Ok(Shipped { models })
+    }
+
+    /// The built-in policies ([`Shipped::builtin`]), with those of `dir` ([`Shipped::load_dir`])
+    /// added, or in place of the built-in ones of the same name.
+    pub fn builtin_and_dir(dir: Option<&FsPath>) -> Result<Shipped, String> {
+        let mut shipped = Shipped::builtin()?;
+        if let Some(dir) = dir {
+            shipped.models.extend(Shipped::load_dir(dir)?.models);
+        }
+        Ok(shipped)
+    }
+
     /// Loads every `*.onnx` file of `dir` as the policy `dcmrta/<stem>`, with the card of
-    /// `<stem>.card.json` next to it when there is one (it has the evaluation the card inside
-    /// the model lacks), else the model's own. The version is the card's, else
-    /// [`DEFAULT_VERSION`]. A missing directory is no policy; every unusable file is an error
-    /// naming it and the reason.
+    /// `<stem>.card.json` next to it when there is one, else the model's own. The version is
+    /// the card's, else [`DEFAULT_VERSION`]. A missing directory and every unusable file are
+    /// errors naming them and the reason.
     pub fn load_dir(dir: &FsPath) -> Result<Shipped, String> {
-        let entries = match std::fs::read_dir(dir) {
-            Ok(entries) => entries,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Shipped::default()),
-            Err(e) => return Err(format!("policies directory {}: {e}", dir.display())),
-        };
+        let entries = std::fs::read_dir(dir)
+            .map_err(|e| format!("policies directory {}: {e}", dir.display()))?;
         let mut files = Vec::new();
         for entry in entries {
             let path =
@@ -147,43 +171,22 @@ impl Shipped {
         files.sort();
         let mut models = BTreeMap::new();
         for path in files {
-            let fail = |reason: String| format!("policy file {}: {reason}", path.display());
+            let what = format!("policy file {}", path.display());
             let stem = path
                 .file_stem()
                 .and_then(|s| s.to_str())
-                .ok_or_else(|| fail("the file name is not UTF-8".to_owned()))?;
-            check_name(stem).map_err(|e| fail(e.problem().detail))?;
-            let bytes = std::fs::read(&path).map_err(|e| fail(e.to_string()))?;
-            let policy = OnnxPolicy::from_bytes(&format!("{LEARNED_PREFIX}{stem}"), &bytes)
-                .map_err(|e| fail(e.to_string()))?;
+                .ok_or_else(|| format!("{what}: the file name is not UTF-8"))?;
+            let bytes = std::fs::read(&path).map_err(|e| format!("{what}: {e}"))?;
             let sidecar = path.with_file_name(format!("{stem}.card.json"));
+            let card_label = format!("card {}", sidecar.display());
             let card = match std::fs::read_to_string(&sidecar) {
-                Ok(text) => {
-                    let fail = |reason: String| format!("card {}: {reason}", sidecar.display());
-                    let card = Card::from_json(&text).map_err(|e| fail(e.to_string()))?;
-                    if let Some(hidden) = policy.hidden()
-                        && hidden != card.hidden
-                    {
-                        return Err(fail(format!(
-                            "it says hidden width {}, the model {} has {hidden}",
-                            card.hidden,
-                            path.display()
-                        )));
-                    }
-                    Some(card)
-                }
-                Err(e) if e.kind() == std::io::ErrorKind::NotFound => policy.card().cloned(),
-                Err(e) => return Err(format!("card {}: {e}", sidecar.display())),
+                Ok(text) => Some(text),
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+                Err(e) => return Err(format!("{card_label}: {e}")),
             };
-            let version = card.as_ref().map_or(DEFAULT_VERSION, |c| c.version.as_str()).to_owned();
-            check_version(&version).map_err(|e| fail(e.problem().detail))?;
-            let model = Model {
-                version,
-                card: card.as_ref().and_then(|c| serde_json::to_value(c).ok()),
-                size_bytes: bytes.len() as u64,
-                policy: Arc::new(policy),
-                origin: Origin::Shipped { bytes: Arc::from(bytes) },
-            };
+            let card = card.as_deref().map(|text| (text, card_label.as_str()));
+            let model =
+                load_model(stem, bytes, card, &what, &format!("the model {}", path.display()))?;
             models.insert(stem.to_owned(), Arc::new(model));
         }
         Ok(Shipped { models })
@@ -198,6 +201,47 @@ impl Shipped {
     pub fn is_empty(&self) -> bool {
         self.models.is_empty()
     }
+}
+
+/// Loads the shipped policy `dcmrta/<stem>` from `bytes`, with the card of `card` (its text
+/// and how errors name it) when given, else the model's own. Errors start with `what` (how
+/// they name the model), or the card's label; `model` names the model inside a card's error.
+fn load_model(
+    stem: &str,
+    bytes: Vec<u8>,
+    card: Option<(&str, &str)>,
+    what: &str,
+    model: &str,
+) -> Result<Model, String> {
+    let fail = |reason: String| format!("{what}: {reason}");
+    check_name(stem).map_err(|e| fail(e.problem().detail))?;
+    let policy = OnnxPolicy::from_bytes(&format!("{LEARNED_PREFIX}{stem}"), &bytes)
+        .map_err(|e| fail(e.to_string()))?;
+    let card = match card {
+        Some((text, label)) => {
+            let fail = |reason: String| format!("{label}: {reason}");
+            let card = Card::from_json(text).map_err(|e| fail(e.to_string()))?;
+            if let Some(hidden) = policy.hidden()
+                && hidden != card.hidden
+            {
+                return Err(fail(format!(
+                    "it says hidden width {}, {model} has {hidden}",
+                    card.hidden
+                )));
+            }
+            Some(card)
+        }
+        None => policy.card().cloned(),
+    };
+    let version = card.as_ref().map_or(DEFAULT_VERSION, |c| c.version.as_str()).to_owned();
+    check_version(&version).map_err(|e| fail(e.problem().detail))?;
+    Ok(Model {
+        version,
+        card: card.as_ref().and_then(|c| serde_json::to_value(c).ok()),
+        size_bytes: bytes.len() as u64,
+        policy: Arc::new(policy),
+        origin: Origin::Shipped { bytes: Arc::from(bytes) },
+    })
 }
 
 /// A version as stored in the `policies` table, without the model bytes.
@@ -628,8 +672,8 @@ impl PolicyRegistry {
             && v == model.version
         {
             return Err(ApiError::Conflict(format!(
-                "policy '{LEARNED_PREFIX}{name}' version '{}' is shipped with the service (its \
-                 policies directory); remove the file instead",
+                "policy '{LEARNED_PREFIX}{name}' version '{}' is shipped with the service (built \
+                 in or in its policies directory) and cannot be deleted",
                 model.version
             )));
         }
@@ -653,8 +697,8 @@ impl PolicyRegistry {
         if done.rows_affected() == 0 && version.is_none() && self.shipped.models.contains_key(name)
         {
             return Err(ApiError::Conflict(format!(
-                "policy '{LEARNED_PREFIX}{name}' is shipped with the service (its policies \
-                 directory) and has no uploaded version; remove the file instead"
+                "policy '{LEARNED_PREFIX}{name}' is shipped with the service (built in or \
+                 in its policies directory) and has no uploaded version"
             )));
         }
         Ok(done.rows_affected() > 0)

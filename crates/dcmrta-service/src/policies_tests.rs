@@ -1,6 +1,7 @@
 //! Tests of the policy registry (issue 5, "Registries → Policies"): uploads validated by
 //! loading, versions, resolution of `dcmrta/<name>[@<version>]` in allocation requests,
-//! replicas sharing uploads through the database, and the shipped policies directory.
+//! replicas sharing uploads through the database, the built-in policies and the shipped
+//! policies directory.
 //!
 //! Each scenario runs on a fresh SQLite file and, when `DCMRTA_TEST_POSTGRES_URL` is set, on a
 //! fresh PostgreSQL database (without it the PostgreSQL variants say they did not run).
@@ -29,9 +30,14 @@ const TOKEN: &str = "policy-admin-token";
 
 /// A replica over `url` with the shipped policies of `dir` (none if `None`).
 async fn replica(url: &str, ttl: Duration, dir: Option<&Path>) -> (Router, LogWriter) {
+    let shipped = dir.map_or_else(|| Ok(Shipped::default()), Shipped::load_dir).unwrap();
+    replica_shipping(url, ttl, shipped).await
+}
+
+/// A replica over `url` with the shipped policies `shipped`.
+async fn replica_shipping(url: &str, ttl: Duration, shipped: Shipped) -> (Router, LogWriter) {
     let db = Db::connect(url, 2).await.unwrap();
     let (log, writer) = DecisionLog::start(db.clone(), LogConfig::default());
-    let shipped = dir.map_or_else(|| Ok(Shipped::default()), Shipped::load_dir).unwrap();
     let limits = Limits { max_policy_bytes: 1 << 20, ..Limits::default() };
     let state = AppState::new(
         Arc::new(Registry::new(db.clone(), ttl, 8 << 20)),
@@ -557,12 +563,102 @@ async fn postgres_shipped_policies_are_loaded_and_decide_as_the_cli() {
     shipped_directory(&url).await;
 }
 
+/// The learned policies of a replica without a policies directory are the built-in ones,
+/// listed exactly as the repository's `policies` directory would list them, and they decide.
+#[tokio::test]
+async fn builtin_policies_are_the_repository_directory() {
+    let dir = temp_dir("builtin");
+    let url = sqlite_url(&dir);
+    let ttl = Duration::from_secs(60);
+    let (builtin, _w) = replica_shipping(&url, ttl, Shipped::builtin_and_dir(None).unwrap()).await;
+    let repository = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../policies");
+    let (from_files, _w2) = replica(&url, ttl, Some(&repository)).await;
+
+    let list = get(&builtin, "/v1/policies").await;
+    assert_eq!(list.status, StatusCode::OK, "{}", list.body);
+    assert_eq!(list.body, get(&from_files, "/v1/policies").await.body);
+    let learned: Vec<&Value> = list.body["policies"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|p| p["kind"] == "learned")
+        .collect();
+    let names: Vec<&str> = learned.iter().map(|p| p["name"].as_str().unwrap()).collect();
+    let expected: Vec<String> =
+        dcmrta_policy::shipped().iter().map(|p| format!("dcmrta/{}", p.name)).collect();
+    assert_eq!(names, expected);
+    assert_eq!(names.len(), 7, "{names:?}");
+    for (info, shipped) in learned.iter().zip(dcmrta_policy::shipped()) {
+        let card = Card::from_json(shipped.card.unwrap()).unwrap();
+        assert_eq!(versions(info), [(card.version.clone(), "shipped".to_owned())]);
+        assert_eq!(info["latest"].as_str(), Some(card.version.as_str()));
+        assert_eq!(info["versions"][0]["size_bytes"], shipped.model.len());
+        assert_eq!(info["card"], serde_json::to_value(&card).unwrap(), "{}", shipped.name);
+    }
+    let ready = get(&builtin, "/readyz").await;
+    assert_eq!(ready.body["policies"], get(&from_files, "/readyz").await.body["policies"]);
+    assert_eq!(ready.body["policies"][4], "dcmrta/A@1");
+
+    let r = post(&builtin, "/v1/allocate", &allocate_body("dcmrta/A")).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    let (task, expected) = in_process_choice(&repository.join("A.onnx"));
+    assert_eq!(r.body["task_id"], task);
+    assert_eq!(scores(&r.body), expected);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A policies directory adds to the built-in policies, and its `NAME.onnx` replaces the
+/// built-in `dcmrta/NAME` (with its own card or none, not the built-in one's).
+#[tokio::test]
+async fn a_policies_directory_adds_and_overrides() {
+    let dir = temp_dir("override");
+    std::fs::write(dir.join("A.onnx"), model(3, None)).unwrap();
+    std::fs::write(dir.join("extra.onnx"), model(4, Some(&card("extra", "7")))).unwrap();
+    let shipped = Shipped::builtin_and_dir(Some(&dir)).unwrap();
+    let (app, _w) = replica_shipping(&sqlite_url(&dir), Duration::from_secs(60), shipped).await;
+    let list = get(&app, "/v1/policies").await.body;
+    let learned: Vec<&Value> =
+        list["policies"].as_array().unwrap().iter().filter(|p| p["kind"] == "learned").collect();
+    let names: Vec<&str> = learned.iter().map(|p| p["name"].as_str().unwrap()).collect();
+    assert_eq!(
+        names,
+        [
+            "dcmrta/A",
+            "dcmrta/B",
+            "dcmrta/C",
+            "dcmrta/D",
+            "dcmrta/Direct",
+            "dcmrta/E",
+            "dcmrta/extra",
+            "dcmrta/general"
+        ]
+    );
+    let a = learned[0];
+    assert_eq!(versions(a), [("1".to_owned(), "shipped".to_owned())]);
+    assert!(a.get("card").is_none(), "the file's model has no card: {a}");
+    assert_eq!(a["versions"][0]["size_bytes"], model(3, None).len());
+    assert_eq!(versions(learned[6]), [("7".to_owned(), "shipped".to_owned())]);
+    assert_eq!(learned[1]["card"]["name"], "B", "the built-in card stays with the built-in B");
+
+    let r = post(&app, "/v1/allocate", &allocate_body("dcmrta/A")).await;
+    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
+    let (task, expected) = in_process_choice(&dir.join("A.onnx"));
+    assert_eq!(r.body["task_id"], task);
+    assert_eq!(scores(&r.body), expected);
+    let r = post(&app, "/v1/allocate", &allocate_body("dcmrta/extra")).await;
+    assert_eq!((r.status, r.body["version"].as_str()), (StatusCode::OK, Some("7")), "{}", r.body);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 /// Every unusable file of the policies directory stops the start with its name and reason;
 /// a missing directory is no policy.
 #[test]
 fn unusable_policy_files_are_named() {
     let missing = std::env::temp_dir().join("dcmrta-no-such-policies-dir");
-    assert!(Shipped::load_dir(&missing).unwrap().is_empty());
+    let error = Shipped::load_dir(&missing).err().expect("a missing directory is an error");
+    let expected = format!("policies directory {}: ", missing.display());
+    assert!(error.starts_with(&expected), "expected '{expected}…', got '{error}'");
+    assert!(Shipped::builtin_and_dir(Some(&missing)).is_err());
     let check = |files: &[(&str, Vec<u8>)], expected: &str| {
         let dir = temp_dir("bad");
         for (name, bytes) in files {
