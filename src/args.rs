@@ -105,10 +105,11 @@ pub struct ServeArgs {
     /// Largest policy (ONNX model) upload, in bytes.
     #[arg(long, env = "DCMRTA_MAX_POLICY_BYTES", default_value_t = 16 << 20)]
     pub max_policy_bytes: usize,
-    /// Directory of the shipped learned policies: every `NAME.onnx` in it (with its
-    /// `NAME.card.json`) is loaded at start as `dcmrta/NAME`; a missing directory is none.
-    #[arg(long, env = "DCMRTA_POLICIES_DIR", default_value = "policies")]
-    pub policies_dir: PathBuf,
+    /// Directory of learned policies to serve besides the built-in ones (default: none):
+    /// every `NAME.onnx` in it (with its `NAME.card.json`) is loaded at start as `dcmrta/NAME`,
+    /// in place of the built-in policy of that name if there is one.
+    #[arg(long, env = "DCMRTA_POLICIES_DIR")]
+    pub policies_dir: Option<PathBuf>,
     /// Most robots in one request.
     #[arg(long, env = "DCMRTA_MAX_ROBOTS", default_value_t = 1000)]
     pub max_robots: usize,
@@ -208,8 +209,8 @@ pub struct CollisionArgs {
     /// Number of robots.
     #[arg(long, default_value_t = 10)]
     pub robots: usize,
-    /// Policy: random, mpdm, rbts, lookahead, dcmrta/<name> (a shipped learned policy,
-    /// `policies/<name>.onnx` or under $DCMRTA_POLICIES_DIR) or an ONNX file `*.onnx`.
+    /// Policy: random, mpdm, rbts, lookahead, dcmrta/<name> (a learned policy: built in, or
+    /// `<name>.onnx` of $DCMRTA_POLICIES_DIR, which comes first) or an ONNX file `*.onnx`.
     #[arg(long, default_value = "mpdm")]
     pub policy: String,
     /// Seeds: `A..B` (inclusive) or a comma list.
@@ -324,8 +325,8 @@ pub struct SimArgs {
     /// Number of robots.
     #[arg(long, default_value_t = 10)]
     pub robots: usize,
-    /// Policy: random, mpdm, rbts, lookahead, dcmrta/<name> (a shipped learned policy,
-    /// `policies/<name>.onnx` or under $DCMRTA_POLICIES_DIR) or an ONNX file `*.onnx`.
+    /// Policy: random, mpdm, rbts, lookahead, dcmrta/<name> (a learned policy: built in, or
+    /// `<name>.onnx` of $DCMRTA_POLICIES_DIR, which comes first) or an ONNX file `*.onnx`.
     #[arg(long, default_value = "mpdm")]
     pub policy: String,
     /// Run seed (tasks, robot starts, policy randomness, noise).
@@ -385,7 +386,7 @@ pub struct TableArgs {
     #[arg(long, default_value = "1..10")]
     pub seeds: String,
     /// Policies, comma-separated; one column each: random, mpdm, rbts, lookahead,
-    /// dcmrta/<name> (`policies/<name>.onnx` or under $DCMRTA_POLICIES_DIR), `*.onnx` files,
+    /// dcmrta/<name> (built in, or `<name>.onnx` of $DCMRTA_POLICIES_DIR), `*.onnx` files,
     /// or `dcmrta`: each row's own shipped policy (`dcmrta/Direct`, `dcmrta/A`, ...).
     #[arg(long, default_value = "mpdm,rbts", value_delimiter = ',')]
     pub policies: Vec<String>,
