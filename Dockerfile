@@ -33,10 +33,8 @@ COPY --from=builder /usr/local/bin/dcmrta /usr/local/bin/dcmrta
 # The migrations are compiled into the binary and applied at start; the SQL ships alongside
 # for operators who want to read or apply it themselves.
 COPY migrations /usr/share/dcmrta/migrations
-# The shipped learned policies (`NAME.onnx` with `NAME.card.json`), loaded at start as
-# `dcmrta/NAME`. Only the models and cards: the golden files and learning curves are for the
-# tests and for people, and the trainer's scripts do not belong in the runtime image.
-COPY policies/*.onnx policies/*.card.json /usr/share/dcmrta/policies/
+# The shipped learned policies (`dcmrta/NAME`) are compiled into the binary; mount a directory
+# and set DCMRTA_POLICIES_DIR to add or replace some.
 USER dcmrta
 WORKDIR /var/lib/dcmrta
 # Inside the container the service must listen on all interfaces; the SQLite default lives on
@@ -45,7 +43,6 @@ WORKDIR /var/lib/dcmrta
 # which leaves time to flush the decision log (raise both together: `docker stop -t`).
 ENV DCMRTA_LISTEN=0.0.0.0:8080 \
     DATABASE_URL=sqlite:///var/lib/dcmrta/dcmrta.db?mode=rwc \
-    DCMRTA_POLICIES_DIR=/usr/share/dcmrta/policies \
     DCMRTA_DRAIN_SECS=5
 VOLUME ["/var/lib/dcmrta"]
 EXPOSE 8080

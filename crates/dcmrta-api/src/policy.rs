@@ -8,7 +8,8 @@ use utoipa::ToSchema;
 pub struct PolicyVersion {
     /// Name it with `dcmrta/<name>@<version>`.
     pub version: String,
-    /// `builtin` (a baseline), `shipped` (a file of the policies directory) or `uploaded`
+    /// `builtin` (a baseline), `shipped` (compiled into the binary, or a file of
+    /// `--policies-dir`) or `uploaded`
     /// (stored in the database).
     pub source: String,
     /// Size of the ONNX model (0 for baselines).
@@ -16,8 +17,8 @@ pub struct PolicyVersion {
     /// Unix milliseconds of the upload.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub created_at_ms: Option<i64>,
-    /// The policy card: how it was trained and how it scores (for shipped policies the
-    /// `<name>.card.json` next to the model, else the card inside the model).
+    /// The policy card: how it was trained and how it scores (for shipped policies
+    /// `<name>.card.json`, else the card inside the model).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(value_type = Option<Object>)]
     pub card: Option<serde_json::Value>,

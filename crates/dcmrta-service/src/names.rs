@@ -3,7 +3,7 @@
 //!
 //! A name is 1 to 64 characters of ASCII letters, digits, `_`, `-` and `.`, and begins with a
 //! letter or a digit. So `.`, `..`, hidden-file and option-like names (`.x`, `-x`) are refused
-//! everywhere: a policy name is also a file stem in the policies directory, and every name
+//! everywhere: a policy name is also a file stem in a policies directory, and every name
 //! appears in URLs and logs.
 
 use super::problem::{ApiError, ProblemKind};
