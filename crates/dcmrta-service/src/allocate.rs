@@ -501,7 +501,10 @@ async fn decide_all(
     let task = {
         let state = state.clone();
         let cancelled = Arc::clone(&cancelled);
+        // The blocking work logs under the request's span (its request id) too.
+        let span = tracing::Span::current();
         tokio::task::spawn_blocking(move || {
+            let _span = span.enter();
             let _permit = permit;
             let stop = || cancelled.load(Ordering::Relaxed);
             let stopped = || stop().then(abandoned);

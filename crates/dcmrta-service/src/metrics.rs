@@ -26,6 +26,7 @@ use axum::extract::{MatchedPath, Request, State};
 use axum::http::{HeaderName, HeaderValue, header};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
+use tracing::Instrument;
 
 use super::AppState;
 
@@ -231,7 +232,9 @@ pub async fn track(State(state): State<AppState>, mut request: Request, next: Ne
     let id = request_id(&request);
     request.headers_mut().insert(REQUEST_ID.clone(), id.clone());
     let method = request.method().clone();
-    let mut response = next.run(request).await;
+    // Every line logged while the request is served carries its id.
+    let span = tracing::info_span!("request", request_id = id.to_str().unwrap_or(""));
+    let mut response = next.run(request).instrument(span).await;
     let route = response.extensions().get::<Route>().map_or("unmatched", |r| r.0);
     let status = response.status().as_u16();
     state.metrics.request(route, status);
