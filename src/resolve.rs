@@ -3,10 +3,10 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use dcmrta_alloc::{BASELINE_NAMES, Policy, Task, baseline};
+use dcmrta_alloc::{Policy, Task, baseline};
 use dcmrta_layout::Layout;
 use dcmrta_nav::{Connectivity, Direct, DistanceOracle, GridNav};
-use dcmrta_policy::OnnxPolicy;
+use dcmrta_policy::{OnnxPolicy, PolicySpec};
 use dcmrta_sim::{
     MotionConfig, NavKind, Observer, Report, SimConfig, TaskMode, generate_tasks, parse_tasks,
     simulate, simulate_motion,
@@ -94,55 +94,52 @@ pub fn policies_dir() -> Option<PathBuf> {
 ///
 /// The policy's name, and so its table column, is `name` as given.
 pub fn policy(name: &str) -> Result<Box<dyn Policy>, CliError> {
-    if let Some(policy) = baseline(name) {
-        return Ok(policy);
-    }
-    if let Some(stem) = name.strip_prefix("dcmrta/") {
-        // A plain file name only: `dcmrta/../x` must not reach outside the policies directory.
-        if stem.is_empty() || stem.contains(['/', '\\']) || stem.starts_with('.') {
+    let spec: PolicySpec =
+        name.parse().map_err(|e: dcmrta_policy::PolicySpecError| CliError::Usage(e.to_string()))?;
+    let stem = match spec {
+        PolicySpec::Baseline(b) => {
+            return baseline(b).ok_or_else(|| CliError::Usage(format!("unknown policy '{name}'")));
+        }
+        PolicySpec::File(path) => return onnx_policy(name, Path::new(&path)),
+        PolicySpec::Learned { version: Some(_), .. } => {
             return Err(CliError::Usage(format!(
-                "bad policy '{name}': expected dcmrta/<name> with a plain name"
+                "policy '{name}': versions name policies uploaded to a service; here name \
+                 dcmrta/<name> or a .onnx file"
             )));
         }
-        let dir = policies_dir();
-        if let Some(dir) = &dir {
-            if !dir.is_dir() {
-                return Err(CliError::Usage(format!(
-                    "{POLICIES_DIR_VAR} is {}, which is not a directory",
-                    dir.display()
-                )));
-            }
-            let path = dir.join(format!("{stem}.onnx"));
-            if path.exists() {
-                return onnx_policy(name, &path);
-            }
+        PolicySpec::Learned { name: stem, version: None } => stem,
+    };
+    let dir = policies_dir();
+    if let Some(dir) = &dir {
+        if !dir.is_dir() {
+            return Err(CliError::Usage(format!(
+                "{POLICIES_DIR_VAR} is {}, which is not a directory",
+                dir.display()
+            )));
         }
-        if let Some(shipped) = dcmrta_policy::shipped_policy(stem) {
-            let policy = OnnxPolicy::from_bytes(name, shipped.model).map_err(|e| {
-                CliError::Usage(format!("cannot load the built-in policy '{name}': {e}"))
-            })?;
-            return Ok(Box::new(policy));
+        let path = dir.join(format!("{stem}.onnx"));
+        if path.exists() {
+            return onnx_policy(name, &path);
         }
-        let builtin: Vec<String> =
-            dcmrta_policy::shipped().iter().map(|p| format!("dcmrta/{}", p.name)).collect();
-        let extra = match &dir {
-            None => format!("set {POLICIES_DIR_VAR} to a directory with {stem}.onnx to add it"),
-            Some(dir) => match dir_names(dir).as_slice() {
-                [] => format!("{} ({POLICIES_DIR_VAR}) has no policy", dir.display()),
-                names => format!("{} ({POLICIES_DIR_VAR}) has {}", dir.display(), names.join(", ")),
-            },
-        };
-        return Err(CliError::Usage(format!(
-            "unknown policy '{name}': the built-in policies are {}; {extra}",
-            builtin.join(", ")
-        )));
     }
-    if name.ends_with(".onnx") {
-        return onnx_policy(name, Path::new(name));
+    if let Some(shipped) = dcmrta_policy::shipped_policy(&stem) {
+        let policy = OnnxPolicy::from_bytes(name, shipped.model).map_err(|e| {
+            CliError::Usage(format!("cannot load the built-in policy '{name}': {e}"))
+        })?;
+        return Ok(Box::new(policy));
     }
+    let builtin: Vec<String> =
+        dcmrta_policy::shipped().iter().map(|p| format!("dcmrta/{}", p.name)).collect();
+    let extra = match &dir {
+        None => format!("set {POLICIES_DIR_VAR} to a directory with {stem}.onnx to add it"),
+        Some(dir) => match dir_names(dir).as_slice() {
+            [] => format!("{} ({POLICIES_DIR_VAR}) has no policy", dir.display()),
+            names => format!("{} ({POLICIES_DIR_VAR}) has {}", dir.display(), names.join(", ")),
+        },
+    };
     Err(CliError::Usage(format!(
-        "unknown policy '{name}', expected one of {}, dcmrta/<name> or a .onnx file",
-        BASELINE_NAMES.join(", ")
+        "unknown policy '{name}': the built-in policies are {}; {extra}",
+        builtin.join(", ")
     )))
 }
 

@@ -24,6 +24,7 @@ pub mod model;
 pub mod net;
 pub mod onnx;
 pub mod shipped;
+pub mod spec;
 #[cfg(test)]
 mod tests;
 
@@ -37,6 +38,7 @@ pub use model::{ModelError, OnnxPolicy};
 pub use net::{Dense, Init, Network};
 pub use onnx::export;
 pub use shipped::{ShippedPolicy, shipped, shipped_policy};
+pub use spec::{LEARNED_PREFIX, PolicySpec, PolicySpecError};
 
 /// A greedy policy over the plain-Rust forward of a [`Network`].
 #[derive(Debug, Clone)]

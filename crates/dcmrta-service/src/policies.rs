@@ -39,7 +39,7 @@ use axum::extract::rejection::BytesRejection;
 use axum::extract::{Path, RawQuery, State};
 use axum::http::StatusCode;
 use dcmrta_alloc::{BASELINE_NAMES, Policy, baseline};
-use dcmrta_policy::{Card, OnnxPolicy};
+use dcmrta_policy::{Card, OnnxPolicy, PolicySpec, PolicySpecError};
 use sqlx::Row;
 
 use super::AppState;
@@ -52,7 +52,8 @@ use super::db::{Db, now_ms};
 use super::problem::{ApiError, ApiJson, ProblemKind};
 
 /// The prefix of learned policies' names in requests.
-pub const LEARNED_PREFIX: &str = "dcmrta/";
+pub use dcmrta_policy::LEARNED_PREFIX;
+
 /// The version of a learned policy whose card names none (and of an upload without
 /// `?version=` and without a card).
 pub const DEFAULT_VERSION: &str = "1";
@@ -296,33 +297,42 @@ impl PolicyRegistry {
 
     /// The policy a request names: a baseline, `dcmrta/<name>` or `dcmrta/<name>@<version>`.
     pub async fn resolve(&self, spec: &str) -> Result<Resolved, ApiError> {
-        if let Some(policy) = baseline(spec) {
-            return Ok(Resolved { policy: Arc::from(policy), version: POLICY_VERSION.to_owned() });
-        }
-        let Some(rest) = spec.strip_prefix(LEARNED_PREFIX) else {
-            return Err(ApiError::unprocessable(
-                ProblemKind::UnknownPolicy,
-                format!(
-                    "unknown policy '{spec}', expected one of {}, {LEARNED_PREFIX}<name> or \
-                     {LEARNED_PREFIX}<name>@<version>; {}",
-                    BASELINE_NAMES.join(", "),
-                    self.learned_summary().await
-                ),
-            ));
-        };
-        let (name, version) = match rest.split_once('@') {
-            Some((n, v)) => (n, Some(v)),
-            None => (rest, None),
-        };
-        if check_name(name).is_err() || version.is_some_and(|v| check_version(v).is_err()) {
-            return Err(ApiError::unprocessable(
+        let bad = || {
+            ApiError::unprocessable(
                 ProblemKind::UnknownPolicy,
                 format!(
                     "bad policy '{spec}': expected {LEARNED_PREFIX}<name> or \
                      {LEARNED_PREFIX}<name>@<version>, names and versions being {}",
                     super::names::RULE
                 ),
-            ));
+            )
+        };
+        let (name, version) = match spec.parse::<PolicySpec>() {
+            Ok(PolicySpec::Baseline(b)) => {
+                let policy =
+                    baseline(b).ok_or_else(|| ApiError::Internal(format!("baseline {b}")))?;
+                return Ok(Resolved {
+                    policy: Arc::from(policy),
+                    version: POLICY_VERSION.to_owned(),
+                });
+            }
+            Ok(PolicySpec::Learned { name, version }) => (name, version),
+            Err(PolicySpecError::BadName(_)) => return Err(bad()),
+            Ok(PolicySpec::File(_)) | Err(PolicySpecError::Unknown(_)) => {
+                return Err(ApiError::unprocessable(
+                    ProblemKind::UnknownPolicy,
+                    format!(
+                        "unknown policy '{spec}', expected one of {}, {LEARNED_PREFIX}<name> or \
+                         {LEARNED_PREFIX}<name>@<version>; {}",
+                        BASELINE_NAMES.join(", "),
+                        self.learned_summary().await
+                    ),
+                ));
+            }
+        };
+        let (name, version) = (name.as_str(), version.as_deref());
+        if check_name(name).is_err() || version.is_some_and(|v| check_version(v).is_err()) {
+            return Err(bad());
         }
         let uploaded = self.uploaded_versions(name).await?;
         let shipped = self.shipped.models.get(name);
