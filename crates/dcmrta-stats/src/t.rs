@@ -136,7 +136,7 @@ mod tests {
 
     #[test]
     fn t_cdf_matches_tables() {
-        // Two-sided 95% critical values (the table in dcmrta-sim's stats).
+        // Two-sided 95% critical values of Student's t, as printed tables give them.
         for (df, t) in [(1.0, 12.706), (2.0, 4.303), (5.0, 2.571), (10.0, 2.228), (30.0, 2.042)] {
             close(t_cdf(t, df), 0.975, 2e-5);
             close(t_quantile(0.975, df), t, 1e-3);
