@@ -24,8 +24,6 @@ pub mod stats;
 pub mod ws;
 
 #[cfg(test)]
-mod policies_tests;
-#[cfg(test)]
 mod tests;
 
 use std::sync::Arc;

@@ -1,6 +1,6 @@
-//! Tests of the policy registry (issue 5, "Registries → Policies"): uploads validated by
-//! loading, versions, resolution of `dcmrta/<name>[@<version>]` in allocation requests,
-//! replicas sharing uploads through the database, and the shipped policies directory.
+//! `/v1/policies`: the policy registry — uploads validated by loading, versions, resolution
+//! of `dcmrta/<name>[@<version>]` in allocation requests, replicas sharing uploads through the
+//! database, the shipped policies directory, and learned policies as experiment arms.
 //!
 //! Each scenario runs on a fresh SQLite file and, when `DCMRTA_TEST_POSTGRES_URL` is set, on a
 //! fresh PostgreSQL database (without it the PostgreSQL variants say they did not run).
@@ -13,19 +13,22 @@ use axum::Router;
 use axum::body::Body;
 use axum::http::{Request, StatusCode, header};
 use dcmrta_alloc::{AllocationRequest, Policy, RobotState, Task};
+use dcmrta_api::{
+    AllocateBody, BatchDecision, Decision, NewExperiment, PolicyInfo, PolicyList, PolicyUpload,
+    ProblemKind, Ready, Unit,
+};
 use dcmrta_nav::{Connectivity, GridNav};
 use dcmrta_policy::{Card, Init, Network, export};
 use rand::SeedableRng;
-use serde_json::{Value, json};
-use tower::ServiceExt;
+use serde_json::json;
 
-use super::db::Db;
-use super::decision_log::{DecisionLog, LogConfig, LogWriter};
-use super::policies::{PolicyRegistry, Shipped, natural_cmp};
-use super::registry::Registry;
-use super::{AppState, Limits, app};
-
-const TOKEN: &str = "policy-admin-token";
+use super::postgres::TestDatabase;
+use super::support::*;
+use crate::db::Db;
+use crate::decision_log::{DecisionLog, LogConfig, LogWriter};
+use crate::policies::{PolicyRegistry, Shipped, natural_cmp};
+use crate::registry::Registry;
+use crate::{AppState, Limits, app};
 
 /// A replica over `url` with the shipped policies of `dir` (none if `None`).
 async fn replica(url: &str, ttl: Duration, dir: Option<&Path>) -> (Router, LogWriter) {
@@ -54,98 +57,18 @@ fn sqlite_url(dir: &Path) -> String {
     format!("sqlite://{}?mode=rwc", dir.join("db.sqlite").display())
 }
 
-/// A fresh PostgreSQL database, dropped with the guard; `None` without the variable.
-async fn fresh_postgres() -> Option<(String, DropDatabase)> {
-    let Ok(base) = std::env::var("DCMRTA_TEST_POSTGRES_URL") else {
-        println!("SKIPPED: DCMRTA_TEST_POSTGRES_URL not set, the PostgreSQL variant did not run");
-        return None;
-    };
-    let name = format!("dcmrta_policies_{}", uuid::Uuid::new_v4().simple());
-    admin_sql(&base, &format!("CREATE DATABASE {name}")).await;
-    let (prefix, _) = base.rsplit_once('/').expect("the URL names a database");
-    Some((format!("{prefix}/{name}"), DropDatabase { base, name }))
-}
-
-async fn admin_sql(base: &str, sql: &str) {
-    sqlx::any::install_default_drivers();
-    let pool = sqlx::AnyPool::connect(base).await.expect("DCMRTA_TEST_POSTGRES_URL connects");
-    sqlx::query(sqlx::AssertSqlSafe(sql.to_owned())).execute(&pool).await.unwrap();
-    pool.close().await;
-}
-
-struct DropDatabase {
-    base: String,
-    name: String,
-}
-
-impl Drop for DropDatabase {
-    fn drop(&mut self) {
-        // A runtime of its own on a thread of its own: this may run inside the test's runtime.
-        let (base, sql) =
-            (self.base.clone(), format!("DROP DATABASE IF EXISTS {} WITH (FORCE)", self.name));
-        let _ = std::thread::spawn(move || {
-            tokio::runtime::Builder::new_current_thread()
-                .enable_all()
-                .build()
-                .unwrap()
-                .block_on(admin_sql(&base, &sql));
-        })
-        .join();
-    }
-}
-
-struct Reply {
-    status: StatusCode,
-    body: Value,
-}
-
-async fn call(
-    app: &Router,
-    method: &str,
-    uri: &str,
-    auth: Option<&str>,
-    content_type: Option<&str>,
-    body: Vec<u8>,
-) -> Reply {
-    let mut request = Request::builder().method(method).uri(uri);
-    if let Some(c) = content_type {
-        request = request.header(header::CONTENT_TYPE, c);
-    }
+/// `PUT uri` with a model's bytes and `Authorization: auth` if given.
+async fn upload_with(app: &Router, uri: &str, auth: Option<&str>, bytes: &[u8]) -> Answer {
+    let mut request = Request::put(uri).header(header::CONTENT_TYPE, "application/octet-stream");
     if let Some(a) = auth {
         request = request.header(header::AUTHORIZATION, a);
     }
-    let response = app.clone().oneshot(request.body(Body::from(body)).unwrap()).await.unwrap();
-    let status = response.status();
-    let bytes = axum::body::to_bytes(response.into_body(), usize::MAX).await.unwrap();
-    let body = if bytes.is_empty() { Value::Null } else { serde_json::from_slice(&bytes).unwrap() };
-    Reply { status, body }
+    send(app, request.body(Body::from(bytes.to_vec())).unwrap()).await
 }
 
-fn bearer() -> String {
-    format!("Bearer {TOKEN}")
-}
-
-async fn upload(app: &Router, uri: &str, bytes: &[u8]) -> Reply {
-    call(app, "PUT", uri, Some(&bearer()), Some("application/octet-stream"), bytes.to_vec()).await
-}
-
-async fn get(app: &Router, uri: &str) -> Reply {
-    call(app, "GET", uri, None, None, Vec::new()).await
-}
-
-async fn delete(app: &Router, uri: &str) -> Reply {
-    call(app, "DELETE", uri, Some(&bearer()), None, Vec::new()).await
-}
-
-async fn post(app: &Router, uri: &str, body: &Value) -> Reply {
-    call(app, "POST", uri, None, Some("application/json"), body.to_string().into_bytes()).await
-}
-
-fn check_problem(reply: &Reply, status: u16, slug: &str, detail: &str, case: &str) {
-    assert_eq!(reply.status.as_u16(), status, "{case}: {}", reply.body);
-    assert_eq!(reply.body["type"], format!("/problems/{slug}"), "{case}: {}", reply.body);
-    let d = reply.body["detail"].as_str().unwrap_or_default();
-    assert!(d.contains(detail), "{case}: expected '{detail}' in '{d}'");
+/// `PUT uri` with a model's bytes and the admin token.
+async fn upload(app: &Router, uri: &str, bytes: &[u8]) -> Answer {
+    upload_with(app, uri, Some(&bearer()), bytes).await
 }
 
 /// A valid model: a randomly initialised network of hidden width 8 (a different one per
@@ -181,15 +104,10 @@ fn scene() -> (Vec<RobotState>, Vec<Task>) {
     (robots, queue)
 }
 
-fn allocate_body(policy: &str) -> Value {
+/// [`scene`] with robot 1 free, decided by `policy`.
+fn allocate_body(policy: &str) -> AllocateBody {
     let (robots, queue) = scene();
-    json!({
-        "layout": "A",
-        "robots": robots.iter().map(|r| json!({"id": r.id, "position": {"x": r.position.x, "y": r.position.y}, "remaining_time": r.remaining_time})).collect::<Vec<_>>(),
-        "queue": queue.iter().map(|t| json!({"id": t.id, "origin": {"x": t.origin.x, "y": t.origin.y}, "destination": {"x": t.destination.x, "y": t.destination.y}})).collect::<Vec<_>>(),
-        "free_robot": 1,
-        "policy": policy,
-    })
+    scene_body("A", &robots, &queue, policy)
 }
 
 /// The in-process choice (the model file loaded as `dcmrta sim --policy FILE.onnx` loads it) for
@@ -218,24 +136,13 @@ fn in_process_choice(model_file: &Path) -> (u64, Vec<Option<f32>>) {
 
 /// The decision's scores, as the model's `f32` probabilities: serde_json's float parsing may
 /// be one unit in the last place off the `f64` sent, which rounding to `f32` removes.
-fn scores(decision: &Value) -> Vec<Option<f32>> {
-    decision["scores"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|s| s["score"].as_f64().map(|s| s as f32))
-        .collect()
+fn scores(decision: &Decision) -> Vec<Option<f32>> {
+    decision.scores.iter().map(|s| s.score.map(|s| s as f32)).collect()
 }
 
-fn versions(info: &Value) -> Vec<(String, String)> {
-    info["versions"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| {
-            (v["version"].as_str().unwrap().to_owned(), v["source"].as_str().unwrap().to_owned())
-        })
-        .collect()
+/// The versions of a policy and their sources.
+fn versions(info: &PolicyInfo) -> Vec<(String, String)> {
+    info.versions.iter().map(|v| (v.version.clone(), v.source.clone())).collect()
 }
 
 /// Uploads, versions, conflicts, resolution and deletion, seen by two replicas of one
@@ -249,117 +156,130 @@ async fn registry_round_trip(url: &str) {
     let m10 = model(10, Some(&card("m", "10")));
 
     // Admin only.
-    let put = |auth: Option<&'static str>| {
-        call(&a, "PUT", "/v1/policies/m", auth, Some("application/octet-stream"), m1.clone())
-    };
-    check_problem(&put(None).await, 401, "unauthorized", "missing Authorization", "no token");
-    check_problem(&put(Some("Bearer nope")).await, 401, "unauthorized", "wrong", "wrong token");
+    let put = |auth: Option<&'static str>| upload_with(&a, "/v1/policies/m", auth, &m1);
+    assert_problem(
+        &put(None).await,
+        401,
+        ProblemKind::Unauthorized,
+        "missing Authorization",
+        "no token",
+    );
+    assert_problem(
+        &put(Some("Bearer nope")).await,
+        401,
+        ProblemKind::Unauthorized,
+        "wrong",
+        "wrong token",
+    );
 
     // Validated by loading: the loader's reason comes back.
-    check_problem(
+    assert_problem(
         &upload(&a, "/v1/policies/m", b"definitely not onnx").await,
         422,
-        "invalid-policy",
+        ProblemKind::InvalidPolicy,
         "the model does not load: not an ONNX model",
         "garbage",
     );
-    check_problem(
+    assert_problem(
         &upload(&a, "/v1/policies/m", b"").await,
         422,
-        "invalid-policy",
+        ProblemKind::InvalidPolicy,
         "no bytes",
         "empty",
     );
-    check_problem(
+    assert_problem(
         &upload(&a, "/v1/policies/m", &vec![0u8; (1 << 20) + 1]).await,
         413,
-        "too-large",
+        ProblemKind::TooLarge,
         "larger than the limit of 1048576 bytes",
         "too large",
     );
-    check_problem(
+    assert_problem(
         &upload(&a, "/v1/policies/mpdm", &m1).await,
         409,
-        "conflict",
+        ProblemKind::Conflict,
         "baseline",
         "baseline name",
     );
-    check_problem(
+    assert_problem(
         &upload(&a, "/v1/policies/.hidden", &m1).await,
         422,
-        "invalid-policy-name",
+        ProblemKind::InvalidPolicyName,
         "beginning with a letter or a digit",
         "bad name",
     );
-    check_problem(
+    assert_problem(
         &upload(&a, "/v1/policies/m?version=a%2Fb", &m1).await,
         422,
-        "invalid-policy-version",
+        ProblemKind::InvalidPolicyVersion,
         "\"a/b\"",
         "bad version",
     );
-    check_problem(
+    assert_problem(
         &upload(&a, "/v1/policies/m?v=2", &m1).await,
         422,
-        "invalid-query",
+        ProblemKind::InvalidQuery,
         "unknown query parameter 'v'",
         "bad query",
     );
 
     // No card, no ?version=: version 1. The same bytes again: 200, not a new version.
     let r = upload(&a, "/v1/policies/m", &m1).await;
-    assert_eq!(r.status, StatusCode::CREATED, "{}", r.body);
-    assert_eq!(
-        (r.body["name"].as_str(), r.body["version"].as_str()),
-        (Some("dcmrta/m"), Some("1"))
-    );
-    assert_eq!(r.body["source"], "uploaded");
-    assert_eq!(r.body["size_bytes"], m1.len());
+    assert_eq!(r.status, StatusCode::CREATED, "{r}");
+    let uploaded: PolicyUpload = r.json();
+    assert_eq!((uploaded.name.as_str(), uploaded.version.version.as_str()), ("dcmrta/m", "1"));
+    assert_eq!(uploaded.version.source, "uploaded");
+    assert_eq!(uploaded.version.size_bytes, m1.len() as u64);
     let r = upload(&b, "/v1/policies/m?version=1", &m1).await;
-    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
-    check_problem(
+    assert_eq!(r.status, StatusCode::OK, "{r}");
+    assert_problem(
         &upload(&b, "/v1/policies/m", &m2).await,
         409,
-        "conflict",
+        ProblemKind::Conflict,
         "already has a version '1' with other bytes",
         "duplicate version",
     );
     assert_eq!(upload(&a, "/v1/policies/m?version=2", &m2).await.status, StatusCode::CREATED);
     // The card's version, and natural order: 10 is the latest, not 2.
     let r = upload(&b, "/v1/policies/dcmrta%2Fm", &m10).await;
-    assert_eq!((r.status, r.body["version"].as_str()), (StatusCode::CREATED, Some("10")));
+    assert_eq!(
+        (r.status, r.json::<PolicyUpload>().version.version.as_str()),
+        (StatusCode::CREATED, "10")
+    );
 
     // Listed, with versions and the latest's card, on both replicas.
     for app in [&a, &b] {
         let list = get(app, "/v1/policies").await;
         assert_eq!(list.status, StatusCode::OK);
-        let names: Vec<&str> = list.body["policies"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|p| p["name"].as_str().unwrap())
-            .collect();
+        let list: PolicyList = list.json();
+        let names: Vec<&str> = list.policies.iter().map(|p| p.name.as_str()).collect();
         assert_eq!(names, ["random", "mpdm", "rbts", "lookahead", "dcmrta/m"]);
-        let mpdm = &list.body["policies"][1];
+        let mpdm = &list.policies[1];
         assert_eq!(
-            (mpdm["kind"].as_str(), mpdm["latest"].as_str()),
-            (Some("baseline"), Some(env!("CARGO_PKG_VERSION")))
+            (mpdm.kind.as_str(), mpdm.latest.as_str()),
+            ("baseline", env!("CARGO_PKG_VERSION"))
         );
-        let m = &list.body["policies"][4];
-        assert_eq!(m["kind"], "learned");
-        assert_eq!(m["latest"], "10");
+        let m = &list.policies[4];
+        assert_eq!(m.kind, "learned");
+        assert_eq!(m.latest, "10");
         assert_eq!(
             versions(m),
             [("1", "uploaded"), ("2", "uploaded"), ("10", "uploaded")]
                 .map(|(v, s)| (v.to_owned(), s.to_owned()))
         );
-        assert_eq!(m["card"]["description"], "test policy m");
+        assert_eq!(m.card.as_ref().unwrap()["description"], "test policy m");
         for path in ["/v1/policies/m", "/v1/policies/dcmrta%2Fm"] {
-            assert_eq!(get(app, path).await.body, *m, "{path}");
+            assert_eq!(get(app, path).await.json::<PolicyInfo>(), *m, "{path}");
         }
     }
-    assert_eq!(get(&a, "/v1/policies/rbts").await.body["kind"], "baseline");
-    check_problem(&get(&a, "/v1/policies/zz").await, 404, "not-found", "'zz'", "unknown get");
+    assert_eq!(get(&a, "/v1/policies/rbts").await.json::<PolicyInfo>().kind, "baseline");
+    assert_problem(
+        &get(&a, "/v1/policies/zz").await,
+        404,
+        ProblemKind::NotFound,
+        "'zz'",
+        "unknown get",
+    );
 
     // Allocation: latest, a pinned version, the version reported; the choice is the CLI's.
     std::fs::write(dir.join("m1.onnx"), &m1).unwrap();
@@ -371,48 +291,44 @@ async fn registry_round_trip(url: &str) {
         (&b, "dcmrta/m@1", "1", "m1.onnx"),
     ] {
         let r = post(app, "/v1/allocate", &allocate_body(spec)).await;
-        assert_eq!(r.status, StatusCode::OK, "{spec}: {}", r.body);
-        assert_eq!(
-            (r.body["policy"].as_str(), r.body["version"].as_str()),
-            (Some("dcmrta/m"), Some(version))
-        );
+        assert_eq!(r.status, StatusCode::OK, "{spec}: {r}");
+        let d: Decision = r.json();
+        assert_eq!((d.policy.as_str(), d.version.as_str()), ("dcmrta/m", version));
         let (task, expected) = in_process_choice(&dir.join(file));
-        assert_eq!(r.body["task_id"], task, "{spec}");
-        assert_eq!(scores(&r.body), expected, "{spec}");
+        assert_eq!(d.task_id, task, "{spec}");
+        assert_eq!(scores(&d), expected, "{spec}");
     }
-    let mut batch = allocate_body("dcmrta/m@2");
-    batch["free_robots"] = json!([1, 2]);
-    batch.as_object_mut().unwrap().remove("free_robot");
+    let batch = batch_of(allocate_body("dcmrta/m@2"), vec![1, 2]);
     let r = post(&b, "/v1/allocate/batch", &batch).await;
-    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
-    for d in r.body["decisions"].as_array().unwrap() {
-        assert_eq!((d["policy"].as_str(), d["version"].as_str()), (Some("dcmrta/m"), Some("2")));
+    assert_eq!(r.status, StatusCode::OK, "{r}");
+    for d in r.json::<BatchDecision>().decisions {
+        assert_eq!((d.policy.as_str(), d.version.as_str()), ("dcmrta/m", "2"));
     }
-    check_problem(
+    assert_problem(
         &post(&a, "/v1/allocate", &allocate_body("dcmrta/m@7")).await,
         422,
-        "unknown-policy-version",
+        ProblemKind::UnknownPolicyVersion,
         "policy 'dcmrta/m' has no version '7'; its versions: 1, 2, 10",
         "unknown version",
     );
-    check_problem(
+    assert_problem(
         &post(&a, "/v1/allocate", &allocate_body("dcmrta/zz")).await,
         422,
-        "unknown-policy",
+        ProblemKind::UnknownPolicy,
         "no learned policy is named 'zz'; learned policies: dcmrta/m",
         "unknown learned",
     );
-    check_problem(
+    assert_problem(
         &post(&a, "/v1/allocate", &allocate_body("dcmrta/m@")).await,
         422,
-        "unknown-policy",
+        ProblemKind::UnknownPolicy,
         "bad policy 'dcmrta/m@'",
         "empty version",
     );
-    check_problem(
+    assert_problem(
         &post(&a, "/v1/allocate", &allocate_body("greedy")).await,
         422,
-        "unknown-policy",
+        ProblemKind::UnknownPolicy,
         "unknown policy 'greedy', expected one of random, mpdm, rbts, lookahead, dcmrta/<name> \
          or dcmrta/<name>@<version>; learned policies: dcmrta/m",
         "unknown baseline",
@@ -420,25 +336,37 @@ async fn registry_round_trip(url: &str) {
 
     // Deletion: one version, then the rest; seen at once by the replica that deleted and,
     // through the database, by the other.
-    check_problem(&delete(&a, "/v1/policies/mpdm").await, 409, "conflict", "baseline", "baseline");
+    assert_problem(
+        &delete(&a, "/v1/policies/mpdm").await,
+        409,
+        ProblemKind::Conflict,
+        "baseline",
+        "baseline",
+    );
     assert_eq!(delete(&a, "/v1/policies/m?version=10").await.status, StatusCode::NO_CONTENT);
-    check_problem(
+    assert_problem(
         &delete(&a, "/v1/policies/m?version=10").await,
         404,
-        "not-found",
+        ProblemKind::NotFound,
         "version '10'",
         "gone",
     );
     for app in [&a, &b] {
         let r = post(app, "/v1/allocate", &allocate_body("dcmrta/m")).await;
-        assert_eq!(r.body["version"], "2", "{}", r.body);
+        assert_eq!(r.json::<Decision>().version, "2", "{r}");
     }
     assert_eq!(delete(&b, "/v1/policies/m").await.status, StatusCode::NO_CONTENT);
-    check_problem(&delete(&b, "/v1/policies/m").await, 404, "not-found", "'m'", "all gone");
-    check_problem(
+    assert_problem(
+        &delete(&b, "/v1/policies/m").await,
+        404,
+        ProblemKind::NotFound,
+        "'m'",
+        "all gone",
+    );
+    assert_problem(
         &post(&b, "/v1/allocate", &allocate_body("dcmrta/m@1")).await,
         422,
-        "unknown-policy",
+        ProblemKind::UnknownPolicy,
         "no learned policy is named 'm'",
         "deleted",
     );
@@ -454,8 +382,8 @@ async fn sqlite_uploads_are_validated_versioned_shared_and_used() {
 
 #[tokio::test]
 async fn postgres_uploads_are_validated_versioned_shared_and_used() {
-    let Some((url, _guard)) = fresh_postgres().await else { return };
-    registry_round_trip(&url).await;
+    let Some(database) = TestDatabase::create() else { return };
+    registry_round_trip(database.url()).await;
 }
 
 /// The policies directory: cards from the sidecar first, versions from the cards, unusable
@@ -473,52 +401,52 @@ async fn shipped_directory(url: &str) {
     std::fs::write(dir.join("plain.curve.csv"), "iteration,ttd\n").unwrap();
 
     let (app, _w) = replica(url, Duration::from_secs(60), Some(&dir)).await;
-    let list = get(&app, "/v1/policies").await.body;
-    let learned: Vec<&Value> =
-        list["policies"].as_array().unwrap().iter().filter(|p| p["kind"] == "learned").collect();
-    assert_eq!(learned.len(), 2, "{list}");
-    assert_eq!(learned[0]["name"], "dcmrta/carded");
+    let list: PolicyList = get(&app, "/v1/policies").await.json();
+    let learned: Vec<&PolicyInfo> = list.policies.iter().filter(|p| p.kind == "learned").collect();
+    assert_eq!(learned.len(), 2, "{list:?}");
+    assert_eq!(learned[0].name, "dcmrta/carded");
     assert_eq!(versions(learned[0]), [("4".to_owned(), "shipped".to_owned())]);
-    assert_eq!(learned[0]["card"]["evaluation"]["A"]["ttd"], 12.5, "the sidecar card wins");
-    assert_eq!(learned[1]["name"], "dcmrta/plain");
-    assert_eq!(learned[1]["latest"], "1");
-    assert!(learned[1].get("card").is_none());
+    let card = learned[0].card.as_ref().unwrap();
+    assert_eq!(card["evaluation"]["A"]["ttd"], 12.5, "the sidecar card wins");
+    assert_eq!(learned[1].name, "dcmrta/plain");
+    assert_eq!(learned[1].latest, "1");
+    assert!(learned[1].card.is_none());
 
     let r = post(&app, "/v1/allocate", &allocate_body("dcmrta/plain")).await;
-    assert_eq!(r.status, StatusCode::OK, "{}", r.body);
-    assert_eq!(
-        (r.body["policy"].as_str(), r.body["version"].as_str()),
-        (Some("dcmrta/plain"), Some("1"))
-    );
+    assert_eq!(r.status, StatusCode::OK, "{r}");
+    let d: Decision = r.json();
+    assert_eq!((d.policy.as_str(), d.version.as_str()), ("dcmrta/plain", "1"));
     let (task, expected) = in_process_choice(&dir.join("plain.onnx"));
-    assert_eq!(r.body["task_id"], task);
-    assert_eq!(scores(&r.body), expected);
-    assert_eq!(
-        post(&app, "/v1/allocate", &allocate_body("dcmrta/carded@4")).await.body["version"],
-        "4"
-    );
+    assert_eq!(d.task_id, task);
+    assert_eq!(scores(&d), expected);
+    let version = |policy: &str| {
+        let app = app.clone();
+        let body = allocate_body(policy);
+        async move { post(&app, "/v1/allocate", &body).await.json::<Decision>().version }
+    };
+    assert_eq!(version("dcmrta/carded@4").await, "4");
 
     // A shipped version is fixed: the same bytes are accepted, others refused; it cannot be
     // deleted. Uploading a new version beside it works, and becomes the latest.
     assert_eq!(upload(&app, "/v1/policies/plain?version=1", &plain).await.status, StatusCode::OK);
-    check_problem(
+    assert_problem(
         &upload(&app, "/v1/policies/plain", &model(5, None)).await,
         409,
-        "conflict",
+        ProblemKind::Conflict,
         "version '1'",
         "shipped version",
     );
-    check_problem(
+    assert_problem(
         &delete(&app, "/v1/policies/plain?version=1").await,
         409,
-        "conflict",
+        ProblemKind::Conflict,
         "shipped",
         "delete shipped",
     );
-    check_problem(
+    assert_problem(
         &delete(&app, "/v1/policies/plain").await,
         409,
-        "conflict",
+        ProblemKind::Conflict,
         "shipped",
         "delete shipped name",
     );
@@ -526,21 +454,15 @@ async fn shipped_directory(url: &str) {
         upload(&app, "/v1/policies/plain?version=2", &model(5, None)).await.status,
         StatusCode::CREATED
     );
-    assert_eq!(
-        post(&app, "/v1/allocate", &allocate_body("dcmrta/plain")).await.body["version"],
-        "2"
-    );
-    let info = get(&app, "/v1/policies/plain").await.body;
+    assert_eq!(version("dcmrta/plain").await, "2");
+    let info: PolicyInfo = get(&app, "/v1/policies/plain").await.json();
     assert_eq!(
         versions(&info),
         [("1", "shipped"), ("2", "uploaded")].map(|(v, s)| (v.to_owned(), s.to_owned()))
     );
     // Deleting the uploads leaves the shipped version.
     assert_eq!(delete(&app, "/v1/policies/plain").await.status, StatusCode::NO_CONTENT);
-    assert_eq!(
-        post(&app, "/v1/allocate", &allocate_body("dcmrta/plain")).await.body["version"],
-        "1"
-    );
+    assert_eq!(version("dcmrta/plain").await, "1");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -553,8 +475,8 @@ async fn sqlite_shipped_policies_are_loaded_and_decide_as_the_cli() {
 
 #[tokio::test]
 async fn postgres_shipped_policies_are_loaded_and_decide_as_the_cli() {
-    let Some((url, _guard)) = fresh_postgres().await else { return };
-    shipped_directory(&url).await;
+    let Some(database) = TestDatabase::create() else { return };
+    shipped_directory(database.url()).await;
 }
 
 /// Every unusable file of the policies directory stops the start with its name and reason;
@@ -616,49 +538,42 @@ async fn experiments_take_learned_arms() {
     std::fs::write(dir.join("carded.onnx"), model(4, Some(&card("carded", "3")))).unwrap();
     let (app, _log) = replica(&sqlite_url(&dir), Duration::from_secs(5), Some(&dir)).await;
     let create = |name: &str, arm: &str| {
-        json!({"name": name, "unit": "request",
-               "arms": [{"policy": "mpdm", "weight": 1}, {"policy": arm, "weight": 1}]})
+        let mut experiment = two_arms(name, Unit::Request);
+        experiment.arms[1].policy = arm.to_owned();
+        experiment
     };
-    let admin_post = |body: Value| {
+    let admin_post = |body: NewExperiment| {
         let app = app.clone();
-        async move {
-            call(
-                &app,
-                "POST",
-                "/v1/experiments",
-                Some(&bearer()),
-                Some("application/json"),
-                body.to_string().into_bytes(),
-            )
-            .await
-        }
+        async move { post_admin(&app, "/v1/experiments", &body).await }
     };
     let ready = get(&app, "/readyz").await;
-    assert_eq!(ready.status.as_u16(), 200, "{}", ready.body);
+    assert_eq!(ready.status.as_u16(), 200, "{ready}");
     assert_eq!(
-        ready.body["policies"],
-        json!(["random", "mpdm", "rbts", "lookahead", "dcmrta/carded@3"])
+        ready.json::<Ready>().policies,
+        ["random", "mpdm", "rbts", "lookahead", "dcmrta/carded@3"]
     );
     for (name, arm) in [("learned", "dcmrta/carded"), ("pinned", "dcmrta/carded@3")] {
         let r = admin_post(create(name, arm)).await;
-        assert_eq!(r.status.as_u16(), 201, "{arm}: {}", r.body);
-        let mut body = allocate_body("mpdm");
-        body.as_object_mut().unwrap().remove("policy");
-        body["experiment"] = json!(name);
+        assert_eq!(r.status.as_u16(), 201, "{arm}: {r}");
+        let body = AllocateBody {
+            policy: None,
+            experiment: Some(name.to_owned()),
+            ..allocate_body("mpdm")
+        };
         let r = post(&app, "/v1/allocate", &body).await;
-        assert_eq!(r.status.as_u16(), 200, "{arm}: {}", r.body);
+        assert_eq!(r.status.as_u16(), 200, "{arm}: {r}");
     }
-    check_problem(
+    assert_problem(
         &admin_post(create("unknown", "dcmrta/nope")).await,
         422,
-        "unknown-policy",
+        ProblemKind::UnknownPolicy,
         "'nope'",
         "unknown learned arm",
     );
-    check_problem(
+    assert_problem(
         &admin_post(create("badversion", "dcmrta/carded@9")).await,
         422,
-        "unknown-policy-version",
+        ProblemKind::UnknownPolicyVersion,
         "no version '9'",
         "unknown version",
     );

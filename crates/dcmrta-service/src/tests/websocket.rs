@@ -1,0 +1,212 @@
+//! `GET /v1/ws`: the WebSocket session over channels — messages answered in any window, errors
+//! under the message's `seq`, outcomes, pings, and the drain at shutdown.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use dcmrta_api::{AllocateBody, ClientMessage, Decision, OutcomeBody, ProblemKind, Reply};
+use serde_json::json;
+
+use super::support::*;
+use crate::Limits;
+use crate::ws::Frame;
+
+/// An allocation message for [`direct_body`].
+fn allocate(seq: u64) -> ClientMessage {
+    ClientMessage::Allocate { seq, body: Box::new(direct_body()) }
+}
+
+#[tokio::test]
+async fn websocket_session_answers_every_message_and_survives_errors() {
+    let (state, _writer) = state(Limits::default()).await;
+    let unknown_policy = ClientMessage::Allocate {
+        seq: 3,
+        body: Box::new(AllocateBody { policy: Some("nope".to_owned()), ..direct_body() }),
+    };
+    let messages = vec![
+        text_frame(&allocate(1)),
+        Frame::Text("{not json".into()),
+        text_frame(&unknown_policy),
+        Frame::Text(json!({"seq": 4, "type": "subscribe"}).to_string()),
+        Frame::Binary(vec![1, 2]),
+        text_frame(&allocate(6)),
+    ];
+    for window in [1, 4] {
+        let out = ws_run(state.clone(), messages.clone(), window).await;
+        assert_eq!(out.last(), Some(&Frame::Close), "window {window}");
+        let mut replies = server_messages(&out);
+        assert_eq!(replies.len(), 6, "window {window}: {replies:?}");
+        replies.sort_by_key(|r| r.seq.unwrap_or(0));
+        let summary: Vec<(Option<u64>, &str, u64)> = replies
+            .iter()
+            .map(|r| match &r.reply {
+                Reply::Decision(d) => (r.seq, "decision", d.task_id),
+                Reply::Error { problem } => (r.seq, "error", problem.status.into()),
+                Reply::Outcome(o) => panic!("an outcome: {o:?}"),
+            })
+            .collect();
+        assert_eq!(
+            summary,
+            vec![
+                (None, "error", 400),
+                (None, "error", 422),
+                (Some(1), "decision", 8),
+                (Some(3), "error", 422),
+                (Some(4), "error", 422),
+                (Some(6), "decision", 8),
+            ],
+            "window {window}"
+        );
+        assert_eq!(problem_of(&replies[3]).problem_kind(), Some(ProblemKind::UnknownPolicy));
+        // The type is read by `ClientMessage::parse`: serde's words for an unknown variant.
+        let detail = &problem_of(&replies[4]).detail;
+        assert!(detail.contains("unknown variant `subscribe`"), "{detail}");
+    }
+}
+
+#[tokio::test]
+async fn websocket_session_pings_and_closes_a_silent_peer() {
+    let (state, _writer) = state(Limits::default()).await;
+    let (_in_tx, mut out_rx, task) = spawn_session(state, 4, Duration::from_millis(20));
+    task.await.unwrap();
+    assert_eq!(out_rx.recv().await, Some(Frame::Ping(b"dcmrta".to_vec())));
+    assert_eq!(out_rx.recv().await, Some(Frame::Close));
+}
+
+#[tokio::test]
+async fn websocket_reports_outcomes() {
+    let (state, _writer) = state(Limits::default()).await;
+    let decision = crate::allocate::allocate_one(&state, &direct_body()).await.unwrap();
+    let outcome = |seq: u64, ttd: f64| {
+        text_frame(&ClientMessage::Outcome {
+            seq,
+            decision_id: decision.decision_id.clone(),
+            body: OutcomeBody { ttd, completion_s: None },
+        })
+    };
+    let frames = vec![
+        outcome(1, 2.5),
+        outcome(2, 2.5),
+        outcome(3, 3.5),
+        // Malformed: the decision id is a number.
+        Frame::Text(json!({"seq": 4, "type": "outcome", "decision_id": 5, "ttd": 3.5}).to_string()),
+    ];
+    let replies = server_messages(&ws_run(state, frames, 1).await);
+    assert_eq!(replies.len(), 4, "{replies:?}");
+    let created = |i: usize| match &replies[i].reply {
+        Reply::Outcome(o) => o.created,
+        other => panic!("not an outcome: {other:?}"),
+    };
+    assert!(created(0));
+    assert!(!created(1));
+    assert_eq!(problem_of(&replies[2]).status, 409);
+    assert_eq!(problem_of(&replies[3]).status, 422);
+}
+
+/// At shutdown a session answers what it has read, then closes with 1001 while the peer is
+/// still connected; a session opened after the stop closes at once.
+#[tokio::test]
+async fn websocket_sessions_drain_at_shutdown() {
+    let limits = Limits { outcome_wait: Duration::from_millis(600), ..Limits::default() };
+    let (state, _writer) = state(limits).await;
+    let (in_tx, mut out_rx, task) = spawn_session(state.clone(), 4, Duration::from_secs(60));
+    let decide = text_frame(&allocate(1));
+    in_tx.send(Ok(decide.clone())).await.unwrap();
+    let Some(first) = out_rx.recv().await else { panic!("no answer") };
+    decision_of(&server_messages(&[first])[0]);
+    assert_eq!(state.drain.open(), 1);
+    // An outcome for an unknown decision waits `outcome_wait` before its 404: in flight when
+    // the stop comes.
+    let waiting = ClientMessage::Outcome {
+        seq: 2,
+        decision_id: uuid::Uuid::new_v4().to_string(),
+        body: OutcomeBody { ttd: 1.0, completion_s: None },
+    };
+    in_tx.send(Ok(text_frame(&waiting))).await.unwrap();
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    state.drain.stop();
+    let closed = tokio::time::timeout(Duration::from_secs(5), task).await;
+    assert!(closed.is_ok(), "the session did not close at the stop");
+    let mut out = Vec::new();
+    while let Ok(f) = out_rx.try_recv() {
+        out.push(f);
+    }
+    assert_eq!(out.len(), 2, "{out:?}");
+    let second = &server_messages(&out[..1])[0];
+    assert_eq!((second.seq, problem_of(second).status), (Some(2), 404));
+    assert_eq!(out[1], Frame::GoingAway);
+    assert_eq!(state.drain.finish(Duration::from_secs(1)).await, 0);
+    // The peer is still there, but nothing more is read.
+    assert!(in_tx.send(Ok(decide.clone())).await.is_err() || in_tx.is_closed());
+    let (late_tx, mut out_rx, task) = spawn_session(state, 4, Duration::from_secs(60));
+    // Queued before the session first runs (the test runtime has one thread), yet not read.
+    let _ = late_tx.send(Ok(decide)).await;
+    task.await.unwrap();
+    assert_eq!(out_rx.recv().await, Some(Frame::GoingAway));
+    assert_eq!(out_rx.recv().await, None, "a session opened after the stop answered");
+    drop(late_tx);
+}
+
+/// `Drain::finish` gives up after its timeout and reports the sessions still open.
+#[tokio::test]
+async fn drain_finish_reports_sessions_that_stay_open() {
+    let drain = Arc::new(crate::Drain::default());
+    let (guard, mut stopping) = drain.session();
+    drain.stop();
+    assert!(stopping.changed().await.is_ok() && *stopping.borrow());
+    assert_eq!(drain.finish(Duration::from_millis(50)).await, 1);
+    let waiter = {
+        let drain = Arc::clone(&drain);
+        tokio::spawn(async move { drain.finish(Duration::from_secs(5)).await })
+    };
+    tokio::time::sleep(Duration::from_millis(20)).await;
+    drop(guard);
+    assert_eq!(waiter.await.unwrap(), 0);
+}
+
+/// A WebSocket allocation is read in one typed pass with every field of the body, and answered
+/// as the same body over HTTP is; errors keep the message's `seq`.
+#[tokio::test]
+async fn websocket_messages_carry_every_field_and_answer_as_http() {
+    let (state, _writer) = state(Limits::default()).await;
+    // Every field of the body, set, comes through a message written by hand (not by
+    // `ClientMessage`'s own serialisation).
+    let full = AllocateBody {
+        experiment: Some("e".to_owned()),
+        fleet: Some("f".to_owned()),
+        seed: Some(3),
+        width: Some(12),
+        ..direct_body()
+    };
+    let mut full_message = tree(&full);
+    full_message["seq"] = json!(4);
+    full_message["type"] = json!("allocate");
+    assert_eq!(
+        ClientMessage::parse(&full_message.to_string()),
+        Ok(ClientMessage::Allocate { seq: 4, body: Box::new(full) })
+    );
+    let text = serde_json::to_string(&allocate(9)).unwrap();
+    let answer = |text: String| {
+        let state = state.clone();
+        async move {
+            let reply = crate::ws::answer(&state, &text).await;
+            serde_json::from_str::<dcmrta_api::ServerMessage>(&reply)
+                .unwrap_or_else(|e| panic!("{reply}: {e}"))
+        }
+    };
+    let reply = answer(text.clone()).await;
+    assert_eq!(reply.seq, Some(9));
+    let ws = decision_of(&reply);
+    let app = crate::app(state.clone());
+    let http: Decision = post(&app, "/v1/allocate", &direct_body()).await.json();
+    assert_eq!((ws.task_id, &ws.distances), (http.task_id, &http.distances));
+    assert_eq!(ws.task_id, 8);
+    // A repeated key is refused, under the message's number when it can be read.
+    let reply = answer(text.replacen('{', "{\"policy\":\"rbts\",", 1)).await;
+    assert_eq!(reply.seq, Some(9));
+    let problem = problem_of(&reply);
+    assert!(problem.detail.contains("duplicate field"), "{problem:?}");
+    let reply = answer(text.replacen("\"free_robot\":1", "\"free_robot\":77", 1)).await;
+    assert_eq!(reply.seq, Some(9));
+    assert_eq!(problem_of(&reply).status, 422, "{reply:?}");
+}
