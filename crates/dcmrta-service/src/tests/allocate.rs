@@ -5,12 +5,11 @@ use std::sync::Arc;
 
 use axum::body::Body;
 use axum::http::{Request, StatusCode, header};
-use dcmrta_alloc::{AllocationRequest, Policy, Rbts, RobotState, Task};
+use dcmrta_alloc::{Rbts, RobotState, Task};
 use dcmrta_api::{
     AllocateBody, BatchDecision, Decision, Distance, OutcomeBody, ProblemKind, Score, TaskBody,
 };
 use dcmrta_layout::{Cell, CellKind};
-use dcmrta_nav::{Connectivity, GridNav};
 use serde_json::{Value, json};
 use tower::ServiceExt;
 
@@ -45,7 +44,7 @@ async fn mpdm_on_direct_takes_the_nearest_pickup_and_reports_k_and_l() {
 #[tokio::test]
 async fn rbts_on_layout_a_matches_the_policy_in_process() {
     let (app, _writer) = default_app().await;
-    let layout = Arc::new(dcmrta_layout::builtin("A").unwrap());
+    let layout = dcmrta_layout::builtin("A").unwrap();
     let cells = layout.main_area();
     let pick = |i: usize| cells[(i * 7919) % cells.len()];
     let robots: Vec<RobotState> = (0..6)
@@ -59,18 +58,7 @@ async fn rbts_on_layout_a_matches_the_policy_in_process() {
     let queue: Vec<Task> = (0..8)
         .map(|i| Task { id: 100 + i as u64, origin: pick(10 + i), destination: pick(30 + i) })
         .collect();
-    let nav = GridNav::new(Arc::clone(&layout), Connectivity::Four);
-    let request = AllocationRequest {
-        time: 0.0,
-        free_robot: 0,
-        robots: &robots,
-        queue: &queue,
-        nav: &nav,
-        extent: (64, 64),
-    };
-    let expected = Rbts
-        .choose(&request, &mut <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0))
-        .unwrap();
+    let expected = choose_in_process(&Rbts, "A", &robots, &queue);
     let r = post(&app, "/v1/allocate", &scene_body("A", &robots, &queue, "rbts")).await;
     assert_eq!(r.status, StatusCode::OK, "{r}");
     let d: Decision = r.json();

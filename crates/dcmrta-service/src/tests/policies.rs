@@ -12,14 +12,12 @@ use std::time::Duration;
 use axum::Router;
 use axum::body::Body;
 use axum::http::{Request, StatusCode, header};
-use dcmrta_alloc::{AllocationRequest, Policy, RobotState, Task};
+use dcmrta_alloc::{RobotState, Task};
 use dcmrta_api::{
     AllocateBody, BatchDecision, Decision, NewExperiment, PolicyInfo, PolicyList, PolicyUpload,
     ProblemKind, Ready, Unit,
 };
-use dcmrta_nav::{Connectivity, GridNav};
 use dcmrta_policy::{Card, Init, Network, export};
-use rand::SeedableRng;
 use serde_json::json;
 
 use super::postgres::TestDatabase;
@@ -117,17 +115,7 @@ fn in_process_choice(model_file: &Path) -> (u64, Vec<Option<f32>>) {
     let policy =
         dcmrta_policy::OnnxPolicy::from_bytes(name, &std::fs::read(model_file).unwrap()).unwrap();
     let (robots, queue) = scene();
-    let layout = Arc::new(dcmrta_layout::builtin("A").unwrap());
-    let nav = GridNav::new(Arc::clone(&layout), Connectivity::Four);
-    let request = AllocationRequest {
-        time: 0.0,
-        free_robot: 0,
-        robots: &robots,
-        queue: &queue,
-        nav: &nav,
-        extent: (layout.width(), layout.height()),
-    };
-    let choice = policy.choose(&request, &mut rand_chacha::ChaCha8Rng::seed_from_u64(0)).unwrap();
+    let choice = choose_in_process(&policy, "A", &robots, &queue);
     (
         queue[choice.index].id,
         choice.scores.iter().map(|s| s.is_finite().then_some(*s as f32)).collect(),

@@ -8,11 +8,12 @@ use std::time::Duration;
 use axum::Router;
 use axum::body::{Body, Bytes};
 use axum::http::{HeaderMap, Request, StatusCode, header};
-use dcmrta_alloc::{RobotState, Task};
+use dcmrta_alloc::{AllocationRequest, Choice, Policy, RobotState, Task};
 use dcmrta_api::{
     AllocateBody, Arm, BatchBody, Decision, NewExperiment, PROBLEM_JSON, Point, Problem,
     ProblemKind, Reply, RobotBody, ServerMessage, TaskBody, Unit,
 };
+use dcmrta_nav::{Connectivity, GridNav};
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 use serde_json::Value;
@@ -178,6 +179,28 @@ pub fn direct_body() -> AllocateBody {
         fleet: None,
         seed: None,
     }
+}
+
+/// What `policy` chooses in process for the first of `robots` on the built-in `layout` with
+/// 4-connected A* distances: the service must answer [`scene_body`] the same.
+pub fn choose_in_process(
+    policy: &dyn Policy,
+    layout: &str,
+    robots: &[RobotState],
+    queue: &[Task],
+) -> Choice {
+    let layout = Arc::new(dcmrta_layout::builtin(layout).unwrap());
+    let nav = GridNav::new(Arc::clone(&layout), Connectivity::Four);
+    let request = AllocationRequest {
+        time: 0.0,
+        free_robot: 0,
+        robots,
+        queue,
+        nav: &nav,
+        extent: (layout.width(), layout.height()),
+    };
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+    policy.choose(&request, &mut rng).unwrap()
 }
 
 /// A request on `layout` for a simulator's robots and queue, robot 1 free, decided by `policy`.
