@@ -1,11 +1,12 @@
 //! Hostile input and decision denial against a real server: every case is answered with a
 //! precise problem, costs nothing that outlives it, and leaves the server answering at once.
 
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use dcmrta_alloc::{Lookahead, Policy};
+use dcmrta_api::{AllocateBody, Decision, PROBLEM_JSON, Problem, ProblemKind, Unit};
 
-use super::*;
+use super::support::*;
 
 /// The resident set of process `pid`, in KiB.
 fn rss_kib(pid: u32) -> u64 {
@@ -24,8 +25,7 @@ fn healthz_latency(server: &Server) -> Duration {
     (0..3)
         .map(|_| {
             let started = Instant::now();
-            let (status, _) = server.json("GET", "/healthz", false, "");
-            assert_eq!(status, 200);
+            assert_eq!(server.get("/healthz").status, 200);
             started.elapsed()
         })
         .min()
@@ -57,30 +57,26 @@ fn gcd(a: usize, b: usize) -> usize {
 /// free one with `remaining` seconds left.
 fn body(layout: &str, policy: &str, robots: usize, tasks: usize, remaining: f64) -> String {
     let cells = usable_cells(layout);
-    let at = |i: usize| {
-        let (x, y) = cells[i % cells.len()];
-        json!({"x": x, "y": y})
+    let at = |i: usize| cells[i % cells.len()];
+    let body = AllocateBody {
+        layout: layout.to_owned(),
+        robots: (0..robots)
+            .map(|i| robot(i as u64, at(i), if i == 0 { 0.0 } else { remaining }))
+            .collect(),
+        queue: (0..tasks).map(|i| task(1000 + i as u64, at(3 * i + 1), at(3 * i + 2))).collect(),
+        free_robot: 0,
+        policy: Some(policy.to_owned()),
+        ..allocate_body(layout)
     };
-    let robots: Vec<Value> = (0..robots)
-        .map(|i| {
-            json!({
-                "id": i, "position": at(i),
-                "remaining_time": if i == 0 { 0.0 } else { remaining }
-            })
-        })
-        .collect();
-    let queue: Vec<Value> = (0..tasks)
-        .map(|i| json!({"id": 1000 + i, "origin": at(3 * i + 1), "destination": at(3 * i + 2)}))
-        .collect();
-    json!({"layout": layout, "robots": robots, "queue": queue, "free_robot": 0, "policy": policy})
-        .to_string()
+    serde_json::to_string(&body).unwrap()
 }
 
 /// Method, path, whether to send the admin token, body.
 type Request = (&'static str, String, bool, String);
 
-fn slug(problem: &Value) -> &str {
-    problem["type"].as_str().and_then(|t| t.rsplit('/').next()).unwrap_or_default()
+/// The problem kind of an answer, `None` for an answer that is not a known problem.
+fn kind_of(r: &Response) -> Option<ProblemKind> {
+    serde_json::from_str::<Problem>(&r.body).ok().and_then(|p| p.problem_kind())
 }
 
 /// The most tasks of a `lookahead` request over `robots` robots that `--max-decision-cost`
@@ -95,76 +91,69 @@ fn hostile_inputs_are_refused_precisely_and_cost_nothing_lasting() {
     let server = Server::start(&sqlite_url(&dir), &[]);
     let pid = server.child.id();
     // Warm up: the first decision loads what every later one shares.
-    let (status, d) =
-        server.json("POST", "/v1/allocate", false, &body("direct", "mpdm", 3, 3, 1.0));
-    assert_eq!(status, 200, "{d}");
+    let r = server.http("POST", "/v1/allocate", false, &body("direct", "mpdm", 3, 3, 1.0));
+    assert_eq!(r.status, 200, "{r}");
     let rss_before = rss_kib(pid);
     let allocate = |layout: &str, policy: &str, robots, tasks, remaining| {
         ("POST", "/v1/allocate".to_owned(), false, body(layout, policy, robots, tasks, remaining))
     };
     let lookahead_max = largest_accepted_lookahead(1000, 200_000_000);
     #[rustfmt::skip]
-    let cases: Vec<(Request, u16, &str)> = vec![
+    let cases: Vec<(Request, u16, Option<ProblemKind>)> = vec![
         // Sizes are checked before anything is built.
-        (allocate("direct:100000x100000", "mpdm", 2, 2, 1.0), 422, "invalid-size"),
-        (allocate("direct:40000x40000", "mpdm", 2, 2, 1.0), 422, "invalid-size"),
-        (allocate("direct:4294967295x4294967295", "mpdm", 2, 2, 1.0), 422, "invalid-size"),
-        (allocate("direct:99999999999x1", "mpdm", 2, 2, 1.0), 422, "unknown-layout"),
-        (allocate("direct:0x64", "mpdm", 2, 2, 1.0), 422, "invalid-size"),
+        (allocate("direct:100000x100000", "mpdm", 2, 2, 1.0), 422, Some(ProblemKind::InvalidSize)),
+        (allocate("direct:40000x40000", "mpdm", 2, 2, 1.0), 422, Some(ProblemKind::InvalidSize)),
+        (allocate("direct:4294967295x4294967295", "mpdm", 2, 2, 1.0), 422, Some(ProblemKind::InvalidSize)),
+        (allocate("direct:99999999999x1", "mpdm", 2, 2, 1.0), 422, Some(ProblemKind::UnknownLayout)),
+        (allocate("direct:0x64", "mpdm", 2, 2, 1.0), 422, Some(ProblemKind::InvalidSize)),
         // A valid large direct floor is only its bounds: answered, and cheap.
-        (allocate("direct:4096x4096", "mpdm", 2, 2, 1.0), 200, ""),
-        (allocate("direct:4096X4096", "rbts", 2, 2, 1.0), 200, ""),
+        (allocate("direct:4096x4096", "mpdm", 2, 2, 1.0), 200, None),
+        (allocate("direct:4096X4096", "rbts", 2, 2, 1.0), 200, None),
         // Generated layouts are capped by area (and aliases are one name).
-        (allocate("gen:4096x4096", "mpdm", 2, 2, 1.0), 422, "layout-too-large"),
-        (allocate("gen:04096x4096", "mpdm", 2, 2, 1.0), 422, "layout-too-large"),
-        (allocate("gen:4096X4096", "mpdm", 2, 2, 1.0), 422, "layout-too-large"),
-        (allocate("gen:1x1", "mpdm", 2, 2, 1.0), 422, "invalid-size"),
-        (allocate("gen:4097x1", "mpdm", 2, 2, 1.0), 422, "invalid-size"),
+        (allocate("gen:4096x4096", "mpdm", 2, 2, 1.0), 422, Some(ProblemKind::LayoutTooLarge)),
+        (allocate("gen:04096x4096", "mpdm", 2, 2, 1.0), 422, Some(ProblemKind::LayoutTooLarge)),
+        (allocate("gen:4096X4096", "mpdm", 2, 2, 1.0), 422, Some(ProblemKind::LayoutTooLarge)),
+        (allocate("gen:1x1", "mpdm", 2, 2, 1.0), 422, Some(ProblemKind::InvalidSize)),
+        (allocate("gen:4097x1", "mpdm", 2, 2, 1.0), 422, Some(ProblemKind::InvalidSize)),
         // Policies' costs are bounded before they start.
-        (allocate("direct", "lookahead", 1000, 1000, 1.0), 422, "too-expensive"),
-        (allocate("direct", "lookahead", 1000, lookahead_max + 1, 1.0), 422, "too-expensive"),
+        (allocate("direct", "lookahead", 1000, 1000, 1.0), 422, Some(ProblemKind::TooExpensive)),
+        (allocate("direct", "lookahead", 1000, lookahead_max + 1, 1.0), 422, Some(ProblemKind::TooExpensive)),
         // Every accepted number stays finite through the network.
-        (allocate("direct", "dcmrta/A", 5, 5, 1e308), 422, "invalid-number"),
-        (allocate("direct", "mpdm", 5, 5, 1e308), 422, "invalid-number"),
-        (allocate("direct", "mpdm", 5, 5, 1e6 + 1.0), 422, "invalid-number"),
-        (allocate("direct", "dcmrta/A", 5, 5, 1e6), 200, ""),
-        (allocate("direct", "lookahead", 5, 5, 1e6), 200, ""),
+        (allocate("direct", "dcmrta/A", 5, 5, 1e308), 422, Some(ProblemKind::InvalidNumber)),
+        (allocate("direct", "mpdm", 5, 5, 1e308), 422, Some(ProblemKind::InvalidNumber)),
+        (allocate("direct", "mpdm", 5, 5, 1e6 + 1.0), 422, Some(ProblemKind::InvalidNumber)),
+        (allocate("direct", "dcmrta/A", 5, 5, 1e6), 200, None),
+        (allocate("direct", "lookahead", 5, 5, 1e6), 200, None),
         // Names by one rule: no '.', '..' or hidden names anywhere.
-        (("PUT", "/v1/layouts/..".to_owned(), true, SMALL_MAP.to_owned()), 422, "invalid-layout-name"),
-        (("PUT", "/v1/layouts/.".to_owned(), true, SMALL_MAP.to_owned()), 422, "invalid-layout-name"),
-        (("PUT", "/v1/layouts/%2E%2E".to_owned(), true, SMALL_MAP.to_owned()), 422, "invalid-layout-name"),
-        (("PUT", "/v1/layouts/.hidden".to_owned(), true, SMALL_MAP.to_owned()), 422, "invalid-layout-name"),
-        (("PUT", "/v1/policies/..".to_owned(), true, "x".to_owned()), 422, "invalid-policy-name"),
+        (("PUT", "/v1/layouts/..".to_owned(), true, SMALL_MAP.to_owned()), 422, Some(ProblemKind::InvalidLayoutName)),
+        (("PUT", "/v1/layouts/.".to_owned(), true, SMALL_MAP.to_owned()), 422, Some(ProblemKind::InvalidLayoutName)),
+        (("PUT", "/v1/layouts/%2E%2E".to_owned(), true, SMALL_MAP.to_owned()), 422, Some(ProblemKind::InvalidLayoutName)),
+        (("PUT", "/v1/layouts/.hidden".to_owned(), true, SMALL_MAP.to_owned()), 422, Some(ProblemKind::InvalidLayoutName)),
+        (("PUT", "/v1/policies/..".to_owned(), true, "x".to_owned()), 422, Some(ProblemKind::InvalidPolicyName)),
         (("POST", "/v1/experiments".to_owned(), true,
-          json!({"name": "..", "unit": "robot", "arms": [{"policy": "mpdm"}, {"policy": "rbts"}]}).to_string()),
-         422, "invalid-experiment-name"),
+          serde_json::to_string(&two_arms("..", Unit::Robot)).unwrap()),
+         422, Some(ProblemKind::InvalidExperimentName)),
         // Every error body is problem JSON, the API page's files included.
-        (("GET", "/docs/no-such-file.js".to_owned(), false, String::new()), 404, "not-found"),
+        (("GET", "/docs/no-such-file.js".to_owned(), false, String::new()), 404, Some(ProblemKind::NotFound)),
     ];
     for ((method, path, auth, body), status, expected) in &cases {
-        let (got, content_type, text) = server.http(method, path, *auth, body);
+        let r = server.http(method, path, *auth, body);
         let shown = format!("{method} {path} {}", &body[..body.len().min(120)]);
-        assert_eq!(got, *status, "{shown}: {text}");
-        if !expected.is_empty() {
-            assert_eq!(content_type, "application/problem+json", "{shown}: {text}");
-            let problem: Value = serde_json::from_str(&text).unwrap();
-            assert_eq!(slug(&problem), *expected, "{shown}: {text}");
+        assert_eq!(r.status, *status, "{shown}: {r}");
+        if expected.is_some() {
+            assert_eq!(r.content_type(), PROBLEM_JSON, "{shown}: {r}");
+            assert_eq!(r.problem().problem_kind(), *expected, "{shown}: {r}");
         } else {
-            let decision: Value = serde_json::from_str(&text).unwrap();
-            assert!(decision["scores"].as_array().is_some_and(|s| !s.is_empty()), "{text}");
+            assert!(!r.json::<Decision>().scores.is_empty(), "{r}");
         }
         let latency = healthz_latency(&server);
         assert!(latency < Duration::from_millis(100), "{shown}: /healthz took {latency:?}");
     }
     // Unknown learned policies are not remembered.
     for i in 0..3000 {
-        let (status, p) = server.json(
-            "POST",
-            "/v1/allocate",
-            false,
-            &body("direct", &format!("dcmrta/no-such-policy-{i}"), 2, 2, 1.0),
-        );
-        assert_eq!((status, slug(&p)), (422, "unknown-policy"), "{p}");
+        let policy = format!("dcmrta/no-such-policy-{i}");
+        let r = server.http("POST", "/v1/allocate", false, &body("direct", &policy, 2, 2, 1.0));
+        assert_eq!((r.status, kind_of(&r)), (422, Some(ProblemKind::UnknownPolicy)), "{r}");
     }
     let grown_mib = rss_kib(pid).saturating_sub(rss_before) / 1024;
     assert!(grown_mib < 64, "RSS grew by {grown_mib} MiB over the hostile inputs");
@@ -188,35 +177,39 @@ fn worst_case_decisions_cannot_deny_service() {
         body("C-256", "lookahead", 1000, lookahead_max, 1.0),
     ];
     let started = Instant::now();
-    let answers: Vec<(u16, Value)> = std::thread::scope(|scope| {
+    let answers: Vec<Response> = std::thread::scope(|scope| {
         let handles: Vec<_> = (0..100)
             .map(|i| {
                 let body = &worst[i % worst.len()];
                 let addr = server.addr.clone();
                 scope.spawn(move || {
-                    try_json(&addr, "POST", "/v1/allocate", body).expect("an answer, not a reset")
+                    try_request(&addr, "POST", "/v1/allocate", "", body)
+                        .expect("an answer, not a reset")
                 })
             })
             .collect();
         handles.into_iter().map(|h| h.join().unwrap()).collect()
     });
     let took = started.elapsed();
-    let mut by_status = std::collections::BTreeMap::<(u16, String), usize>::new();
-    for (status, v) in &answers {
-        let kind = if *status == 200 { String::new() } else { slug(v).to_owned() };
-        *by_status.entry((*status, kind)).or_default() += 1;
+    let mut by_status = std::collections::BTreeMap::<(u16, &str), usize>::new();
+    for r in &answers {
+        let kind = if r.status == 200 { None } else { kind_of(r) };
+        *by_status.entry((r.status, kind.map_or("", ProblemKind::slug))).or_default() += 1;
     }
     println!("100 worst-case decisions in {took:?}: {by_status:?}");
-    for (status, kind) in by_status.keys() {
+    for r in &answers {
+        let kind = kind_of(r);
         assert!(
-            *status == 200 || (*status == 503 && (kind == "overloaded" || kind == "timeout")),
-            "unexpected answer {status} {kind}: {by_status:?}"
+            r.status == 200
+                || (r.status == 503
+                    && matches!(kind, Some(ProblemKind::Overloaded | ProblemKind::Timeout))),
+            "unexpected answer {r}: {by_status:?}"
         );
     }
     let started = Instant::now();
-    let (status, d) = server.json("POST", "/v1/allocate", false, &allocate_body("direct"));
+    let r = server.post("/v1/allocate", &allocate_body("direct"));
     let cheap = started.elapsed();
-    assert_eq!(status, 200, "{d}");
+    assert_eq!(r.status, 200, "{r}");
     assert!(cheap < Duration::from_secs(1), "an MPDM decision afterwards took {cheap:?}");
     assert!(server.stop().success());
 }
@@ -232,13 +225,13 @@ fn sigkill_under_load(url: &str, mode: &str) -> (usize, usize) {
                 let stop = &stop;
                 scope.spawn(move || {
                     let mut ids = Vec::new();
-                    let body = allocate_body("direct");
+                    let body = serde_json::to_string(&allocate_body("direct")).unwrap();
                     while !stop.load(std::sync::atomic::Ordering::Relaxed) {
-                        match try_json(&addr, "POST", "/v1/allocate", &body) {
-                            Some((200, d)) => {
-                                ids.push(d["decision_id"].as_str().unwrap().to_owned())
+                        match try_request(&addr, "POST", "/v1/allocate", "", &body) {
+                            Some(r) if r.status == 200 => {
+                                ids.push(r.json::<Decision>().decision_id)
                             }
-                            Some((status, p)) => panic!("{status} {p}"),
+                            Some(r) => panic!("{r}"),
                             None => break, // the server is gone
                         }
                     }
@@ -247,16 +240,14 @@ fn sigkill_under_load(url: &str, mode: &str) -> (usize, usize) {
             })
             .collect();
         std::thread::sleep(Duration::from_millis(1500));
-        let pid = server.child.id().to_string();
-        assert!(Command::new("kill").args(["-KILL", &pid]).status().unwrap().success());
+        server.signal("KILL");
         std::thread::sleep(Duration::from_millis(200));
         stop.store(true, std::sync::atomic::Ordering::Relaxed);
         clients.into_iter().flat_map(|c| c.join().unwrap()).collect()
     });
     drop(server);
     assert!(answered.len() > 50, "only {} decisions answered before the kill", answered.len());
-    let logged: std::collections::HashSet<String> =
-        runtime().block_on(logged_decisions(url)).into_iter().map(|r| r.0).collect();
+    let logged: std::collections::HashSet<String> = logged_ids(url).into_iter().collect();
     let missing = answered.iter().filter(|id| !logged.contains(*id)).count();
     println!(
         "{mode} mode: {} answered before SIGKILL, {} logged, {missing} missing",
@@ -290,8 +281,8 @@ fn sigkill_in_sync_mode_loses_no_answered_decision_sqlite() {
 
 #[test]
 fn sigkill_in_sync_mode_loses_no_answered_decision_postgres() {
-    let Some((url, _guard)) = fresh_postgres() else { return };
-    sigkill_in_sync_mode_loses_no_answered_decision(&url);
+    let Some(database) = TestDatabase::create() else { return };
+    sigkill_in_sync_mode_loses_no_answered_decision(database.url());
 }
 
 /// Limits beyond what the runtime can represent are clamped, not a panic at start.
@@ -300,7 +291,7 @@ fn absurd_limit_flags_start_a_working_server() {
     let dir = temp_dir("absurd-flags");
     let max = u64::MAX.to_string();
     let server = Server::start(&sqlite_url(&dir), &["--max-in-flight", &max]);
-    let (status, d) = server.json("POST", "/v1/allocate", false, &allocate_body("direct"));
-    assert_eq!(status, 200, "{d}");
+    let r = server.post("/v1/allocate", &allocate_body("direct"));
+    assert_eq!(r.status, 200, "{r}");
     assert!(server.stop().success());
 }
