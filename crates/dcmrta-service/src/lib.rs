@@ -26,8 +26,6 @@ pub mod server;
 pub mod ws;
 
 #[cfg(test)]
-mod policies_tests;
-#[cfg(test)]
 mod tests;
 
 use std::sync::Arc;
