@@ -138,9 +138,9 @@ async fn writes_are_refused_without_a_configured_token() {
         "no token",
     );
     // Every admin endpoint names itself, not the layouts.
-    let (mut state, _writer) = state(Limits::default()).await;
-    state.admin_token = None;
-    let r = post(&app(state), "/v1/experiments", &two_arms("e", dcmrta_api::Unit::Robot)).await;
+    let (mut other, _other_writer) = super::support::state(Limits::default()).await;
+    other.admin_token = None;
+    let r = post(&app(other), "/v1/experiments", &two_arms("e", dcmrta_api::Unit::Robot)).await;
     assert_problem(
         &r,
         401,
