@@ -239,7 +239,8 @@ mod tests {
     fn learned_policy_names() {
         assert_eq!(
             policy_error("dcmrta/../x"),
-            "bad policy 'dcmrta/../x': expected dcmrta/<name> with a plain name"
+            "bad policy 'dcmrta/../x': expected dcmrta/<name> or dcmrta/<name>@<version> with \
+             plain names"
         );
         let e = policy_error("missing-policy.onnx");
         assert!(

@@ -22,16 +22,13 @@ use dcmrta_api::{
     RobotBody, Score, TaskBody,
 };
 
-use super::AppState;
 use super::db::DecisionRow;
 use super::db::now_ms;
 use super::policies::Resolved;
 use super::problem::{ApiError, ApiJson, ProblemKind};
 use super::registry::{Entry, Map};
+use crate::state::AppState;
 use dcmrta_api::{Experiment, Unit};
-
-/// The version reported for the baseline policies.
-pub const POLICY_VERSION: &str = env!("CARGO_PKG_VERSION");
 
 /// A parsed request: everything a policy needs, checked.
 pub struct Scene {

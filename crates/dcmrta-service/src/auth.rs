@@ -11,8 +11,8 @@ use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 use subtle::ConstantTimeEq;
 
-use crate::AppState;
 use crate::problem::ApiError;
+use crate::state::AppState;
 
 /// Proof that a request carries the admin token: take it as a handler argument (before the
 /// body), and a request without the token is refused before its body is read.

@@ -28,12 +28,12 @@ use dcmrta_api::{
     Arm, ArmReport, Comparison, Experiment, ExperimentList, NewExperiment, Report, Unit,
 };
 
-use super::AppState;
 use super::auth::Admin;
 use super::cache::{Cached, Expiring, stale_or_unavailable};
 use super::db::now_ms;
 use super::db::{Db, StoredExperiment};
 use super::problem::{ApiError, ApiJson, ProblemKind};
+use crate::state::AppState;
 use dcmrta_stats::{Sample, arm_index, unit_hash, welch};
 
 /// Most arms of one experiment.

@@ -6,7 +6,8 @@ use axum::routing::get;
 use dcmrta_api::{Health, Ready};
 
 use crate::problem::{ApiError, ApiJson};
-use crate::{AppState, allocate, metrics};
+use crate::state::AppState;
+use crate::{allocate, metrics};
 
 /// The routes of this module.
 pub fn router() -> Router<AppState> {

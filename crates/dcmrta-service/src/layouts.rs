@@ -9,10 +9,10 @@ use axum::http::StatusCode;
 
 use dcmrta_api::{LayoutDetail, LayoutInfo, LayoutList};
 
-use super::AppState;
 use super::auth::Admin;
 use super::problem::{ApiError, ApiJson};
 use super::registry::{Entry, Map, is_builtin, summary_counts};
+use crate::state::AppState;
 
 fn info(entry: &Entry) -> LayoutInfo {
     let (width, height) = match &entry.map {

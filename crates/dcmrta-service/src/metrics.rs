@@ -28,7 +28,7 @@ use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 use tracing::Instrument;
 
-use super::AppState;
+use crate::state::AppState;
 
 /// Upper bounds of the decision-time histogram, seconds.
 const BUCKETS: [f64; 12] =

@@ -270,7 +270,7 @@ pub async fn serve() -> Response {
 
 /// The API's own description: `/openapi.json`, the interactive page at `/docs` and the
 /// problem types at `/problems/{slug}`.
-pub fn router() -> axum::Router<super::AppState> {
+pub fn router() -> axum::Router<crate::state::AppState> {
     // The API page: Swagger UI's own files, reading the description from /openapi.json.
     let docs = utoipa_swagger_ui::SwaggerUi::new("/docs")
         .config(utoipa_swagger_ui::Config::new(["/openapi.json"]));

@@ -14,8 +14,8 @@ use std::time::Duration;
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
 
-use super::AppState;
 use super::db::StoredOutcome;
+use crate::state::AppState;
 use dcmrta_api::{Outcome, OutcomeBody};
 
 use super::db::now_ms;

@@ -42,14 +42,16 @@ use dcmrta_alloc::{BASELINE_NAMES, Policy, baseline};
 use dcmrta_policy::{Card, OnnxPolicy, PolicySpec, PolicySpecError};
 use sqlx::Row;
 
-use super::AppState;
 use super::auth::Admin;
+use crate::state::AppState;
 use dcmrta_api::{OnnxModel, PolicyInfo, PolicyList, PolicyUpload, PolicyVersion};
 
-use super::allocate::POLICY_VERSION;
 use super::cache::{Cached, Expiring, stale_or_unavailable};
 use super::db::{Db, now_ms};
 use super::problem::{ApiError, ApiJson, ProblemKind};
+
+/// The version reported for the baseline policies.
+pub const POLICY_VERSION: &str = env!("CARGO_PKG_VERSION");
 
 /// The prefix of learned policies' names in requests.
 pub use dcmrta_policy::LEARNED_PREFIX;

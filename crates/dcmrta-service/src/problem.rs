@@ -13,7 +13,10 @@ use serde::Serialize;
 
 pub use dcmrta_api::{PROBLEM_JSON, Problem, ProblemKind};
 
-use super::server::BodyTimeout;
+/// Reading a request body failed because it had not arrived in full by its deadline.
+#[derive(Debug, Clone, Copy, thiserror::Error)]
+#[error("the request body did not arrive in full within {} ms", .0.as_millis())]
+pub struct BodyTimeout(pub std::time::Duration);
 
 /// Why a request failed.
 #[derive(Debug, Clone, PartialEq)]

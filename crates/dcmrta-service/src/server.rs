@@ -38,7 +38,7 @@ use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
 use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::{OwnedSemaphorePermit, Semaphore, watch};
 
-use super::problem::{ApiError, PROBLEM_JSON};
+use super::problem::{ApiError, BodyTimeout, PROBLEM_JSON};
 
 /// The limits of the accept loop (the per-request ones are in [`super::Limits`]).
 #[derive(Debug, Clone, Copy)]
@@ -237,11 +237,6 @@ impl AsyncWrite for Counted {
         Pin::new(&mut self.stream).poll_shutdown(cx)
     }
 }
-
-/// Reading a request body failed because it had not arrived in full by its deadline.
-#[derive(Debug, Clone, Copy, thiserror::Error)]
-#[error("the request body did not arrive in full within {} ms", .0.as_millis())]
-pub struct BodyTimeout(pub Duration);
 
 /// A request body that fails with [`BodyTimeout`] once its deadline has passed.
 ///

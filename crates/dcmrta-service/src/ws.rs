@@ -30,10 +30,10 @@ use futures_util::{Sink, SinkExt, Stream, StreamExt};
 
 use dcmrta_api::{ClientMessage, RecordedOutcome, Reply, ServerMessage};
 
-use super::AppState;
 use super::allocate::allocate_one;
 use super::outcomes;
 use super::problem::ApiError;
+use crate::state::AppState;
 
 /// A WebSocket frame, as far as the session cares.
 #[derive(Debug, Clone, PartialEq, Eq)]
