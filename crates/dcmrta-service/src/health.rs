@@ -7,14 +7,14 @@ use dcmrta_api::{Health, Ready};
 
 use crate::problem::{ApiError, ApiJson};
 use crate::state::AppState;
-use crate::{allocate, metrics};
+use crate::{allocate, telemetry};
 
 /// The routes of this module.
 pub fn router() -> Router<AppState> {
     Router::new()
         .route("/healthz", get(healthz))
         .route("/readyz", get(readyz))
-        .route("/metrics", get(metrics::serve))
+        .route("/metrics", get(telemetry::serve))
 }
 
 /// Liveness, database state and decision log counters.

@@ -24,6 +24,7 @@ pub mod problem;
 pub mod registry;
 pub mod server;
 pub mod state;
+pub mod telemetry;
 pub mod ws;
 
 #[cfg(test)]
@@ -41,13 +42,13 @@ pub fn app(state: AppState) -> Router {
         .merge(ws::router(&state))
         .merge(outcomes::router(&state))
         .merge(layouts::router(&state))
-        .merge(policies::router(&state))
-        .merge(experiments::router(&state))
+        .merge(policies::routes::router(&state))
+        .merge(experiments::routes::router(&state))
         .merge(health::router())
         .merge(openapi::router())
         .fallback(problem::not_found)
         .method_not_allowed_fallback(problem::method_not_allowed)
-        .route_layer(axum::middleware::from_fn_with_state(state.clone(), metrics::mark_route))
+        .route_layer(axum::middleware::from_fn_with_state(state.clone(), telemetry::mark_route))
         .with_state(state.clone())
         // A panic is a bug; answer it as a 500 problem rather than dropping the connection.
         .layer(tower_http::catch_panic::CatchPanicLayer::custom(|_| {
@@ -60,5 +61,5 @@ pub fn app(state: AppState) -> Router {
         ))
         // Outermost, so that every answer (unknown paths and caught panics included) is counted
         // and carries a request id.
-        .layer(axum::middleware::from_fn_with_state(state, metrics::track))
+        .layer(axum::middleware::from_fn_with_state(state, telemetry::track))
 }

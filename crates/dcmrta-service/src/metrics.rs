@@ -20,15 +20,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::sync::atomic::{AtomicI64, AtomicU64, Ordering};
 use std::sync::{Mutex, PoisonError};
-use std::time::{Duration, Instant};
-
-use axum::extract::{MatchedPath, Request, State};
-use axum::http::{HeaderName, HeaderValue, header};
-use axum::middleware::Next;
-use axum::response::{IntoResponse, Response};
-use tracing::Instrument;
-
-use crate::state::AppState;
+use std::time::Duration;
 
 /// Upper bounds of the decision-time histogram, seconds.
 const BUCKETS: [f64; 12] =
@@ -76,7 +68,7 @@ impl Metrics {
     }
 
     /// Interns a route pattern (there are a dozen; they live as long as the process).
-    fn route(&self, path: &str) -> &'static str {
+    pub(crate) fn route(&self, path: &str) -> &'static str {
         let mut routes = self.routes.lock().unwrap_or_else(PoisonError::into_inner);
         if let Some(r) = routes.iter().find(|r| **r == path) {
             return r;
@@ -86,13 +78,15 @@ impl Metrics {
         leaked
     }
 
-    fn request(&self, route: &'static str, status: u16) {
+    pub(crate) fn request(&self, route: &'static str, status: u16) {
         let mut map = self.requests.lock().unwrap_or_else(PoisonError::into_inner);
         *map.entry((route, status)).or_insert(0) += 1;
     }
 
     /// The exposition text.
-    pub fn render(&self, state: &AppState) -> String {
+    /// The exposition, with the decision log's counters `log` and the database's failed
+    /// operations `db_errors`.
+    pub fn render(&self, log: &dcmrta_api::LogStats, db_errors: u64) -> String {
         let mut out = String::with_capacity(4096);
         out.push_str("# HELP dcmrta_http_requests_total Answered HTTP requests.\n");
         out.push_str("# TYPE dcmrta_http_requests_total counter\n");
@@ -126,7 +120,6 @@ impl Metrics {
             let _ =
                 writeln!(out, "dcmrta_decision_seconds_count{{policy=\"{policy}\"}} {cumulative}");
         }
-        let log = state.log.stats();
         let gauges: [(&str, &str, &str, String); 8] = [
             ("dcmrta_ws_sessions", "gauge", "Open WebSocket sessions.", {
                 self.ws_open.load(Ordering::Relaxed).to_string()
@@ -168,7 +161,7 @@ impl Metrics {
                 "dcmrta_db_errors_total",
                 "counter",
                 "Failed database operations.",
-                (state.registry.db().errors() + log.failed_attempts).to_string(),
+                (db_errors + log.failed_attempts).to_string(),
             ),
         ];
         for (name, kind, help, value) in gauges {
@@ -189,73 +182,4 @@ impl Drop for WsGuard<'_> {
 
 fn escape(label: &str) -> String {
     label.replace('\\', "\\\\").replace('"', "\\\"").replace('\n', "\\n")
-}
-
-/// The request-id header.
-pub static REQUEST_ID: HeaderName = HeaderName::from_static("x-request-id");
-
-/// The client's request id if it is usable (1–128 visible ASCII characters), else a new UUID.
-fn request_id(request: &Request) -> HeaderValue {
-    request
-        .headers()
-        .get(&REQUEST_ID)
-        .filter(|v| {
-            let b = v.as_bytes();
-            !b.is_empty() && b.len() <= 128 && b.iter().all(|c| c.is_ascii_graphic())
-        })
-        .cloned()
-        .unwrap_or_else(|| {
-            HeaderValue::from_str(&uuid::Uuid::new_v4().to_string())
-                .unwrap_or_else(|_| HeaderValue::from_static("invalid"))
-        })
-}
-
-/// The matched route pattern, handed from [`mark_route`] to [`track`] on the response.
-#[derive(Debug, Clone, Copy)]
-struct Route(&'static str);
-
-/// Route middleware: notes the matched route pattern on the response (routing has happened
-/// only inside the router, where [`track`] cannot see it).
-pub async fn mark_route(State(state): State<AppState>, request: Request, next: Next) -> Response {
-    let route = request.extensions().get::<MatchedPath>().map(|p| state.metrics.route(p.as_str()));
-    let mut response = next.run(request).await;
-    if let Some(route) = route {
-        response.extensions_mut().insert(Route(route));
-    }
-    response
-}
-
-/// Middleware: gives every request an id (echoed in `x-request-id`), counts it by route and
-/// status, and logs it (at debug level; 5xx at warn).
-pub async fn track(State(state): State<AppState>, mut request: Request, next: Next) -> Response {
-    let start = Instant::now();
-    let id = request_id(&request);
-    request.headers_mut().insert(REQUEST_ID.clone(), id.clone());
-    let method = request.method().clone();
-    // Every line logged while the request is served carries its id.
-    let span = tracing::info_span!("request", request_id = id.to_str().unwrap_or(""));
-    let mut response = next.run(request).instrument(span).await;
-    let route = response.extensions().get::<Route>().map_or("unmatched", |r| r.0);
-    let status = response.status().as_u16();
-    state.metrics.request(route, status);
-    let latency_us = u64::try_from(start.elapsed().as_micros()).unwrap_or(u64::MAX);
-    let request_id = id.to_str().unwrap_or("");
-    if status >= 500 {
-        tracing::warn!(request_id, %method, route, status, latency_us, "request failed");
-    } else {
-        tracing::debug!(request_id, %method, route, status, latency_us, "request");
-    }
-    response.headers_mut().insert(REQUEST_ID.clone(), id);
-    response
-}
-
-/// Prometheus metrics.
-#[utoipa::path(
-    get, path = "/metrics", operation_id = "metrics", tag = "service",
-    responses((status = 200, description = "Metrics in the Prometheus text exposition format 0.0.4", content_type = "text/plain; version=0.0.4",
-        example = "# TYPE dcmrta_http_requests_total counter\ndcmrta_http_requests_total{route=\"/v1/allocate\",status=\"200\"} 42\n"))
-)]
-pub async fn serve(State(state): State<AppState>) -> Response {
-    let text = state.metrics.render(&state);
-    ([(header::CONTENT_TYPE, "text/plain; version=0.0.4; charset=utf-8")], text).into_response()
 }
