@@ -1,5 +1,5 @@
-//! `GET /metrics` (Prometheus text exposition format 0.0.4) and the middleware that counts
-//! requests and tags each with a request id.
+//! The service's counters and their Prometheus text exposition (format 0.0.4), which
+//! [`telemetry`](crate::telemetry) fills per request and serves at `GET /metrics`.
 //!
 //! The exposition is written here rather than with `prometheus-client` or `metrics`: the
 //! service has six metric families with fixed label sets, which is some eighty lines of text

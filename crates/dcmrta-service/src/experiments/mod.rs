@@ -1,5 +1,6 @@
 //! A/B experiments: `POST|GET /v1/experiments`, `GET /v1/experiments/{name}`,
-//! `POST /v1/experiments/{name}/stop` and `GET /v1/experiments/{name}/report`.
+//! `POST /v1/experiments/{name}/stop` and `GET /v1/experiments/{name}/report` (the handlers
+//! are in [`routes`]).
 //!
 //! An experiment has a name (its id), two or more arms `{policy, weight}` and an assignment
 //! unit. An allocation request that names the experiment instead of a policy is routed to an

@@ -1,6 +1,7 @@
-//! The policy registry: the baselines, the learned policies shipped as files, and learned
-//! policies uploaded through `PUT /v1/policies/{name}`; and its handlers, `GET /v1/policies`,
-//! `GET|PUT|DELETE /v1/policies/{name}`.
+//! The policy registry: the baselines, the learned policies compiled into the binary (and
+//! those of a policies directory), and learned policies uploaded through
+//! `PUT /v1/policies/{name}`. Its handlers, `GET /v1/policies` and
+//! `GET|PUT|DELETE /v1/policies/{name}`, are in [`routes`].
 //!
 //! **Names.** An allocation request names a baseline (`random`, `mpdm`, `rbts`, `lookahead`),
 //! a learned policy `dcmrta/<name>` (its latest version) or one version of it,
