@@ -43,6 +43,9 @@ pub struct RemotePolicy {
     fleet: Option<String>,
     /// Every decision so far: (decision id, arm or policy, chosen task id).
     decisions: Mutex<Vec<RemoteDecision>>,
+    /// Whether every request carries a seed from the run's policy stream: for a policy that
+    /// draws randomness, and for every experiment (whose arms may).
+    sends_seed: bool,
 }
 
 /// One decision the service made, as `dcmrta ab` needs it to report the outcome.
@@ -125,6 +128,7 @@ impl RemotePolicy {
             experiment: None,
             fleet: None,
             decisions: Mutex::new(Vec::new()),
+            sends_seed: dcmrta_alloc::baseline(name).is_some_and(|p| p.draws_randomness()),
         })
     }
 
@@ -143,6 +147,7 @@ impl RemotePolicy {
             Self::connect(url, token, &format!("experiment:{experiment}"), layout, nav)?;
         policy.experiment = Some(experiment.to_owned());
         policy.fleet = fleet.map(str::to_owned);
+        policy.sends_seed = true;
         Ok(policy)
     }
 
@@ -300,9 +305,7 @@ impl Policy for RemotePolicy {
             experiment: self.experiment.clone(),
             fleet: self.fleet.clone(),
             // JSON numbers above 2^53 lose precision; keep the seed exact.
-            seed: (self.experiment.is_some()
-                || dcmrta_alloc::baseline(&self.name).is_some_and(|p| p.draws_randomness()))
-            .then(|| rng.next_u64() >> 11),
+            seed: self.sends_seed.then(|| rng.next_u64() >> 11),
         };
         let message = ClientMessage::Allocate { seq, body: Box::new(body) };
         let decision = match self.ask(&message, socket).map_err(PolicyError::Failed)? {

@@ -10,9 +10,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use dcmrta_alloc::{
-    AllocationRequest, BASELINE_NAMES, Policy, PolicyError, RobotState, Task, baseline,
-};
+use dcmrta_alloc::{AllocationRequest, Policy, PolicyError, RobotState, Task};
 use dcmrta_layout::Cell;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -46,16 +44,6 @@ pub struct Scene {
     pub fleet: Option<String>,
     /// Seed of the random policy (drawn if the request had none).
     pub seed: Option<u64>,
-}
-
-/// The policy called `name`, or the unknown-policy problem.
-pub fn policy(name: &str) -> Result<Box<dyn Policy>, ApiError> {
-    baseline(name).ok_or_else(|| {
-        ApiError::unprocessable(
-            ProblemKind::UnknownPolicy,
-            format!("unknown policy '{name}', expected one of {}", BASELINE_NAMES.join(", ")),
-        )
-    })
 }
 
 /// A seed from the operating system's randomness (through a v4 UUID).

@@ -7,7 +7,7 @@ use dcmrta_api::{Health, Ready};
 
 use crate::problem::{ApiError, ApiJson};
 use crate::state::AppState;
-use crate::{allocate, telemetry};
+use crate::telemetry;
 
 /// The routes of this module.
 pub fn router() -> Router<AppState> {
@@ -47,7 +47,7 @@ pub async fn readyz(State(state): State<AppState>) -> Result<ApiJson<Ready>, Api
     }
     let mut policies: Vec<String> = dcmrta_alloc::BASELINE_NAMES
         .iter()
-        .filter(|n| allocate::policy(n).is_ok())
+        .filter(|n| dcmrta_alloc::baseline(n).is_some())
         .map(|n| (*n).to_owned())
         .collect();
     policies.extend(state.policies.shipped());

@@ -20,22 +20,30 @@ pub fn unit_hash(experiment: &str, unit: &str) -> u64 {
     h ^ (h >> 31)
 }
 
-/// The arm of `hash` among arms of `weights`: the first whose cumulative weight exceeds
-/// `hash mod total weight` (0 when every weight is 0).
-pub fn arm_index(weights: &[u32], hash: u64) -> usize {
-    let total: u64 = weights.iter().map(|&w| u64::from(w)).sum();
+/// The arm of `hash` among arms of `weights` (in arm order): the first whose cumulative weight
+/// exceeds `hash mod total weight` (0 when every weight is 0). Takes the weights as an iterator
+/// so a caller need not collect them for every decision.
+pub fn arm_index<W>(weights: W, hash: u64) -> usize
+where
+    W: IntoIterator<Item = u32>,
+    W::IntoIter: Clone,
+{
+    let weights = weights.into_iter();
+    let total: u64 = weights.clone().map(u64::from).sum();
     if total == 0 {
         return 0;
     }
     let mut r = hash % total;
-    for (i, &w) in weights.iter().enumerate() {
+    let mut last = 0;
+    for (i, w) in weights.enumerate() {
         let w = u64::from(w);
         if r < w {
             return i;
         }
         r -= w;
+        last = i;
     }
-    weights.len() - 1
+    last
 }
 
 #[cfg(test)]
@@ -49,9 +57,8 @@ mod tests {
         assert_ne!(unit_hash("exp", "1"), unit_hash("exp", "2"));
         // The separator keeps ("ab", "c") and ("a", "bc") apart.
         assert_ne!(unit_hash("ab", "c"), unit_hash("a", "bc"));
-        let pinned: Vec<usize> = (0..16)
-            .map(|r| arm_index(&[1, 1], unit_hash("rbts-vs-mpdm", &r.to_string())))
-            .collect();
+        let pinned: Vec<usize> =
+            (0..16).map(|r| arm_index([1, 1], unit_hash("rbts-vs-mpdm", &r.to_string()))).collect();
         assert_eq!(pinned, PINNED_ARMS);
         assert_eq!(unit_hash("rbts-vs-mpdm", "1"), 5_284_456_229_880_735_556);
     }
@@ -63,18 +70,18 @@ mod tests {
     fn arms_are_drawn_in_proportion_to_their_weights() {
         let mut counts = [0usize; 2];
         for r in 0..40_000 {
-            counts[arm_index(&[1, 3], unit_hash("w", &r.to_string()))] += 1;
+            counts[arm_index([1, 3], unit_hash("w", &r.to_string()))] += 1;
         }
         // 10 000 expected in arm 0; the binomial sd is about 87.
         assert!((9_600..=10_400).contains(&counts[0]), "{counts:?}");
-        assert_eq!(arm_index(&[5], u64::MAX), 0);
+        assert_eq!(arm_index([5], u64::MAX), 0);
     }
 
     #[test]
     fn weights_share_the_hash_range() {
-        assert_eq!(arm_index(&[0, 0], 7), 0);
-        assert_eq!(arm_index(&[1, 3], 0), 0);
-        assert_eq!((1..4).map(|h| arm_index(&[1, 3], h)).collect::<Vec<_>>(), [1, 1, 1]);
-        assert_eq!(arm_index(&[2, 0, 1], 2), 2);
+        assert_eq!(arm_index([0, 0], 7), 0);
+        assert_eq!(arm_index([1, 3], 0), 0);
+        assert_eq!((1..4).map(|h| arm_index([1, 3], h)).collect::<Vec<_>>(), [1, 1, 1]);
+        assert_eq!(arm_index([2, 0, 1], 2), 2);
     }
 }

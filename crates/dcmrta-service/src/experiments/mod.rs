@@ -91,8 +91,7 @@ pub fn check_running(e: &Experiment) -> Result<(), ApiError> {
 
 /// The index of the arm of `e` that `unit` is assigned to ([`dcmrta_stats::assign`]).
 pub fn arm_for(e: &Experiment, unit: &str) -> usize {
-    let weights: Vec<u32> = e.arms.iter().map(|a| a.weight).collect();
-    arm_index(&weights, unit_hash(&e.name, unit))
+    arm_index(e.arms.iter().map(|a| a.weight), unit_hash(&e.name, unit))
 }
 
 fn check_name(name: &str) -> Result<(), ApiError> {

@@ -129,10 +129,9 @@ async fn requests_are_routed_to_arms_by_a_sticky_hash() {
     }
     let mut arms_seen = HashSet::new();
     for robot in 1..=10u64 {
-        let weights: Vec<u32> =
-            two_arms("by-robot", Unit::Robot).arms.iter().map(|a| a.weight).collect();
+        let arms = two_arms("by-robot", Unit::Robot).arms;
         let expected = ["mpdm", "rbts"][dcmrta_stats::arm_index(
-            &weights,
+            arms.iter().map(|a| a.weight),
             dcmrta_stats::unit_hash("by-robot", &robot.to_string()),
         )];
         for _ in 0..2 {
