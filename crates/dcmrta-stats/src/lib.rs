@@ -3,11 +3,13 @@
 //! - [`t`]: Student's t distribution (CDF and quantiles, fractional degrees of freedom);
 //! - [`summary`]: a table cell's [`Summary`] over seeds (mean, sd, 95% CI) and percentiles;
 //! - [`welch`]: [`Sample`] moments and Welch's two-sample test;
-//! - [`assign`]: the hash that assigns experiment units to arms.
+//! - [`assign`]: the hash that assigns experiment units to arms;
+//! - [`report`]: an A/B experiment's report from its per-arm statistics.
 //!
 //! Pure functions of their inputs: no I/O, no clock, no randomness.
 
 pub mod assign;
+pub mod report;
 pub mod summary;
 pub mod t;
 pub mod welch;

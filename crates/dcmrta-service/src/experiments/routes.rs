@@ -1,5 +1,7 @@
 //! `/v1/experiments` over HTTP: create (admin), list, show, stop (admin) and report.
 
+use std::collections::HashMap;
+
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use dcmrta_api::{Experiment, ExperimentList, NewExperiment, Report};

@@ -36,13 +36,11 @@ use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Duration;
 
 use dcmrta_alloc::{BASELINE_NAMES, Policy, baseline};
-use dcmrta_policy::{Card, OnnxPolicy, PolicySpec, PolicySpecError};
-use sqlx::Row;
-
 use dcmrta_api::{PolicyInfo, PolicyVersion};
+use dcmrta_policy::{Card, OnnxPolicy, PolicySpec, PolicySpecError};
 
 use super::cache::{Cached, Expiring, stale_or_unavailable};
-use super::db::{Db, now_ms};
+use super::db::{Db, StoredVersion, now_ms};
 use super::problem::{ApiError, ProblemKind};
 
 /// The version reported for the baseline policies.
@@ -244,16 +242,6 @@ fn load_model(
     })
 }
 
-/// A version as stored in the `policies` table, without the model bytes.
-#[derive(Debug, Clone)]
-struct StoredVersion {
-    version: String,
-    revision: String,
-    created_at_ms: i64,
-    size_bytes: i64,
-    card: Option<String>,
-}
-
 impl StoredVersion {
     fn describe(&self) -> PolicyVersion {
         PolicyVersion {
@@ -368,10 +356,8 @@ impl PolicyRegistry {
     async fn learned_summary(&self) -> String {
         let mut names: Vec<String> = self.shipped.models.keys().cloned().collect();
         // On the error path only: a database failure just leaves the uploads out.
-        if let Ok(rows) =
-            sqlx::query("SELECT DISTINCT name FROM policies").fetch_all(self.db.pool()).await
-        {
-            names.extend(rows.iter().filter_map(|r| r.try_get::<String, _>(0).ok()));
+        if let Ok(uploaded) = self.db.policy_names().await {
+            names.extend(uploaded);
         }
         names.sort();
         names.dedup();
@@ -389,7 +375,7 @@ impl PolicyRegistry {
         if let Some(Cached { value, fresh: true }) = &cached {
             return Ok(Arc::clone(value));
         }
-        match stored_versions(&self.db, name).await {
+        match self.db.policy_versions(name).await {
             Ok(versions) => {
                 let versions: Arc<[StoredVersion]> = versions.into();
                 self.remember_list(name, Arc::clone(&versions));
@@ -441,16 +427,8 @@ impl PolicyRegistry {
         {
             return Ok(Arc::clone(model));
         }
-        let row = sqlx::query(
-            "SELECT model FROM policies WHERE name = $1 AND version = $2 AND revision = $3",
-        )
-        .bind(name.to_owned())
-        .bind(stored.version.clone())
-        .bind(stored.revision.clone())
-        .fetch_optional(self.db.pool())
-        .await
-        .map_err(|e| self.db.unavailable(e))?;
-        let Some(row) = row else {
+        let bytes = self.db.policy_model(name, stored).await.map_err(|e| self.db.unavailable(e))?;
+        let Some(bytes) = bytes else {
             // Deleted (or replaced) since the list was read: read it again next time.
             self.forget(name);
             return Err(ApiError::unprocessable(
@@ -461,7 +439,6 @@ impl PolicyRegistry {
                 ),
             ));
         };
-        let bytes: Vec<u8> = row.try_get(0).map_err(|e| self.db.unavailable(e))?;
         let policy = load(name, bytes).await?.0.map_err(|e| {
             ApiError::Internal(format!(
                 "stored policy '{LEARNED_PREFIX}{name}@{}' no longer loads: {e}",
@@ -486,19 +463,10 @@ impl PolicyRegistry {
     pub async fn list(&self) -> Result<Vec<PolicyInfo>, ApiError> {
         let mut policies: Vec<PolicyInfo> =
             BASELINE_NAMES.iter().map(|n| baseline_info(n)).collect();
-        let rows = sqlx::query(
-            "SELECT name, version, revision, created_at_ms, size_bytes, card FROM policies",
-        )
-        .fetch_all(self.db.pool())
-        .await
-        .map_err(|e| self.db.unavailable(e))?;
+        let rows = self.db.all_policy_versions().await.map_err(|e| self.db.unavailable(e))?;
         let mut uploaded: BTreeMap<String, Vec<StoredVersion>> = BTreeMap::new();
-        for r in &rows {
-            let name: String = r.try_get(0).map_err(|e| self.db.unavailable(e))?;
-            uploaded
-                .entry(name)
-                .or_default()
-                .push(stored_version(r, 1).map_err(|e| self.db.unavailable(e))?);
+        for (name, version) in rows {
+            uploaded.entry(name).or_default().push(version);
         }
         for name in self.shipped.models.keys() {
             uploaded.entry(name.clone()).or_default();
@@ -518,7 +486,7 @@ impl PolicyRegistry {
         if check_name(name).is_err() {
             return Ok(None);
         }
-        let stored = stored_versions(&self.db, name).await.map_err(|e| self.db.unavailable(e))?;
+        let stored = self.db.policy_versions(name).await.map_err(|e| self.db.unavailable(e))?;
         if stored.is_empty() && !self.shipped.models.contains_key(name) {
             return Ok(None);
         }
@@ -603,42 +571,23 @@ impl PolicyRegistry {
             card,
         };
         let size_bytes = bytes.len() as u64;
-        let done = sqlx::query(
-            "INSERT INTO policies (name, version, model, card, size_bytes, revision, \
-             created_at_ms) VALUES ($1, $2, $3, $4, $5, $6, $7) \
-             ON CONFLICT (name, version) DO NOTHING",
-        )
-        .bind(name.to_owned())
-        .bind(version.clone())
-        .bind(bytes.clone())
-        .bind(stored.card.clone())
-        .bind(stored.size_bytes)
-        .bind(stored.revision.clone())
-        .bind(stored.created_at_ms)
-        .execute(self.db.pool())
-        .await
-        .map_err(|e| self.db.unavailable(e))?;
-        if done.rows_affected() == 0 {
-            let existing = sqlx::query(
-                "SELECT model, version, revision, created_at_ms, size_bytes, card FROM policies \
-                 WHERE name = $1 AND version = $2",
-            )
-            .bind(name.to_owned())
-            .bind(version.clone())
-            .fetch_optional(self.db.pool())
+        let inserted = self
+            .db
+            .insert_policy(name, &stored, &bytes)
             .await
             .map_err(|e| self.db.unavailable(e))?;
+        if !inserted {
+            let existing = self
+                .db
+                .policy_version_with_model(name, &version)
+                .await
+                .map_err(|e| self.db.unavailable(e))?;
             // Deleted again in between: a retry will insert it.
-            let Some(existing) = existing else { return Err(conflict()) };
-            let existing_bytes: Vec<u8> =
-                existing.try_get(0).map_err(|e| self.db.unavailable(e))?;
+            let Some((existing, existing_bytes)) = existing else { return Err(conflict()) };
             if existing_bytes != bytes {
                 return Err(conflict());
             }
-            return Ok((
-                stored_version(&existing, 1).map_err(|e| self.db.unavailable(e))?.describe(),
-                false,
-            ));
+            return Ok((existing.describe(), false));
         }
         let model = Arc::new(Model {
             version: version.clone(),
@@ -679,31 +628,16 @@ impl PolicyRegistry {
                 model.version
             )));
         }
-        let done = match version {
-            Some(v) => {
-                sqlx::query("DELETE FROM policies WHERE name = $1 AND version = $2")
-                    .bind(name.to_owned())
-                    .bind(v.to_owned())
-                    .execute(self.db.pool())
-                    .await
-            }
-            None => {
-                sqlx::query("DELETE FROM policies WHERE name = $1")
-                    .bind(name.to_owned())
-                    .execute(self.db.pool())
-                    .await
-            }
-        }
-        .map_err(|e| self.db.unavailable(e))?;
+        let deleted =
+            self.db.delete_policy(name, version).await.map_err(|e| self.db.unavailable(e))?;
         self.forget(name);
-        if done.rows_affected() == 0 && version.is_none() && self.shipped.models.contains_key(name)
-        {
+        if !deleted && version.is_none() && self.shipped.models.contains_key(name) {
             return Err(ApiError::Conflict(format!(
                 "policy '{LEARNED_PREFIX}{name}' is shipped with the service (built in or \
                  in its policies directory) and has no uploaded version"
             )));
         }
-        Ok(done.rows_affected() > 0)
+        Ok(deleted)
     }
 }
 
@@ -717,27 +651,6 @@ async fn load(
     tokio::task::spawn_blocking(move || (OnnxPolicy::from_bytes(&full, &bytes), bytes))
         .await
         .map_err(|e| ApiError::Internal(format!("loading the model failed: {e}")))
-}
-
-async fn stored_versions(db: &Db, name: &str) -> Result<Vec<StoredVersion>, sqlx::Error> {
-    let rows = sqlx::query(
-        "SELECT version, revision, created_at_ms, size_bytes, card FROM policies WHERE name = $1",
-    )
-    .bind(name.to_owned())
-    .fetch_all(db.pool())
-    .await?;
-    rows.iter().map(|r| stored_version(r, 0)).collect()
-}
-
-/// The version columns `version, revision, created_at_ms, size_bytes, card` from `first` on.
-fn stored_version(r: &sqlx::any::AnyRow, first: usize) -> Result<StoredVersion, sqlx::Error> {
-    Ok(StoredVersion {
-        version: r.try_get(first)?,
-        revision: r.try_get(first + 1)?,
-        created_at_ms: r.try_get(first + 2)?,
-        size_bytes: r.try_get(first + 3)?,
-        card: r.try_get(first + 4)?,
-    })
 }
 
 fn baseline_info(name: &str) -> PolicyInfo {
