@@ -101,6 +101,19 @@ impl BuiltinSpec {
         Err(LayoutError::UnknownBuiltin { name: name.to_owned(), hint: accepted_names() })
     }
 
+    /// Whether `name` has the form of a parametric built-in, `direct:…` or `gen:…` (well
+    /// formed or not), so that it is parsed as one and never looked up elsewhere.
+    pub fn is_parametric(name: &str) -> bool {
+        name.starts_with("direct:") || name.starts_with("gen:")
+    }
+
+    /// Whether `name` belongs to the built-ins: one of [`BUILTIN_NAMES`] or a parametric
+    /// form ([`is_parametric`](Self::is_parametric)), whatever its size. No other layout (a
+    /// registered one, say) may take such a name.
+    pub fn reserves(name: &str) -> bool {
+        BUILTIN_NAMES.contains(&name) || BuiltinSpec::is_parametric(name)
+    }
+
     /// Width and height in cells, known without building.
     pub fn size(&self) -> (u32, u32) {
         match *self {

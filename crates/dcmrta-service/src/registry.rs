@@ -118,7 +118,7 @@ pub const DEFAULT_MAX_GENERATED_CELLS: u64 = 1 << 20;
 /// Whether `name` is a built-in layout name (the parametric `direct:WxH` and `gen:WxH`
 /// included, whatever their size).
 pub fn is_builtin(name: &str) -> bool {
-    BUILTIN_NAMES.contains(&name) || name.starts_with("direct:") || name.starts_with("gen:")
+    BuiltinSpec::reserves(name)
 }
 
 /// Checks a name for registration: the service's name rule, and not a built-in.
@@ -277,7 +277,7 @@ impl Registry {
         if let Some(entry) = self.builtin(name) {
             return Ok(entry);
         }
-        if name.starts_with("direct:") || name.starts_with("gen:") {
+        if BuiltinSpec::is_parametric(name) {
             return self.parametric(name).await;
         }
         if is_builtin(name) {
