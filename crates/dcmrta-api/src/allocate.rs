@@ -47,70 +47,106 @@ pub struct TaskBody {
     pub destination: Point,
 }
 
-/// `POST /v1/allocate`: which queued task should the free robot take?
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct AllocateBody {
-    /// `direct`, a built-in layout (`A`–`E`, `open`, `*-256`) or a registered layout.
-    pub layout: String,
-    /// Width of the `direct` layout (default 64); only for `direct`.
-    #[serde(default)]
-    pub width: Option<u32>,
-    /// Height of the `direct` layout (default 64); only for `direct`.
-    #[serde(default)]
-    pub height: Option<u32>,
-    /// All robots, the free one included.
-    pub robots: Vec<RobotBody>,
-    /// The visible queue, oldest first.
-    pub queue: Vec<TaskBody>,
-    /// Id of the free robot.
-    pub free_robot: u64,
-    /// `mpdm`, `rbts`, `random`, `lookahead`, a learned policy `dcmrta/<name>` (its latest
-    /// version) or `dcmrta/<name>@<version>` (see `GET /v1/policies`); exactly one of `policy`
-    /// and `experiment`.
-    #[serde(default)]
-    pub policy: Option<String>,
-    /// A running experiment: the request is routed to one of its arms by the hash of the
-    /// experiment name and the unit id (see `POST /v1/experiments`).
-    #[serde(default)]
-    pub experiment: Option<String>,
-    /// The fleet (warehouse) this request comes from: the unit id of `fleet` experiments.
-    #[serde(default)]
-    pub fleet: Option<String>,
-    /// Seed of the `random` policy; without it a fresh seed is drawn and returned.
-    #[serde(default)]
-    pub seed: Option<u64>,
+/// Declares an allocation request: the scene fields every request shares (layout, robots,
+/// queue, policy or experiment, fleet, seed), then the request's own fields, with
+/// [`scene`](AllocateBody::scene) to borrow the shared part. A macro because serde's
+/// `flatten` would buffer the whole body and cannot refuse unknown fields.
+macro_rules! allocation_request {
+    ($(#[$meta:meta])* pub struct $name:ident { $($own:tt)* }) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+        #[serde(deny_unknown_fields)]
+        pub struct $name {
+            /// `direct`, a built-in layout (`A`–`E`, `open`, `*-256`) or a registered layout.
+            pub layout: String,
+            /// Width of the `direct` layout (default 64); only for `direct`.
+            #[serde(default)]
+            pub width: Option<u32>,
+            /// Height of the `direct` layout (default 64); only for `direct`.
+            #[serde(default)]
+            pub height: Option<u32>,
+            /// All robots, the free ones included.
+            pub robots: Vec<RobotBody>,
+            /// The visible queue, oldest first.
+            pub queue: Vec<TaskBody>,
+            $($own)*
+            /// `mpdm`, `rbts`, `random`, `lookahead`, a learned policy `dcmrta/<name>` (its
+            /// latest version) or `dcmrta/<name>@<version>` (see `GET /v1/policies`); exactly
+            /// one of `policy` and `experiment`.
+            #[serde(default)]
+            pub policy: Option<String>,
+            /// A running experiment: the request is routed to one of its arms by the hash of
+            /// the experiment name and the unit id (see `POST /v1/experiments`); with unit
+            /// `robot` each free robot is routed on its own.
+            #[serde(default)]
+            pub experiment: Option<String>,
+            /// The fleet (warehouse) this request comes from: the unit id of `fleet`
+            /// experiments.
+            #[serde(default)]
+            pub fleet: Option<String>,
+            /// Seed of the `random` policy (one generator for all decisions of the request);
+            /// without it a fresh seed is drawn and returned.
+            #[serde(default)]
+            pub seed: Option<u64>,
+        }
+
+        impl $name {
+            /// The scene fields, borrowed.
+            pub fn scene(&self) -> SceneRef<'_> {
+                SceneRef {
+                    layout: &self.layout,
+                    width: self.width,
+                    height: self.height,
+                    robots: &self.robots,
+                    queue: &self.queue,
+                    policy: self.policy.as_deref(),
+                    experiment: self.experiment.as_deref(),
+                    fleet: self.fleet.as_deref(),
+                    seed: self.seed,
+                }
+            }
+        }
+    };
 }
 
-/// `POST /v1/allocate/batch`: several free robots, assigned in the given order.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct BatchBody {
-    /// As in [`AllocateBody`].
-    pub layout: String,
-    /// As in [`AllocateBody`].
-    #[serde(default)]
+allocation_request! {
+    /// `POST /v1/allocate`: which queued task should the free robot take?
+    pub struct AllocateBody {
+        /// Id of the free robot.
+        pub free_robot: u64,
+    }
+}
+
+allocation_request! {
+    /// `POST /v1/allocate/batch`: several free robots, assigned in the given order; at least
+    /// as many queued tasks as free robots.
+    pub struct BatchBody {
+        /// Ids of the free robots, in the order they are served; no repeats.
+        pub free_robots: Vec<u64>,
+    }
+}
+
+/// The fields every allocation request shares, borrowed from [`AllocateBody`] or
+/// [`BatchBody`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SceneRef<'a> {
+    /// Layout name.
+    pub layout: &'a str,
+    /// `direct` width.
     pub width: Option<u32>,
-    /// As in [`AllocateBody`].
-    #[serde(default)]
+    /// `direct` height.
     pub height: Option<u32>,
-    /// All robots, the free ones included.
-    pub robots: Vec<RobotBody>,
-    /// The visible queue, oldest first; at least as many tasks as free robots.
-    pub queue: Vec<TaskBody>,
-    /// Ids of the free robots, in the order they are served; no repeats.
-    pub free_robots: Vec<u64>,
-    /// As in [`AllocateBody`].
-    #[serde(default)]
-    pub policy: Option<String>,
-    /// As in [`AllocateBody`]; with unit `robot` each free robot is routed on its own.
-    #[serde(default)]
-    pub experiment: Option<String>,
-    /// As in [`AllocateBody`].
-    #[serde(default)]
-    pub fleet: Option<String>,
-    /// Seed of the `random` policy (one generator for the whole batch).
-    #[serde(default)]
+    /// Every robot.
+    pub robots: &'a [RobotBody],
+    /// The queue.
+    pub queue: &'a [TaskBody],
+    /// Policy name.
+    pub policy: Option<&'a str>,
+    /// Experiment name.
+    pub experiment: Option<&'a str>,
+    /// Fleet id.
+    pub fleet: Option<&'a str>,
+    /// Seed of the `random` policy.
     pub seed: Option<u64>,
 }
 

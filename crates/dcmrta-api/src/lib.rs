@@ -22,7 +22,7 @@ pub mod ws;
 
 pub use allocate::{
     AllocateBody, BatchBody, BatchDecision, Decision, Distance, MAX_ID, MAX_REMAINING_TIME, Point,
-    RobotBody, Score, TaskBody,
+    RobotBody, SceneRef, Score, TaskBody,
 };
 pub use experiment::{
     Arm, ArmReport, Comparison, Experiment, ExperimentList, NewExperiment, Report, Unit,

@@ -17,7 +17,7 @@ use rand_chacha::ChaCha8Rng;
 
 use dcmrta_api::{
     AllocateBody, BatchBody, BatchDecision, Decision, Distance, MAX_ID, MAX_REMAINING_TIME, Point,
-    RobotBody, Score, TaskBody,
+    SceneRef, Score,
 };
 
 use super::db::DecisionRow;
@@ -68,30 +68,6 @@ fn check_id(id: u64, what: &str) -> Result<(), ApiError> {
     Ok(())
 }
 
-/// The parts of a request common to both endpoints.
-pub struct SceneInput<'a> {
-    /// Layout name.
-    pub layout: &'a str,
-    /// `direct` width.
-    pub width: Option<u32>,
-    /// `direct` height.
-    pub height: Option<u32>,
-    /// Robots.
-    pub robots: &'a [RobotBody],
-    /// Queue.
-    pub queue: &'a [TaskBody],
-    /// Policy name.
-    pub policy: Option<&'a str>,
-    /// Experiment name.
-    pub experiment: Option<&'a str>,
-    /// Fleet id.
-    pub fleet: Option<&'a str>,
-    /// Seed.
-    pub seed: Option<u64>,
-    /// Decisions the request asks for (free robots of a batch), for its cost.
-    pub decisions: usize,
-}
-
 /// Most robots × tasks (and most [`Policy::cost`] steps) of a request decided on the async
 /// worker itself (when every distance field it needs is cached); larger ones go to the
 /// blocking pool, where a slow decision
@@ -122,7 +98,11 @@ impl Scene {
 
     /// Parses the common part of a request. Cheap checks come first, so a request that is
     /// wrong in several ways gets the same error whatever the database says.
-    pub async fn parse(state: &AppState, input: SceneInput<'_>) -> Result<Scene, ApiError> {
+    pub async fn parse(
+        state: &AppState,
+        input: SceneRef<'_>,
+        decisions: usize,
+    ) -> Result<Scene, ApiError> {
         let limits = &state.limits;
         if input.robots.len() > limits.max_robots {
             return Err(ApiError::TooLarge(format!(
@@ -222,7 +202,7 @@ impl Scene {
             let cost = p
                 .policy
                 .cost(input.robots.len(), input.queue.len())
-                .saturating_mul(input.decisions as u64);
+                .saturating_mul(decisions as u64);
             if cost > limits.max_decision_cost {
                 return Err(ApiError::unprocessable(
                     ProblemKind::TooExpensive,
@@ -230,7 +210,7 @@ impl Scene {
                         "{} decision(s) by {} over {} robots and {} tasks would cost about {cost} \
                          steps, more than the limit of {} (--max-decision-cost); send fewer \
                          robots or tasks",
-                        input.decisions,
+                        decisions,
                         p.policy.name(),
                         input.robots.len(),
                         input.queue.len(),
@@ -420,22 +400,7 @@ fn permit(state: &AppState) -> Result<tokio::sync::OwnedSemaphorePermit, ApiErro
 /// One decision for `body`.
 pub async fn allocate_one(state: &AppState, body: &AllocateBody) -> Result<Decision, ApiError> {
     let permit = permit(state)?;
-    let scene = Scene::parse(
-        state,
-        SceneInput {
-            layout: &body.layout,
-            width: body.width,
-            height: body.height,
-            robots: &body.robots,
-            queue: &body.queue,
-            policy: body.policy.as_deref(),
-            experiment: body.experiment.as_deref(),
-            fleet: body.fleet.as_deref(),
-            seed: body.seed,
-            decisions: 1,
-        },
-    )
-    .await?;
+    let scene = Scene::parse(state, body.scene(), 1).await?;
     let free = scene.robot_index(body.free_robot)?;
     let mut decisions = decide_blocking(state, permit, scene, vec![free]).await?;
     decisions.pop().ok_or_else(|| ApiError::Internal("no decision was made".to_owned()))
@@ -547,22 +512,7 @@ pub(crate) async fn within<T>(
 /// Decisions for every free robot of `body`, in order.
 pub async fn allocate_batch(state: &AppState, body: &BatchBody) -> Result<BatchDecision, ApiError> {
     let permit = permit(state)?;
-    let scene = Scene::parse(
-        state,
-        SceneInput {
-            layout: &body.layout,
-            width: body.width,
-            height: body.height,
-            robots: &body.robots,
-            queue: &body.queue,
-            policy: body.policy.as_deref(),
-            experiment: body.experiment.as_deref(),
-            fleet: body.fleet.as_deref(),
-            seed: body.seed,
-            decisions: body.free_robots.len().max(1),
-        },
-    )
-    .await?;
+    let scene = Scene::parse(state, body.scene(), body.free_robots.len().max(1)).await?;
     if body.free_robots.is_empty() {
         return Err(ApiError::unprocessable(ProblemKind::NoFreeRobot, "free_robots is empty"));
     }
