@@ -12,13 +12,16 @@
 //! A bench binary rather than criterion: the quantity is a latency distribution over a live
 //! connection to another process, which criterion's sampling does not model.
 
-use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use dcmrta_api::{AllocateBody, ClientMessage, Point, RobotBody, TaskBody};
 use futures_util::{SinkExt, StreamExt};
 use tokio_tungstenite::tungstenite::Message;
+
+// Starting the server process, as the CLI tests do.
+#[path = "../tests/support/serve.rs"]
+mod serve;
 
 /// Free rows of layout A (the shelves are rows 6–7, 14–15, …, 54–55), as in service_load.sh.
 const ROWS: [u32; 10] = [1, 3, 10, 12, 18, 26, 34, 42, 50, 58];
@@ -103,20 +106,12 @@ fn main() {
         None => {
             std::fs::create_dir_all(&work).unwrap();
             let database = format!("sqlite://{}?mode=rwc", work.join("ws.db").display());
-            let mut child = Command::new(env!("CARGO_BIN_EXE_dcmrta"))
+            let mut command = Command::new(env!("CARGO_BIN_EXE_dcmrta"));
+            command
                 .args(["serve", "--listen", "127.0.0.1:0", "--database-url", &database])
                 .current_dir(env!("CARGO_MANIFEST_DIR"))
-                .stdout(Stdio::piped())
-                .stderr(Stdio::null())
-                .spawn()
-                .expect("the service starts");
-            let mut line = String::new();
-            BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
-            let addr = line
-                .trim()
-                .strip_prefix("dcmrta serve: listening on http://")
-                .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
-                .to_owned();
+                .stderr(Stdio::null());
+            let (child, addr) = serve::spawn(command);
             server = Some(child);
             format!("ws://{addr}/v1/ws")
         }

@@ -4,7 +4,7 @@
 //! and the typed request bodies the tests start from.
 
 use std::fmt;
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::{Read, Write};
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -19,6 +19,10 @@ use sqlx::Row;
 #[path = "../../support/postgres.rs"]
 mod postgres;
 pub use postgres::TestDatabase;
+
+// Starting a server process, as the benches do.
+#[path = "../../support/serve.rs"]
+mod serve;
 
 /// The admin token every server is started with.
 pub const TOKEN: &str = "integration-token";
@@ -88,15 +92,8 @@ impl Server {
     }
 
     /// Starts `command` (a `dcmrta serve`) and reads the address it prints first.
-    pub fn spawn(mut command: Command) -> Server {
-        let mut child = command.stdout(Stdio::piped()).spawn().expect("the binary runs");
-        let mut line = String::new();
-        BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
-        let addr = line
-            .trim()
-            .strip_prefix("dcmrta serve: listening on http://")
-            .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
-            .to_owned();
+    pub fn spawn(command: Command) -> Server {
+        let (child, addr) = serve::spawn(command);
         Server { child, addr }
     }
 
