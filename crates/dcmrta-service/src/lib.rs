@@ -59,7 +59,18 @@ pub fn app(state: AppState) -> Router {
             state.limits.body_timeout,
             server::body_deadline,
         ))
-        // Outermost, so that every answer (unknown paths and caught panics included) is counted
-        // and carries a request id.
-        .layer(axum::middleware::from_fn_with_state(state, telemetry::track))
+        // Outside the panic catcher, so that every answer (unknown paths and caught panics
+        // included) carries the request id, is counted and is logged in the request's span.
+        .layer(tower_http::request_id::PropagateRequestIdLayer::x_request_id())
+        .layer(
+            tower_http::trace::TraceLayer::new_for_http()
+                .make_span_with(telemetry::request_span)
+                .on_request(())
+                .on_response(telemetry::Answered(state.metrics.clone()))
+                .on_failure(()),
+        )
+        .layer(tower_http::request_id::SetRequestIdLayer::x_request_id(
+            tower_http::request_id::MakeRequestUuid,
+        ))
+        .layer(axum::middleware::map_request(telemetry::drop_unusable_request_id))
 }

@@ -59,10 +59,13 @@ async fn readiness_metrics_and_request_ids() {
         "dcmrta_http_requests_total{route=\"/v1/allocate\",status=\"422\"} 1",
         "dcmrta_http_requests_total{route=\"unmatched\",status=\"404\"} 1",
         "dcmrta_decision_seconds_count{policy=\"mpdm\"} 1",
-        "dcmrta_decision_seconds_bucket{policy=\"mpdm\",le=\"+Inf\"} 1",
+        "dcmrta_decision_seconds_bucket{le=\"+Inf\",policy=\"mpdm\"} 1",
+        "# HELP dcmrta_decision_log_pending Decisions in the log buffer, not yet written.",
         "dcmrta_ws_sessions 0",
         "dcmrta_decision_log_refused_total 0",
-        "# TYPE dcmrta_db_errors_total counter",
+        "# TYPE dcmrta_db_errors counter",
+        "dcmrta_ws_sessions_opened_total 0",
+        "# EOF",
     ] {
         assert!(text.lines().any(|l| l == line), "missing {line:?} in\n{text}");
     }
