@@ -142,17 +142,15 @@ pub async fn put(
     body: Result<String, StringRejection>,
 ) -> Result<(StatusCode, ApiJson<LayoutInfo>), ApiError> {
     let body = body.map_err(|e| {
-        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
-            ApiError::TooLarge(format!(
-                "the layout is larger than the limit of {} bytes",
-                state.limits.max_layout_bytes
-            ))
-        } else if let Some(timeout) = ApiError::body_timeout(&e) {
-            timeout
-        } else {
-            ApiError::BadLayout(format!("the body is not UTF-8 text: {}", e.body_text()))
-        }
+        ApiError::unreadable_upload(
+            &e,
+            e.status(),
+            e.body_text(),
+            ("the layout", state.limits.max_layout_bytes),
+            |reason| ApiError::BadLayout(format!("the body is not UTF-8 text: {reason}")),
+        )
     })?;
+
     let (entry, replaced) = state.registry.put(&name, body).await?;
     let status = if replaced { StatusCode::OK } else { StatusCode::CREATED };
     Ok((status, ApiJson(info(&entry))))

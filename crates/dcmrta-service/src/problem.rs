@@ -124,6 +124,25 @@ impl ApiError {
 }
 
 impl ApiError {
+    /// The answer to an upload whose body could not be read (the rejection's `status` and
+    /// `text`): 413 past `limit` bytes (`what` names the upload), the body timeout, else
+    /// `otherwise` of the reason.
+    pub fn unreadable_upload(
+        rejection: &(dyn std::error::Error + 'static),
+        status: StatusCode,
+        text: String,
+        (what, limit): (&str, usize),
+        otherwise: impl FnOnce(String) -> ApiError,
+    ) -> ApiError {
+        if status == StatusCode::PAYLOAD_TOO_LARGE {
+            ApiError::TooLarge(format!("{what} is larger than the limit of {limit} bytes"))
+        } else if let Some(timeout) = ApiError::body_timeout(rejection) {
+            timeout
+        } else {
+            otherwise(text)
+        }
+    }
+
     /// The 408 for a body read that failed because the body's deadline passed (see
     /// [`super::server::DeadlineBody`]); `None` for any other failure. `rejection` is whatever
     /// reading the body returned (a `BytesRejection`, a `StringRejection`, …): the

@@ -2,8 +2,8 @@
 //! [`PolicyRegistry`](super::PolicyRegistry).
 
 use axum::body::Bytes;
-use axum::extract::rejection::BytesRejection;
-use axum::extract::{Path, RawQuery, State};
+use axum::extract::rejection::{BytesRejection, QueryRejection};
+use axum::extract::{Path, Query, State};
 use axum::http::StatusCode;
 use dcmrta_api::{OnnxModel, PolicyInfo, PolicyList, PolicyUpload};
 
@@ -12,44 +12,32 @@ use crate::auth::Admin;
 use crate::problem::{ApiError, ApiJson, ProblemKind};
 use crate::state::AppState;
 
-/// The `version` query parameter (percent-decoded); any other parameter is an error.
-fn version_param(query: Option<&str>) -> Result<Option<String>, ApiError> {
-    let mut version = None;
-    for pair in query.unwrap_or("").split('&').filter(|p| !p.is_empty()) {
-        let (key, value) = pair.split_once('=').unwrap_or((pair, ""));
-        if key != "version" {
-            return Err(ApiError::unprocessable(
-                ProblemKind::InvalidQuery,
-                format!("unknown query parameter '{key}', expected only version"),
-            ));
-        }
-        let decoded = percent_decode(value).ok_or_else(|| {
-            ApiError::unprocessable(
-                ProblemKind::InvalidQuery,
-                format!("bad percent-encoding in {value:?}"),
-            )
-        })?;
-        check_version(&decoded)?;
-        version = Some(decoded);
-    }
-    Ok(version)
+/// The query string of the upload and delete routes: `?version=` only.
+#[derive(Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VersionQuery {
+    /// The version to store, or to delete.
+    pub version: Option<String>,
 }
 
-fn percent_decode(s: &str) -> Option<String> {
-    let bytes = s.as_bytes();
-    let mut out = Vec::with_capacity(bytes.len());
-    let mut i = 0;
-    while i < bytes.len() {
-        if bytes[i] == b'%' {
-            let hex = std::str::from_utf8(bytes.get(i + 1..i + 3)?).ok()?;
-            out.push(u8::from_str_radix(hex, 16).ok()?);
-            i += 3;
-        } else {
-            out.push(bytes[i]);
-            i += 1;
-        }
+/// The `version` query parameter, checked by the version rule; any other parameter is an error.
+fn version_param(
+    query: Result<Query<VersionQuery>, QueryRejection>,
+) -> Result<Option<String>, ApiError> {
+    let Query(query) = query.map_err(|e| {
+        let reason = match &e {
+            QueryRejection::FailedToDeserializeQueryString(inner) => inner.body_text(),
+            other => other.body_text(),
+        };
+        ApiError::unprocessable(
+            ProblemKind::InvalidQuery,
+            format!("{reason}; the only query parameter is version"),
+        )
+    })?;
+    if let Some(v) = &query.version {
+        check_version(v)?;
     }
-    String::from_utf8(out).ok()
+    Ok(query.version)
 }
 
 /// The routes of this module.
@@ -111,23 +99,21 @@ pub async fn get(
 pub async fn put(
     State(state): State<AppState>,
     Path(name): Path<String>,
-    RawQuery(query): RawQuery,
+    query: Result<Query<VersionQuery>, QueryRejection>,
     _admin: Admin,
     body: Result<Bytes, BytesRejection>,
 ) -> Result<(StatusCode, ApiJson<PolicyUpload>), ApiError> {
     let body = body.map_err(|e| {
-        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
-            ApiError::TooLarge(format!(
-                "the model is larger than the limit of {} bytes",
-                state.limits.max_policy_bytes
-            ))
-        } else if let Some(timeout) = ApiError::body_timeout(&e) {
-            timeout
-        } else {
-            ApiError::MalformedJson(format!("the body could not be read: {}", e.body_text()))
-        }
+        ApiError::unreadable_upload(
+            &e,
+            e.status(),
+            e.body_text(),
+            ("the model", state.limits.max_policy_bytes),
+            |reason| ApiError::MalformedJson(format!("the body could not be read: {reason}")),
+        )
     })?;
-    let version = version_param(query.as_deref())?;
+
+    let version = version_param(query)?;
     let name = name.strip_prefix(LEARNED_PREFIX).unwrap_or(&name).to_owned();
     let (version, created) = state.policies.put(&name, version, body.to_vec()).await?;
     let status = if created { StatusCode::CREATED } else { StatusCode::OK };
@@ -149,10 +135,10 @@ pub async fn put(
 pub async fn delete(
     State(state): State<AppState>,
     Path(name): Path<String>,
-    RawQuery(query): RawQuery,
+    query: Result<Query<VersionQuery>, QueryRejection>,
     _admin: Admin,
 ) -> Result<StatusCode, ApiError> {
-    let version = version_param(query.as_deref())?;
+    let version = version_param(query)?;
     if state.policies.delete(&name, version.as_deref()).await? {
         Ok(StatusCode::NO_CONTENT)
     } else {

@@ -213,7 +213,7 @@ async fn registry_round_trip(url: &str) {
         &upload(&a, "/v1/policies/m?v=2", &m1).await,
         422,
         ProblemKind::InvalidQuery,
-        "unknown query parameter 'v'",
+        "unknown field `v`, expected `version`",
         "bad query",
     );
 
