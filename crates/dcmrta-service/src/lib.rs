@@ -12,6 +12,7 @@ pub mod auth;
 pub mod cache;
 pub mod db;
 pub mod decision_log;
+pub mod experiment_routes;
 pub mod experiments;
 pub mod health;
 pub mod layouts;
@@ -20,6 +21,7 @@ pub mod names;
 pub mod openapi;
 pub mod outcomes;
 pub mod policies;
+pub mod policy_routes;
 pub mod problem;
 pub mod registry;
 pub mod server;
@@ -42,8 +44,8 @@ pub fn app(state: AppState) -> Router {
         .merge(ws::router(&state))
         .merge(outcomes::router(&state))
         .merge(layouts::router(&state))
-        .merge(policies::routes::router(&state))
-        .merge(experiments::routes::router(&state))
+        .merge(policy_routes::router(&state))
+        .merge(experiment_routes::router(&state))
         .merge(health::router())
         .merge(openapi::router())
         .fallback(problem::not_found)

@@ -5,10 +5,11 @@ use std::collections::HashMap;
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use dcmrta_api::{Experiment, ExperimentList, NewExperiment, Report};
+use dcmrta_stats::report::build_report;
 
-use super::*;
 use crate::auth::Admin;
 use crate::db::now_ms;
+use crate::experiments::{from_stored, parse_new, unknown_experiment};
 use crate::problem::{ApiError, ApiJson, ProblemKind};
 use crate::state::AppState;
 

@@ -1,5 +1,5 @@
 //! `/v1/policies` over HTTP: list, show, upload and delete (admin) policies of the
-//! [`PolicyRegistry`](super::PolicyRegistry).
+//! [`PolicyRegistry`](crate::policies::PolicyRegistry).
 
 use axum::body::Bytes;
 use axum::extract::rejection::{BytesRejection, QueryRejection};
@@ -7,8 +7,8 @@ use axum::extract::{Path, Query, State};
 use axum::http::StatusCode;
 use dcmrta_api::{OnnxModel, PolicyInfo, PolicyList, PolicyUpload};
 
-use super::*;
 use crate::auth::Admin;
+use crate::policies::{LEARNED_PREFIX, check_version};
 use crate::problem::{ApiError, ApiJson, ProblemKind};
 use crate::state::AppState;
 

@@ -1,6 +1,6 @@
 //! A/B experiments: `POST|GET /v1/experiments`, `GET /v1/experiments/{name}`,
 //! `POST /v1/experiments/{name}/stop` and `GET /v1/experiments/{name}/report` (the handlers
-//! are in [`routes`]).
+//! are in [`experiment_routes`](crate::experiment_routes)).
 //!
 //! An experiment has a name (its id), two or more arms `{policy, weight}` and an assignment
 //! unit. An allocation request that names the experiment instead of a policy is routed to an
@@ -28,10 +28,7 @@ use super::cache::{Cached, Expiring, stale_or_unavailable};
 use super::db::now_ms;
 use super::db::{Db, StoredExperiment};
 use super::problem::{ApiError, ProblemKind};
-pub use dcmrta_stats::report::build_report;
 use dcmrta_stats::{arm_index, unit_hash};
-
-pub mod routes;
 
 /// Most arms of one experiment.
 pub const MAX_ARMS: usize = 16;
@@ -52,7 +49,7 @@ fn status_at(e: &Experiment, now: i64) -> &'static str {
 }
 
 /// The experiment as the API shows it, from its database row.
-fn from_stored(s: StoredExperiment) -> Result<Experiment, ApiError> {
+pub(crate) fn from_stored(s: StoredExperiment) -> Result<Experiment, ApiError> {
     let arms: Vec<Arm> = serde_json::from_str(&s.arms).map_err(|e| {
         ApiError::Internal(format!("stored experiment '{}' has unreadable arms: {e}", s.name))
     })?;
@@ -98,7 +95,7 @@ fn check_name(name: &str) -> Result<(), ApiError> {
 }
 
 /// Checks a new experiment and gives its database row.
-fn parse_new(e: NewExperiment, now: i64) -> Result<StoredExperiment, ApiError> {
+pub(crate) fn parse_new(e: NewExperiment, now: i64) -> Result<StoredExperiment, ApiError> {
     check_name(&e.name)?;
     if e.arms.len() < 2 || e.arms.len() > MAX_ARMS {
         return Err(ApiError::unprocessable(
@@ -189,13 +186,13 @@ impl ExperimentCache {
         Ok(experiment)
     }
 
-    fn forget(&self, name: &str) {
+    pub(crate) fn forget(&self, name: &str) {
         self.cache.forget(name);
     }
 }
 
 /// No experiment `name`: 404 for its own resource, `kind` (422) for a request naming it.
-fn unknown_experiment(name: &str, kind: ProblemKind) -> ApiError {
+pub(crate) fn unknown_experiment(name: &str, kind: ProblemKind) -> ApiError {
     let detail = format!("no experiment named '{name}'");
     if kind == ProblemKind::NotFound {
         ApiError::NotFound(detail)

@@ -1,7 +1,7 @@
 //! The policy registry: the baselines, the learned policies compiled into the binary (and
 //! those of a policies directory), and learned policies uploaded through
 //! `PUT /v1/policies/{name}`. Its handlers, `GET /v1/policies` and
-//! `GET|PUT|DELETE /v1/policies/{name}`, are in [`routes`].
+//! `GET|PUT|DELETE /v1/policies/{name}`, are in [`policy_routes`](crate::policy_routes).
 //!
 //! **Names.** An allocation request names a baseline (`random`, `mpdm`, `rbts`, `lookahead`),
 //! a learned policy `dcmrta/<name>` (its latest version) or one version of it,
@@ -45,8 +45,6 @@ use super::problem::{ApiError, ProblemKind};
 
 /// The version reported for the baseline policies.
 pub const POLICY_VERSION: &str = env!("CARGO_PKG_VERSION");
-
-pub mod routes;
 
 /// The prefix of learned policies' names in requests.
 pub use dcmrta_policy::LEARNED_PREFIX;
