@@ -6,7 +6,7 @@ use dcmrta_orca::scenario::{CSV_HEADER, Scenario, ScenarioRun, write_csv_rows};
 
 use crate::args::OrcaArgs;
 use crate::error::CliError;
-use crate::output;
+use crate::{output, parallel};
 
 pub fn run(a: &OrcaArgs) -> Result<(), CliError> {
     let text = std::fs::read_to_string(&a.scenario).map_err(CliError::io(&a.scenario))?;
@@ -19,13 +19,14 @@ pub fn run(a: &OrcaArgs) -> Result<(), CliError> {
     if let Some(out) = csv.as_mut() {
         let _ = write_csv_rows(out, 0, run.simulator());
     }
+    // One pool for the whole run; one thread is the plain sequential step.
+    let pool = if a.threads > 1 { Some(parallel::pool(a.threads)?) } else { None };
     let start = Instant::now();
     let mut reached_at = None;
     for step in 1..=a.steps {
-        if a.threads > 1 {
-            run.advance_parallel(a.threads);
-        } else {
-            run.advance();
+        match &pool {
+            Some(pool) => run.advance_in(pool),
+            None => run.advance(),
         }
         if let Some(out) = csv.as_mut()
             && (step % every == 0 || step == a.steps)

@@ -20,10 +20,7 @@ pub fn run<J: Sync, R: Send>(
         )
         .expect("static template"),
     );
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.clamp(1, jobs.len().max(1)))
-        .build()
-        .map_err(|e| CliError::Usage(format!("cannot start {threads} worker threads: {e}")))?;
+    let pool = pool(threads.clamp(1, jobs.len().max(1)))?;
     let results = pool.install(|| {
         jobs.par_iter()
             .map(|job| {
@@ -35,6 +32,14 @@ pub fn run<J: Sync, R: Send>(
     });
     bar.finish_and_clear();
     results
+}
+
+/// A rayon pool of `threads` worker threads (at least one).
+pub fn pool(threads: usize) -> Result<rayon::ThreadPool, CliError> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.max(1))
+        .build()
+        .map_err(|e| CliError::Usage(format!("cannot start {threads} worker threads: {e}")))
 }
 
 /// The worker count: `requested`, or every core.

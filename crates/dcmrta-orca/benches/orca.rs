@@ -7,9 +7,8 @@
 //! window, i.e. agent-steps per second. A window includes setting the preferred
 //! velocities, as in RVO2's example loop.
 //!
-//! `circle1000_par2` calls `step_parallel(2)` every step (a scoped thread
-//! started per step); `circle1000_window_par2` runs the window with
-//! `steps_parallel(10, 2, …)`, which starts its thread once per window.
+//! `circle1000_pool2` calls `step_in` on a two-thread rayon pool built once,
+//! before the measurement, as `dcmrta orca --threads 2` does.
 
 use std::hint::black_box;
 use std::time::Duration;
@@ -17,6 +16,7 @@ use std::time::Duration;
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use dcmrta_orca::Scenario;
 use dcmrta_orca::scenario::Circle;
+use rayon::{ThreadPool, ThreadPoolBuilder};
 
 const WARM_UP_STEPS: usize = 100;
 const WINDOW_STEPS: usize = 10;
@@ -32,20 +32,9 @@ fn blocks() -> Scenario {
     Scenario::from_json(include_str!("../scenarios/blocks.json")).expect("blocks.json is valid")
 }
 
-/// How a window of steps is run.
-#[derive(Clone, Copy)]
-enum Mode {
-    /// `Simulator::step`, one call per step.
-    Sequential,
-    /// `Simulator::step_parallel(threads)`, one call (and one set of scoped
-    /// threads) per step.
-    PerStep(usize),
-    /// `Simulator::steps_parallel(10, threads, …)`: one set of scoped threads for
-    /// the whole window.
-    Window(usize),
-}
-
-fn bench_window(c: &mut Criterion, name: &str, scenario: &Scenario, mode: Mode) {
+/// How a window of steps is run: `Simulator::step` on the calling thread
+/// (`None`), or `Simulator::step_in` on the pool.
+fn bench_window(c: &mut Criterion, name: &str, scenario: &Scenario, pool: Option<&ThreadPool>) {
     let mut warm = scenario.start().expect("scenario builds");
     for _ in 0..WARM_UP_STEPS {
         warm.advance();
@@ -59,12 +48,11 @@ fn bench_window(c: &mut Criterion, name: &str, scenario: &Scenario, mode: Mode) 
         b.iter_batched_ref(
             || warm.clone(),
             |run| {
-                match mode {
-                    Mode::Sequential => (0..WINDOW_STEPS).for_each(|_| run.advance()),
-                    Mode::PerStep(threads) => {
-                        (0..WINDOW_STEPS).for_each(|_| run.advance_parallel(threads))
+                for _ in 0..WINDOW_STEPS {
+                    match pool {
+                        None => run.advance(),
+                        Some(pool) => run.advance_in(pool),
                     }
-                    Mode::Window(threads) => run.advance_many_parallel(WINDOW_STEPS, threads),
                 }
                 black_box(run.simulator().position(0))
             },
@@ -76,10 +64,10 @@ fn bench_window(c: &mut Criterion, name: &str, scenario: &Scenario, mode: Mode) 
 
 fn orca(c: &mut Criterion) {
     let circle_1000 = circle(1000, 800.0);
-    bench_window(c, "circle1000_seq", &circle_1000, Mode::Sequential);
-    bench_window(c, "circle1000_par2", &circle_1000, Mode::PerStep(2));
-    bench_window(c, "circle1000_window_par2", &circle_1000, Mode::Window(2));
-    bench_window(c, "blocks100_seq", &blocks(), Mode::Sequential);
+    let pool2 = ThreadPoolBuilder::new().num_threads(2).build().expect("two threads");
+    bench_window(c, "circle1000_seq", &circle_1000, None);
+    bench_window(c, "circle1000_pool2", &circle_1000, Some(&pool2));
+    bench_window(c, "blocks100_seq", &blocks(), None);
 }
 
 criterion_group!(benches, orca);

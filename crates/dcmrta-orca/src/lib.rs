@@ -33,15 +33,14 @@
 //!
 //! The [`scenario`] module adds a JSON scenario format and the goal-seeking
 //! loop of RVO2's examples. The crate does no I/O of any kind (no files, no
-//! clock, no printing); threads are used only inside the explicitly parallel
-//! calls [`Simulator::step_parallel`] and [`Simulator::steps_parallel`], and
-//! end before those return.
+//! clock, no printing) and starts no threads: [`Simulator::step_in`] computes
+//! the velocities on a rayon thread pool that the caller builds and passes in.
 //!
 //! # Determinism
 //!
 //! The same inputs give bit-identical outputs: the geometry uses only `+ − × ÷`
 //! and `sqrt` (all correctly rounded IEEE 754 operations) in a fixed order, and
-//! neighbour order is fully determined by the data. [`Simulator::step_parallel`]
+//! neighbour order is fully determined by the data. [`Simulator::step_in`]
 //! gives bit-for-bit the result of [`Simulator::step`], because each agent's new
 //! velocity depends only on the snapshot at the start of the step. The scenario
 //! module's trigonometry goes through `libm`, so scenario runs are reproducible
@@ -114,11 +113,10 @@
 //!    [`Simulator::add_agent_with`] for that).
 //! 10. **Parallelism**: RVO2 parallelises both the velocity and the update loop
 //!     with OpenMP; here only the velocity computation is parallel (the update
-//!     is a trivial loop), in contiguous blocks of agent indices, and crowds of
-//!     fewer than 256 agents per thread use fewer threads. The results are
-//!     identical either way. [`Simulator::steps_parallel`] (several steps with
-//!     one set of threads and a caller hook between steps) has no RVO2
-//!     counterpart.
+//!     is a trivial loop), in contiguous blocks of agent indices on a rayon
+//!     pool the caller passes in; a crowd is shared out as if among one
+//!     thread per 256 agents at most, so below 512 agents it stays on the
+//!     calling thread. The results are identical either way.
 //! 11. **Not ported**: `queryVisibility`, `removeObstacle`/`clearObstacle`, the
 //!     per-parameter setters (replaced by [`Simulator::set_params`]) and the
 //!     neighbour/ORCA-line introspection getters.

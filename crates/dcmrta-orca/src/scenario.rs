@@ -427,20 +427,12 @@ impl ScenarioRun {
         self.steps += 1;
     }
 
-    /// Like [`advance`](Self::advance) with [`Simulator::step_parallel`].
-    pub fn advance_parallel(&mut self, threads: usize) {
+    /// Like [`advance`](Self::advance) with [`Simulator::step_in`]: the
+    /// velocities are computed on `pool`, bit for bit as on the calling thread.
+    pub fn advance_in(&mut self, pool: &rayon::ThreadPool) {
         self.set_preferred_velocities();
-        self.sim.step_parallel(threads);
+        self.sim.step_in(pool);
         self.steps += 1;
-    }
-
-    /// `steps` scenario steps with [`Simulator::steps_parallel`] (threads
-    /// started once for all of them); bit-for-bit the same as calling
-    /// [`advance`](Self::advance) `steps` times.
-    pub fn advance_many_parallel(&mut self, steps: usize, threads: usize) {
-        let (goals, perturbation) = (&self.goals, &mut self.perturbation);
-        self.sim.steps_parallel(steps, threads, |sim| steer(sim, goals, perturbation));
-        self.steps += steps;
     }
 
     /// Whether every agent is within `tolerance` of its goal.
@@ -745,6 +737,28 @@ mod tests {
             }
         }
         assert!(worst <= 0.3, "overlap of {worst} radii");
+    }
+
+    #[test]
+    fn runs_on_a_pool_match_the_sequential_run_bit_for_bit() {
+        // Blocks has obstacles and a perturbation, whose draws must stay in step too.
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let scenario = Scenario::from_json(BLOCKS).unwrap();
+        let (mut seq, mut par) = (scenario.start().unwrap(), scenario.start().unwrap());
+        for step in 0..150 {
+            seq.advance();
+            par.advance_in(&pool);
+            let sim = (seq.simulator(), par.simulator());
+            for i in 0..sim.0.num_agents() {
+                let (a, b) = (sim.0.position(i), sim.1.position(i));
+                assert_eq!(
+                    (a.x.to_bits(), a.y.to_bits()),
+                    (b.x.to_bits(), b.y.to_bits()),
+                    "agent {i}, step {step}"
+                );
+            }
+        }
+        assert_eq!(seq.steps_taken(), par.steps_taken());
     }
 
     /// Positions after 300 steps of a mixed scenario (concave and convex

@@ -6,11 +6,10 @@
 //! search, ORCA lines, linear programs); only then are all velocities and
 //! positions updated. The outcome of a step therefore does not depend on the
 //! order in which agents are processed, which is what makes
-//! [`Simulator::step_parallel`] and [`Simulator::steps_parallel`] bit-for-bit
-//! identical to [`Simulator::step`].
+//! [`Simulator::step_in`] (on a rayon pool) bit-for-bit identical to
+//! [`Simulator::step`].
 
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::{Mutex, PoisonError, RwLock};
+use rayon::prelude::*;
 
 use crate::agent::{Agent, AgentParams, Scratch, World, compute_new_velocity};
 use crate::error::OrcaError;
@@ -19,11 +18,17 @@ use crate::math::{Real, Vector, is_finite};
 use crate::obstacle::{Obstacle, push_polygon};
 use crate::obstacle_tree::ObstacleTree;
 
-/// Fewest agents per thread for which the parallel steps use another thread.
-/// Measured on the 2-core development VM: with 1000 agents a step takes about
-/// 0.2 ms and two threads save about a third of it; with a few hundred the
-/// saving is gone. Tests use 1 so that even tiny crowds exercise the threads.
+/// Fewest agents per thread for which [`Simulator::step_in`] uses another
+/// thread. With 1000 agents a step takes about 0.2 ms on the 2-core
+/// development VM; with a few hundred agents handing the work to the pool costs
+/// about what a second thread saves. Tests use 1 so that even tiny crowds
+/// exercise the pool.
 const MIN_AGENTS_PER_THREAD: usize = if cfg!(test) { 1 } else { 256 };
+
+/// Blocks of agents per pool thread in [`Simulator::step_in`]: more than one, so
+/// that a thread the operating system runs late (the machine is shared) has its
+/// blocks taken over by the others instead of holding up the step.
+const BLOCKS_PER_THREAD: usize = 4;
 
 /// A 2-D crowd of disc-shaped agents moving among static polygonal obstacles,
 /// each agent choosing its velocity with ORCA.
@@ -44,10 +49,9 @@ pub struct Simulator {
     agent_tree: AgentTree,
     /// New velocities of the current step (phase one's output).
     new_velocities: Vec<Vector>,
-    /// One scratch set per worker thread (index 0 also serves `step`).
+    /// One scratch set per block of agents of `step_in` (index 0 also serves
+    /// `step`), kept across steps for the capacity of their buffers.
     scratch: Vec<Scratch>,
-    /// Per-thread output blocks of the parallel steps, kept for their capacity.
-    blocks: Vec<Vec<Vector>>,
     /// Clamp rounding overshoots of the speed limit (deviation 6 of the crate
     /// docs); tests switch it off to compare with RVO2 bit for bit.
     pub(crate) clamp_speed: bool,
@@ -72,7 +76,6 @@ impl Simulator {
             agent_tree: AgentTree::default(),
             new_velocities: Vec::new(),
             scratch: vec![Scratch::default()],
-            blocks: Vec::new(),
             clamp_speed: true,
         })
     }
@@ -157,6 +160,56 @@ impl Simulator {
     /// Advances the simulation by one time step on the calling thread.
     pub fn step(&mut self) {
         self.prepare_step();
+        let (world, velocities, scratch) = self.parts();
+        let scratch = &mut scratch[0];
+        for (i, v) in velocities.iter_mut().enumerate() {
+            *v = compute_new_velocity(&world, i, scratch);
+        }
+        self.finish_step();
+    }
+
+    /// Advances the simulation by one time step, computing the new velocities on
+    /// the threads of `pool`. The result is bit-for-bit the one of
+    /// [`step`](Self::step): each agent's new velocity depends only on the state
+    /// at the start of the step, so it does not matter which thread computes it
+    /// or in which order.
+    ///
+    /// The agents are cut into a few contiguous blocks per pool thread, so that
+    /// rayon's work stealing evens out a thread that the operating system has
+    /// descheduled; each block keeps its own scratch buffers across steps. A
+    /// crowd is shared out as if among one thread per 256 agents at most, so a
+    /// crowd of fewer than 512 agents, too small to gain from sharing, is
+    /// computed on the calling thread without entering the pool.
+    pub fn step_in(&mut self, pool: &rayon::ThreadPool) {
+        let n = self.agents.len();
+        let threads = pool.current_num_threads().min(n / MIN_AGENTS_PER_THREAD);
+        if threads <= 1 {
+            self.step();
+            return;
+        }
+        self.prepare_step();
+        let blocks = threads * BLOCKS_PER_THREAD;
+        if self.scratch.len() < blocks {
+            self.scratch.resize_with(blocks, Scratch::default);
+        }
+        let block_len = n.div_ceil(blocks);
+        let (world, velocities, scratch) = self.parts();
+        pool.install(|| {
+            velocities.par_chunks_mut(block_len).zip(scratch.par_iter_mut()).enumerate().for_each(
+                |(k, (out, scratch))| {
+                    let first = k * block_len;
+                    for (j, v) in out.iter_mut().enumerate() {
+                        *v = compute_new_velocity(&world, first + j, scratch);
+                    }
+                },
+            );
+        });
+        self.finish_step();
+    }
+
+    /// The read-only view that the velocity computation needs, beside the buffers
+    /// it writes: the new velocities and the scratch sets.
+    fn parts(&mut self) -> (World<'_>, &mut [Vector], &mut [Scratch]) {
         let world = World {
             agents: &self.agents,
             tree: &self.agent_tree,
@@ -165,188 +218,7 @@ impl Simulator {
             time_step: self.time_step,
             clamp_speed: self.clamp_speed,
         };
-        if self.scratch.is_empty() {
-            self.scratch.push(Scratch::default());
-        }
-        let scratch = &mut self.scratch[0];
-        for (i, v) in self.new_velocities.iter_mut().enumerate() {
-            *v = compute_new_velocity(&world, i, scratch);
-        }
-        self.finish_step();
-    }
-
-    /// Advances the simulation by one time step, computing the new velocities on
-    /// `threads` threads: the calling thread plus `threads − 1` scoped threads
-    /// started for this call, each handling a contiguous block of agent indices.
-    /// The result is bit-for-bit the one of [`step`](Self::step). `threads` of 0
-    /// or 1 runs on the calling thread alone, and so do crowds too small to
-    /// gain from sharing (fewer than 256 agents per thread).
-    ///
-    /// Starting threads costs tens of microseconds per call on a virtual
-    /// machine, comparable to a whole step of a thousand agents; for many steps
-    /// in a row, [`steps_parallel`](Self::steps_parallel) pays it once.
-    pub fn step_parallel(&mut self, threads: usize) {
-        self.steps_parallel(1, threads, |_| {});
-    }
-
-    /// Runs `steps` steps with the velocity computation on `threads` threads,
-    /// calling `before_step(self)` before each step (e.g. to set preferred
-    /// velocities). Equivalent, bit for bit, to
-    /// `for _ in 0..steps { before_step(sim); sim.step() }`.
-    ///
-    /// The `threads − 1` scoped threads are started once for the whole call and
-    /// handed each step's velocity phase through atomic counters; the calling
-    /// thread does `before_step`, the k-d tree and the position update in
-    /// between, and its own block of agents. The threads exist only during the
-    /// call; while waiting for the next phase they spin briefly (a phase lasts
-    /// tens of microseconds, less than putting a thread to sleep and waking it),
-    /// then yield the processor.
-    pub fn steps_parallel(
-        &mut self,
-        steps: usize,
-        threads: usize,
-        mut before_step: impl FnMut(&mut Simulator),
-    ) {
-        // Small crowds use fewer threads: the synchronisation would cost more
-        // than it saves (the result is the same either way).
-        let threads = threads.min(self.agents.len() / MIN_AGENTS_PER_THREAD);
-        if threads <= 1 || steps == 0 {
-            for _ in 0..steps {
-                before_step(self);
-                self.step();
-            }
-            return;
-        }
-
-        // The scratch buffers move out of the simulator (which is shared behind a
-        // lock during the call) to the threads, and come back at the end.
-        let mut scratches = std::mem::take(&mut self.scratch);
-        scratches.resize_with(threads, Scratch::default);
-        let mut main_scratch = scratches.swap_remove(0);
-
-        // One output block per thread, outside the lock, so the threads never contend.
-        let mut blocks = std::mem::take(&mut self.blocks);
-        blocks.resize_with(threads, Vec::new);
-        let outputs: Vec<Mutex<Vec<Vector>>> = blocks.into_iter().map(Mutex::new).collect();
-
-        let state = RwLock::new(&mut *self);
-        // `started` counts the velocity phases the main thread has opened,
-        // `finished` the workers done with the current one; `stop` ends the call,
-        // also when a thread unwinds from a panic.
-        let started = AtomicUsize::new(0);
-        let finished = AtomicUsize::new(0);
-        let stop = AtomicBool::new(false);
-
-        let returned = std::thread::scope(|scope| {
-            let handles: Vec<_> = scratches
-                .into_iter()
-                .enumerate()
-                .map(|(k, mut scratch)| {
-                    let worker = k + 1;
-                    let (state, outputs, started, finished, stop) =
-                        (&state, &outputs, &started, &finished, &stop);
-                    scope.spawn(move || {
-                        let _stop_if_panicking = StopOnDrop { stop, only_when_panicking: true };
-                        let mut seen = 0;
-                        loop {
-                            wait_until(|| {
-                                started.load(Ordering::Acquire) > seen
-                                    || stop.load(Ordering::Acquire)
-                            });
-                            if stop.load(Ordering::Acquire) {
-                                return scratch;
-                            }
-                            seen += 1;
-                            {
-                                let sim = state.read().unwrap_or_else(PoisonError::into_inner);
-                                let mut out =
-                                    outputs[worker].lock().unwrap_or_else(PoisonError::into_inner);
-                                sim.compute_chunk(worker, threads, &mut out, &mut scratch);
-                            }
-                            finished.fetch_add(1, Ordering::Release);
-                        }
-                    })
-                })
-                .collect();
-
-            {
-                let _stop_on_exit = StopOnDrop { stop: &stop, only_when_panicking: false };
-                for _ in 0..steps {
-                    {
-                        let mut sim = state.write().unwrap_or_else(PoisonError::into_inner);
-                        before_step(&mut sim);
-                        sim.prepare_step();
-                    }
-                    finished.store(0, Ordering::Relaxed);
-                    started.fetch_add(1, Ordering::Release);
-                    {
-                        let sim = state.read().unwrap_or_else(PoisonError::into_inner);
-                        let mut out = outputs[0].lock().unwrap_or_else(PoisonError::into_inner);
-                        sim.compute_chunk(0, threads, &mut out, &mut main_scratch);
-                    }
-                    wait_until(|| {
-                        finished.load(Ordering::Acquire) == threads - 1
-                            || stop.load(Ordering::Acquire)
-                    });
-                    if stop.load(Ordering::Acquire) {
-                        // A worker panicked; leaving the scope re-raises its panic.
-                        break;
-                    }
-                    let mut sim = state.write().unwrap_or_else(PoisonError::into_inner);
-                    sim.gather_and_finish(&outputs);
-                }
-            }
-            handles.into_iter().map(|h| h.join()).collect::<Vec<_>>()
-        });
-
-        let sim = state.into_inner().unwrap_or_else(PoisonError::into_inner);
-        sim.blocks = outputs
-            .into_iter()
-            .map(|m| m.into_inner().unwrap_or_else(PoisonError::into_inner))
-            .collect();
-        sim.scratch.push(main_scratch);
-        for r in returned {
-            match r {
-                Ok(scratch) => sim.scratch.push(scratch),
-                Err(panic) => std::panic::resume_unwind(panic),
-            }
-        }
-    }
-
-    /// The read-only view that the velocity computation needs.
-    fn world(&self) -> World<'_> {
-        World {
-            agents: &self.agents,
-            tree: &self.agent_tree,
-            obstacles: &self.obstacles,
-            obstacle_tree: &self.obstacle_tree,
-            time_step: self.time_step,
-            clamp_speed: self.clamp_speed,
-        }
-    }
-
-    /// Computes, into `out`, the new velocities of block `k` of `blocks`
-    /// contiguous blocks of agent indices (the same blocks as `step_parallel`).
-    fn compute_chunk(&self, k: usize, blocks: usize, out: &mut Vec<Vector>, scratch: &mut Scratch) {
-        let n = self.agents.len();
-        let chunk = n.div_ceil(blocks);
-        let start = (k * chunk).min(n);
-        let end = (start + chunk).min(n);
-        let world = self.world();
-        out.clear();
-        out.extend((start..end).map(|i| compute_new_velocity(&world, i, scratch)));
-    }
-
-    /// Phase two of `steps_parallel`: the blocks, in order, are the new velocities.
-    fn gather_and_finish(&mut self, outputs: &[Mutex<Vec<Vector>>]) {
-        let mut i = 0;
-        for block in outputs {
-            for &v in block.lock().unwrap_or_else(PoisonError::into_inner).iter() {
-                self.new_velocities[i] = v;
-                i += 1;
-            }
-        }
-        self.finish_step();
+        (world, &mut self.new_velocities, &mut self.scratch)
     }
 
     /// Phase zero: make sure the trees describe the current state.
@@ -429,36 +301,6 @@ impl Simulator {
     fn agent_mut(&mut self, index: usize) -> Result<&mut Agent, OrcaError> {
         let count = self.agents.len();
         self.agents.get_mut(index).ok_or(OrcaError::AgentOutOfRange { index, count })
-    }
-}
-
-/// Sets `stop` when dropped (or, with `only_when_panicking`, when dropped
-/// during a panic), so that no thread of `steps_parallel` waits forever.
-struct StopOnDrop<'a> {
-    stop: &'a AtomicBool,
-    only_when_panicking: bool,
-}
-
-impl Drop for StopOnDrop<'_> {
-    fn drop(&mut self) {
-        if !self.only_when_panicking || std::thread::panicking() {
-            self.stop.store(true, Ordering::Release);
-        }
-    }
-}
-
-/// Waits for `condition`: spinning first (the phases of a step take tens of
-/// microseconds, less than a sleep/wake round trip), then yielding so that a
-/// descheduled partner thread can run.
-fn wait_until(condition: impl Fn() -> bool) {
-    let mut spins = 0u32;
-    while !condition() {
-        if spins < 2000 {
-            spins += 1;
-            std::hint::spin_loop();
-        } else {
-            std::thread::yield_now();
-        }
     }
 }
 
@@ -837,73 +679,71 @@ mod tests {
         assert_eq!(bits(&a), bits(&c));
     }
 
+    fn pool(threads: usize) -> rayon::ThreadPool {
+        rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a thread pool")
+    }
+
     #[test]
-    fn parallel_steps_equal_sequential_bit_for_bit() {
-        for &threads in &[2usize, 3, 5, 64, 0] {
+    fn pool_steps_equal_sequential_bit_for_bit() {
+        for threads in [1usize, 2, 3, 5, 64] {
+            let pool = pool(threads);
             let (mut seq, goals) = busy_world(48);
             let (mut par, _) = busy_world(48);
             for step in 0..120 {
                 set_prefs(&mut seq, &goals);
                 set_prefs(&mut par, &goals);
+                if step == 7 {
+                    // A teleport and a new agent mid-run.
+                    for sim in [&mut seq, &mut par] {
+                        sim.set_position(3, v(0.0, 15.0)).unwrap();
+                        sim.add_agent(v(-15.0, 15.0)).unwrap();
+                    }
+                }
                 seq.step();
-                par.step_parallel(threads);
+                // Steps on the pool mixed with steps on the calling thread.
+                if step % 11 == 5 {
+                    par.step()
+                } else {
+                    par.step_in(&pool)
+                }
                 assert_eq!(bits(&seq), bits(&par), "threads={threads}: diverged at step {step}");
             }
             assert_eq!(seq.global_time().to_bits(), par.global_time().to_bits());
         }
-        // The empty simulator is fine as well.
+        // The empty simulator and a lone agent are fine as well.
+        let pool = pool(4);
         let mut empty = Simulator::new(0.1, params(1.0, 1.0)).unwrap();
-        empty.step_parallel(4);
+        empty.step_in(&pool);
         assert_eq!(empty.num_agents(), 0);
+        let mut lone = Simulator::new(0.1, params(1.0, 1.0)).unwrap();
+        lone.add_agent(v(0.0, 0.0)).unwrap();
+        lone.set_pref_velocity(0, v(1.0, 0.0)).unwrap();
+        lone.step_in(&pool);
+        assert_eq!(lone.position(0), v(0.1, 0.0));
     }
 
     #[test]
-    fn multi_step_parallel_runs_equal_sequential_bit_for_bit() {
-        for &(threads, steps) in
-            &[(2usize, 60usize), (3, 45), (7, 30), (64, 12), (1, 10), (2, 1), (2, 0)]
-        {
-            let (mut seq, goals) = busy_world(40);
-            let (mut par, _) = busy_world(40);
-            for step in 0..steps {
-                set_prefs(&mut seq, &goals);
-                if step == 7 {
-                    // A teleport and a new agent mid-run.
-                    seq.set_position(3, v(0.0, 15.0)).unwrap();
-                    seq.add_agent(v(-15.0, 15.0)).unwrap();
-                }
-                seq.step();
-            }
-            let mut calls = 0;
-            par.steps_parallel(steps, threads, |sim| {
-                set_prefs(sim, &goals);
-                if calls == 7 {
-                    sim.set_position(3, v(0.0, 15.0)).unwrap();
-                    sim.add_agent(v(-15.0, 15.0)).unwrap();
-                }
-                calls += 1;
-            });
-            assert_eq!(calls, steps);
-            assert_eq!(bits(&seq), bits(&par), "threads={threads}, steps={steps}");
-            assert_eq!(seq.global_time().to_bits(), par.global_time().to_bits());
-            // The simulator remains usable for single steps afterwards.
-            seq.step();
-            par.step_parallel(threads);
-            assert_eq!(bits(&seq), bits(&par));
-        }
-    }
-
-    #[test]
-    fn a_panic_between_parallel_steps_does_not_hang() {
-        let (mut sim, goals) = busy_world(30);
-        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            let mut calls = 0;
-            sim.steps_parallel(10, 2, |s| {
-                calls += 1;
-                assert!(calls < 4, "deliberate failure in the caller's code");
-                set_prefs(s, &goals);
-            });
-        }));
-        assert!(result.is_err(), "the caller's panic must propagate");
+    fn one_pool_serves_many_simulators_at_once() {
+        // Simulators stepped from the pool's own threads (as jobs spread over a pool do) still
+        // match their sequential twins.
+        let pool = pool(3);
+        let results: Vec<bool> = pool.install(|| {
+            (0..4usize)
+                .into_par_iter()
+                .map(|k| {
+                    let (mut seq, goals) = busy_world(30 + k);
+                    let (mut par, _) = busy_world(30 + k);
+                    for _ in 0..40 {
+                        set_prefs(&mut seq, &goals);
+                        set_prefs(&mut par, &goals);
+                        seq.step();
+                        par.step_in(&pool);
+                    }
+                    bits(&seq) == bits(&par)
+                })
+                .collect()
+        });
+        assert_eq!(results, vec![true; 4]);
     }
 
     /// Random small worlds: agents with random parameters, random box obstacles.
@@ -955,10 +795,11 @@ mod tests {
                 sim.add_obstacle(&[v(x0, y0), v(x1, y0), v(x1, y1), v(x0, y1)]).unwrap();
             }
             sim.process_obstacles();
+            let pool = pool(2);
             for step in 0..50 {
                 set_prefs(&mut sim, &goals);
                 if step % 7 == 3 {
-                    sim.step_parallel(2);
+                    sim.step_in(&pool);
                 } else {
                     sim.step();
                 }

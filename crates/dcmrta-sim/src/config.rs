@@ -71,7 +71,8 @@ pub struct MotionConfig {
     pub stuck_after: f64,
     /// Simulated-time cap; `None` for `1000 + 20 · tasks · (width + height) / robots` seconds.
     pub max_time: Option<f64>,
-    /// Threads for the ORCA velocity computation (results are identical for any count).
+    /// Threads for the ORCA velocity computation, on one pool built per run (results are
+    /// identical for any count; crowds of fewer than 512 robots use the calling thread alone).
     pub threads: usize,
 }
 

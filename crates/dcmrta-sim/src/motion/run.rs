@@ -26,6 +26,8 @@ pub(super) struct Run<'a> {
     frame_every: Option<u64>,
     /// The ORCA simulator, in ORCA mode; its agents are the robots, by index.
     orca: Option<Simulator>,
+    /// The pool of the ORCA velocity phase, with more than one ORCA thread.
+    pool: Option<rayon::ThreadPool>,
     /// The robots, by index.
     movers: Vec<Mover>,
     /// What policies see of the robots, refreshed from `movers` before every decision.
@@ -68,6 +70,7 @@ impl<'a> Run<'a> {
         let starts = prepare(layout, tasks, config)?;
         let max_time = site.motion.time_cap(layout, tasks.len(), config.robots);
         let orca = step::orca_for(layout, &starts, site.motion)?;
+        let pool = step::orca_pool(site.motion)?;
         let dispatcher =
             Dispatcher::new(site.nav, policy, (layout.width(), layout.height()), tasks, config)?;
         Ok(Run {
@@ -75,6 +78,7 @@ impl<'a> Run<'a> {
             max_time,
             frame_every,
             orca,
+            pool,
             movers: starts.iter().map(|&s| Mover::at(s)).collect(),
             states: initial_states(&starts),
             free: (0..starts.len()).collect(),
@@ -177,7 +181,13 @@ impl<'a> Run<'a> {
         let site = self.site;
         self.busy_steps += self.movers.iter().filter(|m| m.phase != Phase::Idle).count() as u64;
         let prefs = step::preferred_velocities(&mut self.movers, site, self.now);
-        step::advance(&mut self.movers, self.orca.as_mut(), &prefs, site.motion);
+        step::advance(
+            &mut self.movers,
+            self.orca.as_mut(),
+            self.pool.as_ref(),
+            &prefs,
+            site.motion,
+        );
         self.step += 1;
         self.now = self.step as f64 * site.motion.time_step;
         for m in self.movers.iter_mut() {

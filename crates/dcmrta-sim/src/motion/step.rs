@@ -10,6 +10,17 @@ use super::paths::{Site, centre, segment_clear};
 use crate::config::{MotionConfig, MotionMode, SimError};
 use crate::walls::wall_polygons;
 
+/// The thread pool for the ORCA velocity phase, built once per run: `None` (the calling thread)
+/// in free mode or for one thread.
+pub(super) fn orca_pool(motion: &MotionConfig) -> Result<Option<rayon::ThreadPool>, SimError> {
+    if motion.mode == MotionMode::Free || motion.threads <= 1 {
+        return Ok(None);
+    }
+    rayon::ThreadPoolBuilder::new().num_threads(motion.threads).build().map(Some).map_err(|e| {
+        SimError::Config(format!("ORCA: cannot start {} threads: {e}", motion.threads))
+    })
+}
+
 /// The ORCA simulator for a run in ORCA mode, with the layout's walls as obstacles and one
 /// agent per robot at its start; `None` in free mode.
 pub(super) fn orca_for(
@@ -97,11 +108,12 @@ fn yield_velocity(movers: &[Mover], i: usize, r: f64, max_speed: f64) -> Vector 
     if n > 1.0 { push * (0.5 * max_speed / n) } else { push * (0.5 * max_speed) }
 }
 
-/// Moves every robot one step at the velocity ORCA makes of its preferred one (`orca`), or at
-/// its preferred velocity (free mode).
+/// Moves every robot one step at the velocity ORCA makes of its preferred one (`orca`, on
+/// `pool` if there is one), or at its preferred velocity (free mode).
 pub(super) fn advance(
     movers: &mut [Mover],
     orca: Option<&mut Simulator>,
+    pool: Option<&rayon::ThreadPool>,
     prefs: &[Vector],
     motion: &MotionConfig,
 ) {
@@ -110,10 +122,9 @@ pub(super) fn advance(
             for (i, v) in prefs.iter().enumerate() {
                 sim.set_pref_velocity(i, *v).expect("agent indices match robots");
             }
-            if motion.threads > 1 {
-                sim.step_parallel(motion.threads);
-            } else {
-                sim.step();
+            match pool {
+                Some(pool) => sim.step_in(pool),
+                None => sim.step(),
             }
             for (i, m) in movers.iter_mut().enumerate() {
                 m.pos = sim.position(i);
