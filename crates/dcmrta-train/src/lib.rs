@@ -5,9 +5,9 @@
 //! - [`train`]: REINFORCE with a learned critic and Adam; checkpoints.
 //!
 //! This crate is the only one that compiles burn; the service and the CLI use the exported
-//! ONNX file through `dcmrta-policy`. Its library does no I/O; worker threads run only when
-//! [`train::Trainer::rollouts`] is asked for them. The `dcmrta-train` binary is the edge:
-//! arguments, files, progress.
+//! ONNX file through `dcmrta-policy`. Its library does no I/O and starts no threads:
+//! [`train::Trainer::rollouts`] runs on the rayon pool its caller passes in. The `dcmrta-train`
+//! binary is the edge: arguments, files, progress, and the one pool of a training run.
 
 pub mod model;
 pub mod rollout;

@@ -15,6 +15,7 @@ use dcmrta_sim::{SimConfig, TaskMode, generate_tasks, simulate};
 use dcmrta_train::train::run_parallel;
 use dcmrta_train::{Checkpoint, Setting, TrainConfig, Trainer};
 use indicatif::{ProgressBar, ProgressStyle};
+use rayon::ThreadPool;
 use serde_json::json;
 
 /// First validation seed: validation picks the exported weights, so its seeds are training-side
@@ -143,12 +144,17 @@ fn settings(args: &Args) -> Result<Vec<Setting>, String> {
     Ok(out)
 }
 
-/// Total TTD of `policy` on every (setting, validation seed), in that order.
-fn validate(settings: &[Setting], policy: &dyn Policy, args: &Args) -> Result<Vec<f64>, String> {
+/// Total TTD of `policy` on every (setting, validation seed), in that order, run on `pool`.
+fn validate(
+    pool: &ThreadPool,
+    settings: &[Setting],
+    policy: &dyn Policy,
+    args: &Args,
+) -> Result<Vec<f64>, String> {
     let jobs: Vec<(usize, u64)> = (0..settings.len())
         .flat_map(|s| (0..args.validation_seeds).map(move |i| (s, VALIDATION_SEED + i)))
         .collect();
-    run_parallel(&jobs, args.jobs, |&(s, seed)| {
+    run_parallel(pool, &jobs, |&(s, seed)| {
         let st = &settings[s];
         let tasks = generate_tasks(&st.layout, TaskMode::Gaussian, args.tasks, seed)
             .map_err(|e| e.to_string())?;
@@ -210,11 +216,16 @@ fn run(args: &Args) -> Result<(), String> {
         _ => None,
     };
     let mut trainer = Trainer::new(config.clone(), settings.clone(), checkpoint)?;
+    // One pool for the whole run: rollouts and validation alike.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.jobs.max(1))
+        .build()
+        .map_err(|e| format!("cannot start {} worker threads: {e}", args.jobs))?;
     let name = args.out.file_stem().and_then(|s| s.to_str()).unwrap_or("policy").to_string();
 
     let validating = args.validate_every > 0 && args.validation_seeds > 0;
     let (mpdm, rbts) = if validating {
-        (validate(&settings, &Mpdm, args)?, validate(&settings, &Rbts, args)?)
+        (validate(&pool, &settings, &Mpdm, args)?, validate(&pool, &settings, &Rbts, args)?)
     } else {
         (Vec::new(), Vec::new())
     };
@@ -237,7 +248,7 @@ fn run(args: &Args) -> Result<(), String> {
             return Ok(());
         }
         let net = trainer.network();
-        let ttd = validate(&settings, &NetworkPolicy::new(name.clone(), net.clone()), args)?;
+        let ttd = validate(&pool, &settings, &NetworkPolicy::new(name.clone(), net.clone()), args)?;
         let r = ratio(&ttd, &best_baseline);
         let mean = ttd.iter().sum::<f64>() / ttd.len() as f64;
         curve_row.push_str(&format!(",{r:.5},{mean:.1}"));
@@ -251,7 +262,7 @@ fn run(args: &Args) -> Result<(), String> {
     curve.push_str(&row);
     curve.push('\n');
     while trainer.iteration() < args.iterations {
-        let episodes = trainer.rollouts(args.jobs).map_err(|e| e.to_string())?;
+        let episodes = trainer.rollouts(&pool).map_err(|e| e.to_string())?;
         let stats = trainer.update(&episodes);
         let mut row = format!(
             "{},{:.1},{:.5},{:.5},{:.4}",

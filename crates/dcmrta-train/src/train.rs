@@ -28,6 +28,8 @@ use dcmrta_sim::{SimConfig, SimError, TaskMode, generate_tasks};
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
+use rayon::ThreadPool;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::model::{Batch, Model, critic_init};
@@ -260,12 +262,12 @@ impl Trainer {
             .collect()
     }
 
-    /// Runs the next iteration's episodes on `threads` worker threads (results in job order,
-    /// so the outcome does not depend on the thread count).
-    pub fn rollouts(&self, threads: usize) -> Result<Vec<Episode>, SimError> {
+    /// Runs the next iteration's episodes on `pool` (results in job order, so the outcome does
+    /// not depend on the pool's size).
+    pub fn rollouts(&self, pool: &ThreadPool) -> Result<Vec<Episode>, SimError> {
         let net = self.model.network();
         let jobs = self.jobs();
-        run_parallel(&jobs, threads.max(1), |&(s, seed)| {
+        run_parallel(pool, &jobs, |&(s, seed)| {
             let setting = &self.settings[s];
             let tasks =
                 generate_tasks(&setting.layout, TaskMode::Gaussian, self.config.tasks, seed)
@@ -372,29 +374,14 @@ impl Trainer {
     }
 }
 
-/// Runs `f` over `jobs` on `threads` scoped threads; results in job order, the first error wins.
+/// Runs `f` over `jobs` on `pool`; results in job order. If jobs fail, one of their errors is
+/// returned and jobs not yet started are skipped.
 pub fn run_parallel<J: Sync, T: Send, E: Send>(
+    pool: &ThreadPool,
     jobs: &[J],
-    threads: usize,
     f: impl Fn(&J) -> Result<T, E> + Sync,
 ) -> Result<Vec<T>, E> {
-    let threads = threads.min(jobs.len()).max(1);
-    let mut slots: Vec<Option<Result<T, E>>> = (0..jobs.len()).map(|_| None).collect();
-    std::thread::scope(|scope| {
-        let chunks: Vec<_> = slots.chunks_mut(jobs.len().div_ceil(threads)).collect();
-        let mut start = 0;
-        for chunk in chunks {
-            let begin = start;
-            start += chunk.len();
-            let f = &f;
-            scope.spawn(move || {
-                for (i, slot) in chunk.iter_mut().enumerate() {
-                    *slot = Some(f(&jobs[begin + i]));
-                }
-            });
-        }
-    });
-    slots.into_iter().map(|s| s.expect("every job ran")).collect()
+    pool.install(|| jobs.par_iter().map(&f).collect())
 }
 
 #[cfg(test)]
@@ -426,10 +413,15 @@ mod tests {
         }
     }
 
+    fn pool(threads: usize) -> ThreadPool {
+        rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a thread pool")
+    }
+
     fn train(config: TrainConfig, iterations: usize) -> Trainer {
         let mut t = Trainer::new(config, toy(), None).expect("a valid configuration");
+        let pool = pool(2);
         for _ in 0..iterations {
-            let episodes = t.rollouts(2).expect("episodes run");
+            let episodes = t.rollouts(&pool).expect("episodes run");
             t.update(&episodes);
         }
         t
@@ -444,8 +436,8 @@ mod tests {
         assert_ne!(a, c);
         // Rollouts on one thread give the same episodes as on two.
         let t = Trainer::new(tiny(MIN_TRAINING_SEED), toy(), None).unwrap();
-        let one: Vec<f64> = t.rollouts(1).unwrap().iter().map(|e| e.ttd).collect();
-        let two: Vec<f64> = t.rollouts(2).unwrap().iter().map(|e| e.ttd).collect();
+        let one: Vec<f64> = t.rollouts(&pool(1)).unwrap().iter().map(|e| e.ttd).collect();
+        let two: Vec<f64> = t.rollouts(&pool(2)).unwrap().iter().map(|e| e.ttd).collect();
         assert_eq!(one, two);
     }
 
@@ -453,7 +445,7 @@ mod tests {
     fn burn_forward_matches_the_plain_forward() {
         let t = train(tiny(MIN_TRAINING_SEED), 1);
         let net = t.network();
-        let episodes = t.rollouts(1).unwrap();
+        let episodes = t.rollouts(&pool(1)).unwrap();
         let steps: Vec<(&Step, f32)> = episodes[0].steps.iter().take(7).map(|s| (s, 0.0)).collect();
         let (n, m) = (steps[0].0.inputs.n(), steps[0].0.inputs.m());
         let batch = Batch {
