@@ -5,6 +5,7 @@
 //!   [`State`] and [`Connection`] (read), their [`Header`];
 //! - [`topic`]: [`Topic`] (`uagv/v2/{manufacturer}/{serialNumber}/{subtopic}`, parsed and
 //!   formatted), [`VehicleId`], [`Subtopic`];
+//! - [`frame`]: [`MapFrame`], layout cells to metres on a VDA 5050 map and back;
 //! - [`header`]: [`HeaderCounter`], the per-topic header ids;
 //! - [`time`]: [`Timestamp`], RFC 3339 from a Unix time the caller passes.
 //!
@@ -18,6 +19,7 @@
 //! Pure functions of their inputs: no I/O, no network, no clock (timestamps and header ids are
 //! passed in), no threads. The adapter's MQTT client, its clock and its loop sit on top.
 
+pub mod frame;
 pub mod header;
 pub mod message;
 pub mod time;
@@ -26,6 +28,7 @@ pub mod topic;
 #[cfg(test)]
 mod schema;
 
+pub use frame::{FrameError, MapFrame};
 pub use header::HeaderCounter;
 pub use message::{
     Action, ActionParameter, ActionState, ActionStatus, AgvPosition, BatteryState, BlockingType,
