@@ -6,6 +6,7 @@
 //! - [`topic`]: [`Topic`] (`uagv/v2/{manufacturer}/{serialNumber}/{subtopic}`, parsed and
 //!   formatted), [`VehicleId`], [`Subtopic`];
 //! - [`frame`]: [`MapFrame`], layout cells to metres on a VDA 5050 map and back;
+//! - [`order`]: [`build_order`], a planned pickup-and-delivery [`Transport`] as an order;
 //! - [`header`]: [`HeaderCounter`], the per-topic header ids;
 //! - [`time`]: [`Timestamp`], RFC 3339 from a Unix time the caller passes.
 //!
@@ -22,6 +23,7 @@
 pub mod frame;
 pub mod header;
 pub mod message;
+pub mod order;
 pub mod time;
 pub mod topic;
 
@@ -36,5 +38,6 @@ pub use message::{
     MessageError, Node, NodePosition, NodeState, OperatingMode, Order, PROTOCOL_VERSION,
     ParameterValue, SafetyState, State, VehicleError,
 };
+pub use order::{Leg, OrderError, Transport, build_order};
 pub use time::{Timestamp, TimestampError};
 pub use topic::{Subtopic, Topic, TopicError, VehicleId};
