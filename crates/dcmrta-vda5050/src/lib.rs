@@ -7,6 +7,7 @@
 //!   formatted), [`VehicleId`], [`Subtopic`];
 //! - [`frame`]: [`MapFrame`], layout cells to metres on a VDA 5050 map and back;
 //! - [`order`]: [`build_order`], a planned pickup-and-delivery [`Transport`] as an order;
+//! - [`vehicle`]: [`VehicleStatus`] / [`is_free`] and [`progress`], read from a state;
 //! - [`header`]: [`HeaderCounter`], the per-topic header ids;
 //! - [`time`]: [`Timestamp`], RFC 3339 from a Unix time the caller passes.
 //!
@@ -26,6 +27,7 @@ pub mod message;
 pub mod order;
 pub mod time;
 pub mod topic;
+pub mod vehicle;
 
 #[cfg(test)]
 mod schema;
@@ -41,3 +43,4 @@ pub use message::{
 pub use order::{Leg, OrderError, Transport, build_order};
 pub use time::{Timestamp, TimestampError};
 pub use topic::{Subtopic, Topic, TopicError, VehicleId};
+pub use vehicle::{BusyReason, Progress, Step, VehicleStatus, is_free, progress};
