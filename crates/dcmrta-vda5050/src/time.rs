@@ -3,6 +3,9 @@
 
 use std::fmt;
 
+use time::format_description::well_known::Rfc3339;
+use time::{Date, Month, OffsetDateTime, PrimitiveDateTime};
+
 /// A timestamp as the headers carry it: an RFC 3339 date-time, e.g. `2026-12-15T22:50:46.123Z`.
 ///
 /// A `Timestamp` that exists is well-formed, so every header built from one validates against
@@ -17,20 +20,34 @@ pub struct TimestampError(pub String);
 
 impl Timestamp {
     /// The UTC time `millis` milliseconds after 1970-01-01T00:00:00Z, with millisecond
-    /// precision, e.g. `Timestamp::from_unix_millis(0)` is `1970-01-01T00:00:00.000Z`.
+    /// precision, e.g. `Timestamp::from_unix_millis(0)` is `1970-01-01T00:00:00.000Z`. Times
+    /// after 9999-12-31T23:59:59.999Z, the last an RFC 3339 date-time can write, give that one.
     pub fn from_unix_millis(millis: u64) -> Self {
-        let days = millis / 86_400_000;
-        let ms_of_day = millis % 86_400_000;
-        let (year, month, day) = civil_from_days(days);
-        let (hour, minute) = (ms_of_day / 3_600_000, ms_of_day / 60_000 % 60);
-        let (second, ms) = (ms_of_day / 1000 % 60, ms_of_day % 1000);
-        Self(format!("{year:04}-{month:02}-{day:02}T{hour:02}:{minute:02}:{second:02}.{ms:03}Z"))
+        let nanos = i128::from(millis) * 1_000_000;
+        let at = OffsetDateTime::from_unix_timestamp_nanos(nanos).unwrap_or_else(|_| {
+            let last = Date::from_calendar_date(9999, Month::December, 31)
+                .and_then(|d| d.with_hms_milli(23, 59, 59, 999));
+            last.map_or(OffsetDateTime::UNIX_EPOCH, PrimitiveDateTime::assume_utc)
+        });
+        Self(format!(
+            "{:04}-{:02}-{:02}T{:02}:{:02}:{:02}.{:03}Z",
+            at.year(),
+            u8::from(at.month()),
+            at.day(),
+            at.hour(),
+            at.minute(),
+            at.second(),
+            at.millisecond()
+        ))
     }
 
     /// Checks an RFC 3339 date-time (`T` or `t` between date and time, an optional fraction,
     /// `Z` or a `±hh:mm` offset) and keeps it as written.
     pub fn parse(text: &str) -> Result<Self, TimestampError> {
-        if is_rfc3339(text.as_bytes()) {
+        // `time` also takes the space between date and time that a note of RFC 3339 allows;
+        // the schemas' `date-time` (RFC 3339's `date-time` production) does not.
+        let separated = matches!(text.as_bytes().get(10), Some(b'T' | b't'));
+        if separated && OffsetDateTime::parse(text, &Rfc3339).is_ok() {
             Ok(Self(text.to_owned()))
         } else {
             Err(TimestampError(text.to_owned()))
@@ -49,63 +66,6 @@ impl fmt::Display for Timestamp {
     }
 }
 
-/// Year, month (1–12) and day (1–31) of a count of days since 1970-01-01, after Howard
-/// Hinnant's `civil_from_days` (proleptic Gregorian calendar, eras of 400 years).
-fn civil_from_days(days: u64) -> (u64, u64, u64) {
-    let z = days + 719_468;
-    let era = z / 146_097;
-    let doe = z % 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let day = doy - (153 * mp + 2) / 5 + 1;
-    let month = if mp < 10 { mp + 3 } else { mp - 9 };
-    let year = yoe + era * 400 + u64::from(month <= 2);
-    (year, month, day)
-}
-
-fn is_rfc3339(b: &[u8]) -> bool {
-    let digits = |range: std::ops::Range<usize>| -> Option<u32> {
-        let part = b.get(range)?;
-        part.iter()
-            .all(u8::is_ascii_digit)
-            .then(|| part.iter().fold(0, |acc, &d| acc * 10 + u32::from(d - b'0')))
-    };
-    let (Some(year), Some(month), Some(day)) = (digits(0..4), digits(5..7), digits(8..10)) else {
-        return false;
-    };
-    let (Some(hour), Some(minute), Some(second)) = (digits(11..13), digits(14..16), digits(17..19))
-    else {
-        return false;
-    };
-    let separators = b[4] == b'-' && b[7] == b'-' && matches!(b[10], b'T' | b't');
-    let separators = separators && b[13] == b':' && b[16] == b':';
-    let leap = year % 4 == 0 && (year % 100 != 0 || year % 400 == 0);
-    let month_days = [31, if leap { 29 } else { 28 }, 31, 30, 31, 30, 31, 31, 30, 31, 30, 31];
-    let date_ok = (1..=12).contains(&month) && day >= 1 && day <= month_days[month as usize - 1];
-    // Second 60 is a leap second, which RFC 3339 allows.
-    let time_ok = hour < 24 && minute < 60 && second <= 60;
-    if !(separators && date_ok && time_ok) {
-        return false;
-    }
-    let mut rest = &b[19..];
-    if let [b'.', tail @ ..] = rest {
-        let fraction = tail.iter().take_while(|c| c.is_ascii_digit()).count();
-        if fraction == 0 {
-            return false;
-        }
-        rest = &tail[fraction..];
-    }
-    match rest {
-        [b'Z' | b'z'] => true,
-        [b'+' | b'-', h1, h2, b':', m1, m2] => {
-            let all_digits = [h1, h2, m1, m2].iter().all(|c| c.is_ascii_digit());
-            all_digits && (h1 - b'0') * 10 + (h2 - b'0') < 24 && (m1 - b'0') * 10 + (m2 - b'0') < 60
-        }
-        _ => false,
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -121,6 +81,8 @@ mod tests {
         check(951_782_400_000, "2000-02-29T00:00:00.000Z");
         check(1_797_375_046_123, "2026-12-15T22:50:46.123Z");
         check(4_107_542_399_999, "2100-02-28T23:59:59.999Z");
+        check(253_402_300_799_999, "9999-12-31T23:59:59.999Z");
+        check(u64::MAX, "9999-12-31T23:59:59.999Z");
     }
 
     #[test]
