@@ -34,12 +34,16 @@ use dcmrta_layout::Layout;
 use dcmrta_nav::GridNav;
 
 pub use crate::config::{MotionConfig, MotionMode};
+// The pieces of a continuous run that other drivers of robots reuse (the mock VDA 5050
+// vehicles of `dcmrta-agvs`), so that their robots move exactly as the simulator's do.
 use crate::config::{SimConfig, SimError};
 pub use crate::report::MotionStats;
 use crate::report::{Report, report};
 use crate::trace::Observer;
 use paths::Site;
+pub use paths::{centre, segment_clear};
 use run::Run;
+pub use step::{follow_course, make_way, orca_simulator};
 
 /// Runs `tasks` with continuous motion on `layout`, using `nav` (A* on the same layout) for
 /// paths and for the distances policies see. `observer`, if given, sees every decision and,

@@ -28,8 +28,9 @@ impl Site<'_> {
     }
 }
 
-/// The centre of cell `c`.
-pub(super) fn centre(c: Cell) -> Vector {
+/// The centre of cell `c`, in the cell coordinates of continuous motion (cell `(x, y)` is the
+/// square `[x, x+1) × [y, y+1)`).
+pub fn centre(c: Cell) -> Vector {
     Vector::new(f64::from(c.x) + 0.5, f64::from(c.y) + 0.5)
 }
 
@@ -56,8 +57,9 @@ pub(super) fn wall_clearance(layout: &Layout, p: Vector, reach: f64) -> f64 {
     best
 }
 
-/// Whether a disk of radius `r` can slide from `a` to `b` without touching a wall.
-pub(super) fn segment_clear(layout: &Layout, a: Vector, b: Vector, r: f64) -> bool {
+/// Whether a disk of radius `r` can slide from `a` to `b` without touching a wall (a cell
+/// outside the main area), sampled every 0.2 cells.
+pub fn segment_clear(layout: &Layout, a: Vector, b: Vector, r: f64) -> bool {
     let len = (b - a).norm();
     let samples = (len / 0.2).ceil().max(1.0) as usize;
     (0..=samples).all(|i| wall_clearance(layout, a + (b - a) * (i as f64 / samples as f64), r) >= r)

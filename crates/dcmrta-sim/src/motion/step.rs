@@ -29,9 +29,19 @@ pub(super) fn orca_for(
     motion: &MotionConfig,
 ) -> Result<Option<Simulator>, SimError> {
     match motion.mode {
-        MotionMode::Free => return Ok(None),
-        MotionMode::Orca => {}
+        MotionMode::Free => Ok(None),
+        MotionMode::Orca => orca_simulator(layout, starts, motion).map(Some),
     }
+}
+
+/// An ORCA simulator of `motion`'s time step and agent parameters with `layout`'s walls (see
+/// [`wall_polygons`]) as obstacles and one agent at the centre of each of `starts`, by index:
+/// the world of a continuous run, for callers that drive the agents themselves.
+pub fn orca_simulator(
+    layout: &Layout,
+    starts: &[Cell],
+    motion: &MotionConfig,
+) -> Result<Simulator, SimError> {
     let mut sim = Simulator::new(motion.time_step, motion.agent)
         .map_err(|e| SimError::Config(format!("ORCA: {e}")))?;
     for polygon in wall_polygons(layout) {
@@ -42,7 +52,7 @@ pub(super) fn orca_for(
     for &s in starts {
         sim.add_agent(centre(s)).map_err(|e| SimError::Config(format!("ORCA agent: {e}")))?;
     }
-    Ok(Some(sim))
+    Ok(sim)
 }
 
 /// Every robot's preferred velocity at `now`, by robot index.
@@ -64,24 +74,42 @@ pub(super) fn preferred_velocities(movers: &mut [Mover], site: Site<'_>, now: f6
 /// on the last one, and mixed with its wander direction while it recovers from being stuck.
 fn steer(m: &mut Mover, Site { layout, motion, .. }: Site<'_>, now: f64) -> Vector {
     let a = motion.agent;
-    // Move on once near the waypoint, but only when the way to the next one is clear: turning
-    // early must not cut a corner into a shelf.
-    while m.next + 1 < m.waypoints.len()
-        && (m.waypoints[m.next] - m.pos).norm() < motion.waypoint_tolerance
-        && segment_clear(layout, m.pos, m.waypoints[m.next + 1], a.radius)
-    {
-        m.next += 1;
+    let mut v = follow_course(layout, motion, m.pos, &m.waypoints, &mut m.next);
+    if now < m.wander_until {
+        v = (v + m.wander * a.max_speed) * 0.5;
     }
-    let d = m.waypoints[m.next] - m.pos;
+    v
+}
+
+/// The preferred velocity of a robot at `pos` following `waypoints` on `layout`, `next` the
+/// index of the waypoint it heads for (moved on here): at top speed towards it, slowing to stop
+/// on the last one so that it arrives within a step. It moves on to the following waypoint
+/// once within `motion.waypoint_tolerance`, but only when the way there is clear: turning
+/// early must not cut a corner into a shelf. No waypoints: standing still.
+pub fn follow_course(
+    layout: &Layout,
+    motion: &MotionConfig,
+    pos: Vector,
+    waypoints: &[Vector],
+    next: &mut usize,
+) -> Vector {
+    let a = motion.agent;
+    if waypoints.is_empty() {
+        return Vector::zeros();
+    }
+    while *next + 1 < waypoints.len()
+        && (waypoints[*next] - pos).norm() < motion.waypoint_tolerance
+        && segment_clear(layout, pos, waypoints[*next + 1], a.radius)
+    {
+        *next += 1;
+    }
+    let d = waypoints[*next] - pos;
     let dist = d.norm();
-    let last = m.next + 1 == m.waypoints.len();
+    let last = *next + 1 == waypoints.len();
     let mut v = Vector::zeros();
     if dist > 1e-9 {
         let speed = if last { a.max_speed.min(dist / motion.time_step) } else { a.max_speed };
         v = d * (speed / dist);
-    }
-    if now < m.wander_until {
-        v = (v + m.wander * a.max_speed) * 0.5;
     }
     v
 }
@@ -91,14 +119,27 @@ fn steer(m: &mut Mover, Site { layout, motion, .. }: Site<'_>, now: f64) -> Vect
 /// robot left in an aisle at the end of a run can block a busy one for good (ORCA lets an agent
 /// whose preferred velocity is zero move only as much as reciprocity forces it to).
 fn yield_velocity(movers: &[Mover], i: usize, r: f64, max_speed: f64) -> Vector {
+    let busy = movers
+        .iter()
+        .enumerate()
+        .filter(|&(j, other)| j != i && other.phase != Phase::Idle)
+        .map(|(_, other)| other.pos);
+    make_way(movers[i].pos, busy, r, max_speed)
+}
+
+/// The preferred velocity of an idle robot of radius `r` at `me` among busy robots at `busy`:
+/// zero, or away from those within three radii, harder the closer they are, at most half of
+/// `max_speed`.
+pub fn make_way(
+    me: Vector,
+    busy: impl IntoIterator<Item = Vector>,
+    r: f64,
+    max_speed: f64,
+) -> Vector {
     let reach = 3.0 * r;
-    let me = movers[i].pos;
     let mut push = Vector::zeros();
-    for (j, other) in movers.iter().enumerate() {
-        if j == i || other.phase == Phase::Idle {
-            continue;
-        }
-        let away = me - other.pos;
+    for other in busy {
+        let away = me - other;
         let d = away.norm();
         if d < reach && d > 1e-9 {
             push += away * ((reach - d) / (reach * d));
