@@ -143,6 +143,30 @@ impl MapFrame {
         ))
     }
 
+    /// A point of the grid's continuous cell coordinates (cell `(x, y)` is the square
+    /// `[x, x+1) × [y, y+1)`, y down the rows, as simulated motion has it) in metres on the map.
+    pub fn grid_to_map(&self, x: f64, y: f64) -> (f64, f64) {
+        (
+            self.origin_x_m + x * self.cell_size_m,
+            self.origin_y_m + (f64::from(self.height) - y) * self.cell_size_m,
+        )
+    }
+
+    /// A position in metres on the map as a point of the grid's continuous cell coordinates
+    /// (the inverse of [`grid_to_map`](Self::grid_to_map); not checked against the grid).
+    pub fn map_to_grid(&self, x_m: f64, y_m: f64) -> (f64, f64) {
+        (
+            (x_m - self.origin_x_m) / self.cell_size_m,
+            f64::from(self.height) - (y_m - self.origin_y_m) / self.cell_size_m,
+        )
+    }
+
+    /// The map heading (radians counter-clockwise from x, in [-π, π]) of a direction
+    /// `(dx, dy)` in grid coordinates, whose y points down.
+    pub fn heading(dx: f64, dy: f64) -> f64 {
+        (-dy).atan2(dx)
+    }
+
     /// The cell holding the position (`x_m`, `y_m`).
     pub fn cell_at(&self, x_m: f64, y_m: f64) -> Result<Cell, FrameError> {
         let column = ((x_m - self.origin_x_m) / self.cell_size_m).floor();
@@ -223,6 +247,24 @@ mod tests {
         // The bottom-left corner belongs to the bottom-left cell; squares are half-open.
         assert_eq!(f.cell_at(10.0, -2.0), Ok(Cell::new(0, 2)));
         assert_eq!(f.cell_at(10.5, -1.5), Ok(Cell::new(1, 1)));
+    }
+
+    #[test]
+    fn grid_points_map_to_metres_and_back() {
+        let f = frame();
+        // A cell centre in grid coordinates lands on the cell's centre in metres.
+        for cell in [Cell::new(0, 2), Cell::new(3, 0), Cell::new(1, 1)] {
+            let (x, y) = (f64::from(cell.x) + 0.5, f64::from(cell.y) + 0.5);
+            assert_eq!(f.grid_to_map(x, y), f.centre(cell).unwrap());
+            assert_eq!(f.map_to_grid(f.grid_to_map(x, y).0, f.grid_to_map(x, y).1), (x, y));
+        }
+        // The grid's top-left corner is the map's top-left corner: y grows up on the map.
+        assert_eq!(f.grid_to_map(0.0, 0.0), (10.0, -0.5));
+        assert_eq!(f.grid_to_map(4.0, 3.0), (12.0, -2.0));
+        // Right is 0, down the rows is -π/2 on the map.
+        assert_eq!(MapFrame::heading(1.0, 0.0), 0.0);
+        assert_eq!(MapFrame::heading(0.0, 1.0), -std::f64::consts::FRAC_PI_2);
+        assert_eq!(MapFrame::heading(0.0, -1.0), std::f64::consts::FRAC_PI_2);
     }
 
     #[test]

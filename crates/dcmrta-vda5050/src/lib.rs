@@ -36,9 +36,9 @@ pub use frame::{FrameError, MapFrame};
 pub use header::HeaderCounter;
 pub use message::{
     Action, ActionParameter, ActionState, ActionStatus, AgvPosition, BatteryState, BlockingType,
-    Connection, ConnectionState, EStop, Edge, EdgeState, ErrorLevel, Header, InstantActions,
-    MessageError, Node, NodePosition, NodeState, OperatingMode, Order, PROTOCOL_VERSION,
-    ParameterValue, SafetyState, State, VehicleError,
+    Connection, ConnectionState, EStop, Edge, EdgeState, ErrorLevel, ErrorReference, Header,
+    InstantActions, Load, MessageError, Node, NodePosition, NodeState, OperatingMode, Order,
+    PROTOCOL_VERSION, ParameterValue, SafetyState, State, VehicleError, Velocity,
 };
 pub use order::{Leg, OrderError, Transport, build_order};
 pub use time::{Timestamp, TimestampError};

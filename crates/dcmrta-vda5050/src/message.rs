@@ -364,9 +364,30 @@ pub struct VehicleError {
     pub error_type: String,
     /// How bad it is.
     pub error_level: ErrorLevel,
+    /// What the error is about (an order, a node, an action, ...); left out of the JSON when
+    /// empty.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub error_references: Vec<ErrorReference>,
     /// A description for people, if given.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error_description: Option<String>,
+}
+
+/// What an error refers to: a key such as `orderId`, `nodeId` or `actionId` and its value.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "camelCase")]
+pub struct ErrorReference {
+    /// The kind of reference, e.g. `orderId`.
+    pub reference_key: String,
+    /// The referenced id.
+    pub reference_value: String,
+}
+
+impl ErrorReference {
+    /// A reference `key: value`.
+    pub fn new(key: &str, value: &str) -> Self {
+        Self { reference_key: key.to_owned(), reference_value: value.to_owned() }
+    }
 }
 
 /// The vehicle's progress on one action.
@@ -438,6 +459,36 @@ pub struct AgvPosition {
     pub position_initialized: bool,
 }
 
+/// The vehicle's velocity in its own frame: x forward, y to the left.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "camelCase")]
+pub struct Velocity {
+    /// Forward speed in m/s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vx: Option<f64>,
+    /// Sideways speed in m/s (to the left).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vy: Option<f64>,
+    /// Turning rate in rad/s, counter-clockwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub omega: Option<f64>,
+}
+
+/// A load the vehicle carries. Every field is optional in the spec.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "camelCase")]
+pub struct Load {
+    /// The load's id (barcode, RFID), if known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub load_id: Option<String>,
+    /// Its type, if known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub load_type: Option<String>,
+    /// Which of the vehicle's load places holds it, for vehicles with more than one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub load_position: Option<String>,
+}
+
 /// Which emergency stop is pressed, if any.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "UPPERCASE")]
@@ -492,9 +543,18 @@ pub struct State {
     /// Whether it asks for more base nodes, if it says.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub new_base_request: Option<bool>,
+    /// Metres driven since the last node, if it says.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub distance_since_last_node: Option<f64>,
     /// Where it is, if it knows.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub agv_position: Option<AgvPosition>,
+    /// How fast it moves, if it says.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub velocity: Option<Velocity>,
+    /// What it carries: `None` if it cannot tell, empty if it carries nothing.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loads: Option<Vec<Load>>,
     /// The state of the current order's actions and of instant actions.
     pub action_states: Vec<ActionState>,
     /// The battery.
@@ -543,6 +603,16 @@ pub struct Connection {
 }
 
 impl Connection {
+    /// A connection message about `vehicle` (as a vehicle, or its last will, sends it).
+    pub fn new(
+        vehicle: &VehicleId,
+        header_id: u32,
+        timestamp: &Timestamp,
+        connection_state: ConnectionState,
+    ) -> Self {
+        Self { header: Header::new(vehicle, header_id, timestamp), connection_state }
+    }
+
     /// Reads a connection message from JSON.
     pub fn from_json(json: &str) -> Result<Self, MessageError> {
         parse(Subtopic::Connection, json)
@@ -623,6 +693,10 @@ mod tests {
         assert_eq!(state.agv_position.as_ref().unwrap().map_id, "floor1");
         assert_eq!(state.safety_state.e_stop, EStop::None);
         assert_eq!(state.paused, Some(false));
+        assert_eq!(state.distance_since_last_node, Some(0.4));
+        assert_eq!(state.velocity.as_ref().unwrap().vx, Some(0.5));
+        assert_eq!(state.loads.as_ref().unwrap()[0].load_id.as_deref(), Some("pallet-1"));
+        assert_eq!(state.errors[0].error_references, [ErrorReference::new("nodeId", "c3_4")]);
     }
 
     #[test]
@@ -747,6 +821,14 @@ mod tests {
             "manufacturer":"acme","serialNumber":"agv-007","connectionState":"CONNECTIONBROKEN"}"#;
         let connection = Connection::from_json(json).unwrap();
         assert_eq!(connection.connection_state, ConnectionState::ConnectionBroken);
+        let vehicle = VehicleId::new("acme", "agv-007").unwrap();
+        let built = Connection::new(
+            &vehicle,
+            9,
+            &Timestamp::parse("2026-01-01T00:00:00Z").unwrap(),
+            ConnectionState::ConnectionBroken,
+        );
+        assert_eq!(built, connection);
         assert_eq!(Connection::from_json(&connection.to_json()).unwrap(), connection);
         let err = Connection::from_json(&json.replace("CONNECTIONBROKEN", "BROKEN")).unwrap_err();
         assert_eq!(err.subtopic, Subtopic::Connection);

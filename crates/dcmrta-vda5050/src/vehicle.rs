@@ -189,7 +189,10 @@ mod tests {
             driving: false,
             paused: None,
             new_base_request: None,
+            distance_since_last_node: None,
             agv_position: None,
+            velocity: None,
+            loads: None,
             action_states: Vec::new(),
             battery_state: BatteryState { battery_charge: 90.0, charging: false },
             operating_mode: OperatingMode::Automatic,
@@ -208,7 +211,12 @@ mod tests {
     }
 
     fn error(level: ErrorLevel) -> VehicleError {
-        VehicleError { error_type: "bumper".into(), error_level: level, error_description: None }
+        VehicleError {
+            error_type: "bumper".into(),
+            error_level: level,
+            error_references: Vec::new(),
+            error_description: None,
+        }
     }
 
     #[test]
