@@ -39,6 +39,8 @@ pub enum Command {
     /// Run a simulation under an A/B experiment of a running service, report every
     /// decision's outcome, and print the experiment's report.
     Ab(AbArgs),
+    /// Run mock AGVs that speak VDA 5050 2.1.0 over MQTT (see the README).
+    Agvs(AgvsArgs),
 }
 
 /// `dcmrta ab`.
@@ -434,4 +436,80 @@ fn parse_time(text: &str) -> Result<f64, String> {
         .trim()
         .parse::<f64>()
         .map_err(|_| format!("expected seconds such as 42.5 or t=42.5, got '{text}'"))
+}
+
+/// `dcmrta agvs`: mock VDA 5050 vehicles on an MQTT broker.
+#[derive(Debug, Args)]
+#[command(after_help = "Faults (--fault, repeatable): KIND:SERIAL@AT[+FOR], times in simulated \
+seconds. KIND is `disconnect` (the connection drops uncleanly, so the broker publishes the last \
+will CONNECTIONBROKEN; the vehicle goes on unreachable and, after FOR, reconnects and is ONLINE \
+again), `error` (a FATAL `injectedFault` error; the vehicle stands still until it clears after \
+FOR) or `stall` (the vehicle stops but reports driving, with no error, until FOR has passed). \
+Without +FOR a fault lasts to the end. Example: --fault disconnect:agv-3@30+20 --fault \
+error:agv-2@20 --fault stall:agv-1@10+5")]
+pub struct AgvsArgs {
+    #[command(flatten)]
+    pub mqtt: MqttArgs,
+    #[command(flatten)]
+    pub map: MapArgs,
+    /// Number of vehicles, serial numbers agv-1 … agv-N.
+    #[arg(long, default_value_t = 10)]
+    pub count: usize,
+    /// Seed of the start cells (the simulator's: `sim --seed` starts its robots alike).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Simulated seconds per wall-clock second (above 0, at most 1000).
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// Seconds a pick or drop takes when the order's action has no `duration` parameter.
+    #[arg(long, default_value_t = 1.0, value_name = "SECONDS")]
+    pub action_duration_s: f64,
+    /// Wall-clock milliseconds between the states every vehicle publishes unasked (10–1000);
+    /// events publish at once besides.
+    #[arg(long, default_value_t = 1000, value_name = "MS")]
+    pub state_interval_ms: u64,
+    /// A fault to inject (repeatable), e.g. `disconnect:agv-3@30+20`; see below.
+    #[arg(long = "fault", value_name = "KIND:SERIAL@AT[+FOR]")]
+    pub faults: Vec<dcmrta_agvs::Fault>,
+    /// Stop after this many simulated seconds (default: run until Ctrl-C or SIGTERM).
+    #[arg(long, value_name = "SECONDS")]
+    pub duration_s: Option<f64>,
+    /// Log format on standard error: text or json.
+    #[arg(long, default_value = "text")]
+    pub log_format: String,
+}
+
+/// Where a VDA 5050 fleet's messages go: the broker and the topic prefix
+/// `{interface}/{major}/{manufacturer}/{serialNumber}/…`. Shared by `fleet` and `agvs`, so the
+/// adapter and the mock vehicles agree by default.
+#[derive(Debug, Args, Clone)]
+pub struct MqttArgs {
+    /// The MQTT broker, `mqtt://HOST:PORT`.
+    #[arg(long, env = "DCMRTA_MQTT", default_value = "mqtt://127.0.0.1:1883", value_name = "URL")]
+    pub mqtt: String,
+    /// The topics' interface name.
+    #[arg(long, default_value = "uagv")]
+    pub interface: String,
+    /// The vehicles' manufacturer: the topics' third level.
+    #[arg(long, default_value = "dcmrta")]
+    pub manufacturer: String,
+}
+
+/// How the layout's grid lies on the vehicles' VDA 5050 map: cell (x, y) of a W×H layout has
+/// its centre at (origin_x + (x + ½)·s, origin_y + (H − y − ½)·s) metres, s the layout's cell
+/// size (y up, the grid's bottom-left corner at the origin). Shared by `fleet` and `agvs`.
+#[derive(Debug, Args, Clone)]
+pub struct MapArgs {
+    /// Built-in layout name (A–E, open, A-256…E-256, gen:WxH) or a layout file, as for `sim`.
+    #[arg(long, default_value = "A")]
+    pub layout: String,
+    /// The map id vehicles report positions on (default: the layout's name).
+    #[arg(long, value_name = "ID")]
+    pub map_id: Option<String>,
+    /// The map x of the grid's left edge, in metres.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true, value_name = "METRES")]
+    pub origin_x_m: f64,
+    /// The map y of the grid's bottom edge, in metres.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true, value_name = "METRES")]
+    pub origin_y_m: f64,
 }

@@ -5,6 +5,7 @@
 //! by the pure crates under `crates/`.
 
 mod ab_cmd;
+mod agvs_cmd;
 mod args;
 mod collisions_cmd;
 mod error;
@@ -37,6 +38,7 @@ fn main() -> ExitCode {
         Command::Plot(a) => plot_cmd::run(&a),
         Command::Serve(a) => serve_cmd::run(&a),
         Command::Ab(a) => ab_cmd::run(&a),
+        Command::Agvs(a) => agvs_cmd::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

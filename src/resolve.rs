@@ -11,7 +11,9 @@ use dcmrta_sim::{
     MotionConfig, NavKind, Observer, Report, SimConfig, TaskMode, generate_tasks, parse_tasks,
     simulate, simulate_motion,
 };
+use dcmrta_vda5050::MapFrame;
 
+use crate::args::MapArgs;
 use crate::error::CliError;
 
 /// A built-in layout by name, or a layout file if `spec` names an existing file.
@@ -30,6 +32,14 @@ pub fn layout(spec: &str) -> Result<Layout, CliError> {
         }
         Err(e) => Err(e.into()),
     }
+}
+
+/// How `layout`'s grid lies on the VDA 5050 map `map` describes: the map id defaults to the
+/// layout's name, cells are the layout's `cell_size_m()`.
+pub fn map_frame(layout: &Layout, map: &MapArgs) -> Result<MapFrame, CliError> {
+    let map_id = map.map_id.as_deref().unwrap_or(layout.name());
+    MapFrame::for_layout(map_id, layout, map.origin_x_m, map.origin_y_m, layout.cell_size_m())
+        .map_err(|e| CliError::Usage(format!("the map frame: {e}")))
 }
 
 /// How robots move: an event-driven metric, or continuous motion on A* paths.

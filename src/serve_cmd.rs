@@ -125,7 +125,7 @@ async fn serve(args: &ServeArgs, shipped: Shipped) -> Result<(), CliError> {
 /// Structured logs on standard error: `RUST_LOG` filters (default `info`), `format` is `text`
 /// or `json`. Secrets never reach the logs: the admin token is only compared, and database
 /// URLs are logged through [`redact`].
-fn init_logging(format: &str) {
+pub(crate) fn init_logging(format: &str) {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
     let builder = tracing_subscriber::fmt()
@@ -141,7 +141,7 @@ fn init_logging(format: &str) {
 }
 
 /// Resolves on SIGTERM or Ctrl-C.
-async fn stop_signal() {
+pub(crate) async fn stop_signal() {
     let ctrl_c = async {
         let _ = tokio::signal::ctrl_c().await;
     };
@@ -163,7 +163,7 @@ async fn stop_signal() {
 }
 
 /// The URL without its password, for messages.
-fn redact(url: &str) -> String {
+pub(crate) fn redact(url: &str) -> String {
     match (url.find("://"), url.rfind('@')) {
         (Some(scheme), Some(at)) if at > scheme => {
             let userinfo = &url[scheme + 3..at];

@@ -1,5 +1,6 @@
 //! End-to-end tests of the `dcmrta` binary: what a user types, what they see.
 
+mod agvs;
 mod policies;
 mod replay;
 mod service;
