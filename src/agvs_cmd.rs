@@ -58,6 +58,9 @@ pub fn run(args: &AgvsArgs) -> Result<(), CliError> {
     if let Some(d) = args.duration_s.filter(|d| !(d.is_finite() && *d > 0.0)) {
         return Err(usage(format!("--duration-s must be a positive number of seconds, not {d}")));
     }
+    if !matches!(args.log_format.as_str(), "text" | "json") {
+        return Err(usage(format!("--log-format must be text or json, not {:?}", args.log_format)));
+    }
     if args.count == 0 || args.count > 10_000 {
         return Err(usage(format!("--count must be 1 to 10000, not {}", args.count)));
     }

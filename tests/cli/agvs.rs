@@ -208,4 +208,5 @@ fn agvs_flags_are_checked() {
     check_error(&["agvs", "--manufacturer", "a/b"], "manufacturer");
     check_error(&["agvs", "--layout", "nosuch"], "nosuch");
     check_error(&["agvs", "--map-id", ""], "map id");
+    check_error(&["agvs", "--log-format", "xml"], "--log-format must be text or json");
 }
