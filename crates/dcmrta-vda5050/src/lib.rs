@@ -18,6 +18,10 @@
 //! serialises validates against the 2.1.0 JSON schemas (the tests check it); what it parses
 //! accepts any schema-valid message and ignores fields it does not model.
 //!
+//! The other side of the protocol uses the same types: the mock vehicles of `dcmrta-agvs` read
+//! [`Order`]s and [`InstantActions`] and build [`State`]s and [`Connection`]s with them, so the
+//! adapter and its test vehicles cannot disagree on a field's name.
+//!
 //! Pure functions of their inputs: no I/O, no network, no clock (timestamps and header ids are
 //! passed in), no threads. The adapter's MQTT client, its clock and its loop sit on top.
 
