@@ -18,7 +18,8 @@
 //! (`orderUpdateError`) and the same one is ignored. At a node with actions the vehicle stops
 //! and runs them in order: `pick` and `drop` take their `duration` parameter (else the
 //! configured default), WAITING → RUNNING → FINISHED, and load or unload its one load place;
-//! other node actions fail. Instant actions: `cancelOrder` (on to the next node, the order's
+//! other node actions fail, and so do edge actions once their edge is done (the mock runs
+//! nothing while driving). Instant actions: `cancelOrder` (on to the next node, the order's
 //! open actions FAILED, then the cancel FINISHED; `noOrderToCancel` without an order),
 //! `startPause` / `stopPause`, `stateRequest`; others fail with an `unknownActionType` WARNING.
 //!

@@ -549,3 +549,21 @@ fn pick_parameters_describe_the_load() {
     assert_eq!(loads[0].load_id.as_deref(), Some("pallet-7"));
     schema::check("state", &state.to_json());
 }
+
+#[test]
+fn edge_actions_fail_once_the_edge_is_done() {
+    let mut w = world(1, 1);
+    let mut order = w.order(0, "edge", 3.0, 0.0, None);
+    order.edges[0].actions.push(Action {
+        action_type: "beep".into(),
+        action_id: "beep-1".into(),
+        blocking_type: BlockingType::None,
+        action_parameters: Vec::new(),
+    });
+    w.fleet.receive_order(0, &order);
+    assert_eq!(status(&w.state(0), "beep-1"), Some(ActionStatus::Waiting));
+    w.run(100, finished(0));
+    let state = w.state(0);
+    assert_eq!(status(&state, "beep-1"), Some(ActionStatus::Failed));
+    assert!(is_free(&state), "{state:?}");
+}

@@ -260,7 +260,17 @@ impl Vehicle {
         let Some(target) = self.nodes.pop_front() else { return };
         let sequence_id = target.node.sequence_id;
         while self.edges.front().is_some_and(|e| e.sequence_id < sequence_id) {
-            self.edges.pop_front();
+            let Some(edge) = self.edges.pop_front() else { break };
+            // The mock runs no actions while driving: an edge's actions fail once it is done,
+            // so that none waits for ever and keeps the vehicle busy.
+            for action in &edge.actions {
+                let why = "the mock vehicle runs no edge actions";
+                self.set_action(action, ActionStatus::Failed, Some(why));
+                events.push(EventKind::ActionChanged {
+                    action_id: action.action_id.clone(),
+                    status: ActionStatus::Failed,
+                });
+            }
         }
         self.last_node_id = target.node.node_id.clone();
         self.last_node_sequence_id = sequence_id;
