@@ -41,6 +41,9 @@ pub enum Command {
     Ab(AbArgs),
     /// Run mock AGVs that speak VDA 5050 2.1.0 over MQTT (see the README).
     Agvs(AgvsArgs),
+    /// Drive VDA 5050 vehicles over MQTT: transport orders in over REST, a policy picks each
+    /// free vehicle's task, orders out to the vehicles (see the README).
+    Fleet(FleetArgs),
 }
 
 /// `dcmrta ab`.
@@ -512,4 +515,85 @@ pub struct MapArgs {
     /// The map y of the grid's bottom edge, in metres.
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true, value_name = "METRES")]
     pub origin_y_m: f64,
+}
+
+/// `dcmrta fleet`. Every flag can also be set through the environment variable named.
+#[derive(Debug, Args)]
+pub struct FleetArgs {
+    /// The broker and topics.
+    #[command(flatten)]
+    pub mqtt: MqttArgs,
+    /// The layout and how it lies on the vehicles' map.
+    #[command(flatten)]
+    pub map: MapArgs,
+    /// The policy that picks each free vehicle's task: a baseline or `dcmrta/NAME`, decided
+    /// in-process; with `--server`, named to the service.
+    #[arg(long, default_value = "dcmrta/general")]
+    pub policy: String,
+    /// Ask a running `dcmrta serve` over its WebSocket (e.g. `ws://127.0.0.1:8080/v1/ws`)
+    /// instead of deciding in-process.
+    #[arg(long, value_name = "URL")]
+    pub server: Option<String>,
+    /// Bearer token for a service started with `--client-token`.
+    #[arg(long, env = "DCMRTA_TOKEN", hide_env_values = true)]
+    pub token: Option<String>,
+    /// Address of the adapter's REST API (port 0: any free port; the address is printed).
+    #[arg(long, env = "DCMRTA_FLEET_LISTEN", default_value = "127.0.0.1:8090")]
+    pub listen: String,
+    /// The transport orders' database: `sqlite://FILE?mode=rwc` or `postgres://USER@HOST/DB`.
+    #[arg(
+        long,
+        env = "DCMRTA_FLEET_DATABASE_URL",
+        default_value = "sqlite://dcmrta-fleet.db?mode=rwc"
+    )]
+    pub database_url: String,
+    /// The serial numbers of the fleet, comma-separated (default: every vehicle of the
+    /// manufacturer, up to --max-vehicles).
+    #[arg(long, value_delimiter = ',', value_name = "SERIALS")]
+    pub vehicles: Option<Vec<String>>,
+    /// Most vehicles tracked.
+    #[arg(long, default_value_t = 2000)]
+    pub max_vehicles: usize,
+    /// Most transport orders not delivered or failed at once; beyond it posts get 503.
+    #[arg(long, default_value_t = 100_000)]
+    pub max_active_orders: usize,
+    /// Tasks the policy sees at once: the oldest queued orders.
+    #[arg(long, default_value_t = 100)]
+    pub visible_queue: usize,
+    /// Fleet seconds per wall second: 1 for real vehicles, the `--speed` of `dcmrta agvs`.
+    /// Travel delays and remaining times are in fleet seconds.
+    #[arg(long, default_value_t = 1.0)]
+    pub time_scale: f64,
+    /// The vehicles' top speed in cells per fleet second (remaining times are A* distances
+    /// over it).
+    #[arg(long, default_value_t = 1.0)]
+    pub vehicle_speed: f64,
+    /// The pick's planned duration sent with each order, fleet seconds (default: none, the
+    /// vehicle's own).
+    #[arg(long, value_name = "SECONDS")]
+    pub pick_duration_s: Option<f64>,
+    /// The drop's planned duration sent with each order, fleet seconds.
+    #[arg(long, value_name = "SECONDS")]
+    pub drop_duration_s: Option<f64>,
+    /// Attempts (vehicles) before a transport order fails.
+    #[arg(long, default_value_t = 3)]
+    pub max_attempts: u32,
+    /// Wall milliseconds after which an order a vehicle has not shown in its state is sent
+    /// again (three times, then taken back).
+    #[arg(long, default_value_t = 5000)]
+    pub resend_after_ms: u64,
+    /// Fleet seconds a vehicle may report no new node and no finished action before its
+    /// attempt is taken back and cancelled (it is stuck or stalled).
+    #[arg(long, default_value_t = 300.0, value_name = "SECONDS")]
+    pub stall_after_s: f64,
+    /// Largest REST body, bytes.
+    #[arg(long, default_value_t = 64 << 10)]
+    pub max_body_bytes: usize,
+    /// Seed of the policy's randomness (`random`, sampling policies).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Log format on standard error: `text` or `json` (one object per line); the level is
+    /// set by `RUST_LOG` (default `info`).
+    #[arg(long, env = "DCMRTA_LOG_FORMAT", default_value = "text", value_parser = ["text", "json"])]
+    pub log_format: String,
 }

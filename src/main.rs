@@ -9,6 +9,7 @@ mod agvs_cmd;
 mod args;
 mod collisions_cmd;
 mod error;
+mod fleet_cmd;
 mod http;
 mod layout_cmd;
 mod orca_cmd;
@@ -39,6 +40,7 @@ fn main() -> ExitCode {
         Command::Serve(a) => serve_cmd::run(&a),
         Command::Ab(a) => ab_cmd::run(&a),
         Command::Agvs(a) => agvs_cmd::run(&a),
+        Command::Fleet(a) => fleet_cmd::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

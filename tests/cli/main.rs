@@ -1,6 +1,7 @@
 //! End-to-end tests of the `dcmrta` binary: what a user types, what they see.
 
 mod agvs;
+mod fleet;
 mod policies;
 mod replay;
 mod service;

@@ -4,7 +4,7 @@
 //! are built and answers read with the `dcmrta-api` types, except where a test sends garbage
 //! on purpose.
 
-mod support;
+pub(crate) mod support;
 
 mod allocate;
 mod databases;

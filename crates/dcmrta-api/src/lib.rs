@@ -9,10 +9,13 @@
 //!   [`Decision`];
 //! - [`ws`]: the WebSocket messages, [`ClientMessage`] and [`ServerMessage`];
 //! - [`outcome`], [`experiment`], [`layout`], [`policy`], [`health`]: the other resources;
+//! - [`fleet`]: the REST API of the fleet adapter (`dcmrta fleet`): [`NewTransportOrder`],
+//!   [`TransportOrder`], [`VehicleList`];
 //! - [`problem`]: RFC 9457 problem details and every [`ProblemKind`] the service answers.
 
 pub mod allocate;
 pub mod experiment;
+pub mod fleet;
 pub mod health;
 pub mod layout;
 pub mod outcome;
@@ -26,6 +29,10 @@ pub use allocate::{
 };
 pub use experiment::{
     Arm, ArmReport, Comparison, Experiment, ExperimentList, NewExperiment, Report, Unit,
+};
+pub use fleet::{
+    FleetReady, MapPoint, NewTransportOrder, Place, TransportOrder, TransportStatus, VehicleList,
+    VehiclePosition, VehicleView,
 };
 pub use health::{Health, LogStats, Ready};
 pub use layout::{LayoutDetail, LayoutInfo, LayoutList};

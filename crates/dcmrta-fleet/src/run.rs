@@ -1,0 +1,372 @@
+//! `dcmrta fleet` put together: the store, the manager on its own thread, the MQTT link, the
+//! database writer and the REST API.
+//!
+//! The manager runs on one plain thread that owns it and the policy: every event (a vehicle's
+//! `state` or `connection`, a new transport order, a question from the API) reaches it through
+//! one channel, in arrival order, so the fleet's state has one writer and needs no lock. A
+//! policy answered over the network blocks that thread, not the async runtime. After each
+//! burst of events it gives every free vehicle a task; every 250 ms it runs its timers. What it
+//! publishes goes to the MQTT task, what it stores to the writer task, which writes in order.
+
+use std::collections::HashSet;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use dcmrta_alloc::Policy;
+use dcmrta_api::{TransportOrder, VehicleView};
+use dcmrta_layout::Layout;
+use dcmrta_nav::GridNav;
+use dcmrta_vda5050::{ConnectionState, MapFrame, State};
+use rand::SeedableRng;
+use tokio::sync::{mpsc as tokio_mpsc, oneshot};
+
+use crate::manager::{Clock, Effect, Fleet, Notice, Outgoing, Settings, Stored};
+use crate::metrics::Metrics;
+use crate::mqtt;
+use crate::rest;
+use crate::store::Store;
+
+/// How `dcmrta fleet` runs.
+#[derive(Debug, Clone)]
+pub struct Config {
+    /// Address of the REST API (port 0: any free port).
+    pub listen: String,
+    /// The transport orders' database.
+    pub database_url: String,
+    /// The MQTT broker, `mqtt://HOST:PORT`.
+    pub mqtt_url: String,
+    /// The vehicles' manufacturer (the topics' third level).
+    pub manufacturer: String,
+    /// The manager's settings (interface, timers, limits).
+    pub settings: Settings,
+    /// Largest REST body, bytes.
+    pub max_body_bytes: usize,
+    /// Most transport orders not final at once; beyond it posts are refused with 503.
+    pub max_active_orders: usize,
+    /// Seed of the policy's randomness.
+    pub seed: u64,
+}
+
+/// Why the adapter could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum FleetError {
+    /// The database could not be opened or migrated.
+    #[error("database {url}: {source}")]
+    Database {
+        /// The URL (without credentials).
+        url: String,
+        /// The cause.
+        source: sqlx::Error,
+    },
+    /// The MQTT URL does not parse.
+    #[error("MQTT broker URL '{0}': {1}")]
+    MqttUrl(String, String),
+    /// The REST address cannot be bound.
+    #[error("cannot listen on {0}: {1}")]
+    Listen(String, std::io::Error),
+    /// A setting is out of range.
+    #[error("{0}")]
+    Setting(String),
+}
+
+/// What reaches the manager.
+pub(crate) enum Event {
+    State(String, Box<State>, Instant),
+    Connection(String, ConnectionState, Instant),
+    Submit(Box<TransportOrder>, u64),
+    Order(String, oneshot::Sender<Option<TransportOrder>>),
+    Vehicles(oneshot::Sender<Vec<VehicleView>>),
+    Stop,
+}
+
+/// What the REST handlers share.
+pub(crate) struct Shared {
+    pub events: mpsc::Sender<Event>,
+    pub store: Store,
+    pub layout: Arc<Layout>,
+    pub frame: MapFrame,
+    pub metrics: Arc<Metrics>,
+    pub mqtt_up: Arc<AtomicBool>,
+    pub next_seq: AtomicU64,
+    pub active: Arc<AtomicUsize>,
+    pub max_active: usize,
+    pub max_body_bytes: usize,
+}
+
+/// Wall Unix milliseconds now.
+pub(crate) fn now_ms() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| i64::try_from(d.as_millis()).unwrap_or(i64::MAX))
+}
+
+/// Runs the adapter until `shutdown` completes. `ready` gets the REST address once it listens.
+#[allow(clippy::too_many_arguments)]
+pub async fn run(
+    config: Config,
+    layout: Arc<Layout>,
+    nav: Arc<GridNav>,
+    frame: MapFrame,
+    policy: Box<dyn Policy>,
+    ready: impl FnOnce(std::net::SocketAddr),
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> Result<(), FleetError> {
+    if !(config.settings.time_scale.is_finite() && config.settings.time_scale > 0.0) {
+        return Err(FleetError::Setting(format!(
+            "the time scale must be positive, not {}",
+            config.settings.time_scale
+        )));
+    }
+    let store = Store::connect(&config.database_url, 4)
+        .await
+        .map_err(|source| FleetError::Database { url: redact(&config.database_url), source })?;
+    let db_error = |source| FleetError::Database { url: redact(&config.database_url), source };
+    let restored = store.active().await.map_err(db_error)?;
+    let max_seq = store.max_seq().await.map_err(db_error)?;
+    let mqtt_options = mqtt::options(&config.mqtt_url, &config.manufacturer)?;
+    let listener = tokio::net::TcpListener::bind(&config.listen)
+        .await
+        .map_err(|e| FleetError::Listen(config.listen.clone(), e))?;
+    let address =
+        listener.local_addr().map_err(|e| FleetError::Listen(config.listen.clone(), e))?;
+
+    let metrics = Arc::new(Metrics::default());
+    let mqtt_up = Arc::new(AtomicBool::new(false));
+    let active = Arc::new(AtomicUsize::new(0));
+    let (events_tx, events_rx) = mpsc::channel::<Event>();
+    let (publish_tx, publish_rx) = tokio_mpsc::unbounded_channel::<Outgoing>();
+    let (save_tx, save_rx) = tokio_mpsc::unbounded_channel::<Stored>();
+
+    let started = now_ms();
+    let mut fleet = Fleet::new(
+        layout.clone(),
+        nav.clone(),
+        frame.clone(),
+        &config.manufacturer,
+        config.settings.clone(),
+        started,
+    );
+    let resumed = restored.len();
+    fleet.restore(restored);
+    if resumed > 0 {
+        tracing::info!(
+            orders = resumed,
+            "resumed the transport orders not finished before the restart"
+        );
+    }
+    let manager = {
+        let metrics = metrics.clone();
+        let active = active.clone();
+        let seed = config.seed;
+        std::thread::Builder::new()
+            .name("fleet-manager".into())
+            .spawn(move || {
+                manage(fleet, policy, seed, events_rx, publish_tx, save_tx, &metrics, &active)
+            })
+            .map_err(|e| FleetError::Setting(format!("cannot start the manager thread: {e}")))?
+    };
+
+    let writer = tokio::spawn(write_orders(store.clone(), save_rx));
+    let link = mqtt::Link::start(
+        mqtt_options,
+        mqtt::Topics::new(
+            &config.settings.interface,
+            &config.settings.major_version,
+            &config.manufacturer,
+        ),
+        events_tx.clone(),
+        publish_rx,
+        metrics.clone(),
+        mqtt_up.clone(),
+    );
+
+    let shared = Arc::new(Shared {
+        events: events_tx.clone(),
+        store: store.clone(),
+        layout,
+        frame,
+        metrics,
+        mqtt_up,
+        next_seq: AtomicU64::new(max_seq + 1),
+        active,
+        max_active: config.max_active_orders,
+        max_body_bytes: config.max_body_bytes,
+    });
+    ready(address);
+    let served = axum::serve(listener, rest::router(shared)).with_graceful_shutdown(shutdown).await;
+    if let Err(e) = served {
+        tracing::error!(error = %e, "the REST server failed");
+    }
+    // Stop the manager first, so everything it decided is handed to the writer and the link.
+    let _ = events_tx.send(Event::Stop);
+    let _ = tokio::task::spawn_blocking(move || manager.join()).await;
+    let _ = writer.await;
+    link.stop().await;
+    store.close().await;
+    Ok(())
+}
+
+/// The database URL without a password, for messages.
+fn redact(url: &str) -> String {
+    match (url.find("://"), url.find('@')) {
+        (Some(scheme), Some(at)) if at > scheme => format!("{}://…{}", &url[..scheme], &url[at..]),
+        _ => url.to_owned(),
+    }
+}
+
+/// Writes every status change, in order; a failed write is retried (the manager's state stays
+/// right, and a row that lags is brought up to date by its next change).
+async fn write_orders(store: Store, mut saves: tokio_mpsc::UnboundedReceiver<Stored>) {
+    while let Some(stored) = saves.recv().await {
+        let mut delay = Duration::from_millis(100);
+        for attempt in 1..=5 {
+            match store.save(&stored).await {
+                Ok(()) => break,
+                Err(e) => {
+                    tracing::warn!(order = %stored.order.id, attempt, error = %e, "cannot store the order's status; retrying");
+                    tokio::time::sleep(delay).await;
+                    delay *= 2;
+                }
+            }
+        }
+    }
+}
+
+/// The manager's thread: events in, effects out, until [`Event::Stop`] or every sender is gone.
+#[allow(clippy::too_many_arguments)]
+fn manage(
+    mut fleet: Fleet,
+    policy: Box<dyn Policy>,
+    seed: u64,
+    events: mpsc::Receiver<Event>,
+    publish: tokio_mpsc::UnboundedSender<Outgoing>,
+    save: tokio_mpsc::UnboundedSender<Stored>,
+    metrics: &Metrics,
+    active: &AtomicUsize,
+) {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let tick = Duration::from_millis(250);
+    let mut next_tick = Instant::now() + tick;
+    let carry = |effects: Vec<Effect>| {
+        for effect in effects {
+            match effect {
+                Effect::Publish(out) => {
+                    metrics.published(out.subtopic.as_str());
+                    let _ = publish.send(out);
+                }
+                Effect::Save(stored) => {
+                    let _ = save.send(stored);
+                }
+                Effect::Notice(notice) => log(&notice, metrics),
+            }
+        }
+    };
+    loop {
+        let wait = next_tick.saturating_duration_since(Instant::now());
+        let mut changed = false;
+        match events.recv_timeout(wait) {
+            Ok(Event::Stop) | Err(mpsc::RecvTimeoutError::Disconnected) => break,
+            Ok(event) => {
+                changed |= apply(&mut fleet, event, &carry, metrics);
+                // Take the whole burst before deciding: with many vehicles, states arrive
+                // faster than one decision per state is worth.
+                while let Ok(event) = events.try_recv() {
+                    if matches!(event, Event::Stop) {
+                        return;
+                    }
+                    changed |= apply(&mut fleet, event, &carry, metrics);
+                }
+            }
+            Err(mpsc::RecvTimeoutError::Timeout) => {}
+        }
+        if Instant::now() >= next_tick {
+            next_tick = Instant::now() + tick;
+            carry(fleet.tick(&Clock::at(now_ms())));
+            metrics.set_vehicles(&fleet.vehicles_by_condition());
+            metrics.set_orders(&fleet.orders_by_status());
+            changed = true;
+        }
+        if changed {
+            let mut skip = HashSet::new();
+            loop {
+                let started = Instant::now();
+                let Some((serial, effects)) =
+                    fleet.dispatch_one(&*policy, &mut rng, &skip, &Clock::at(now_ms()))
+                else {
+                    break;
+                };
+                metrics.decision(started.elapsed());
+                if effects.iter().any(|e| matches!(e, Effect::Notice(Notice::NoDecision { .. }))) {
+                    skip.insert(serial);
+                }
+                carry(effects);
+            }
+        }
+        active.store(fleet.active_orders(), Ordering::Relaxed);
+    }
+}
+
+/// Applies one event; whether the fleet changed (so decisions may be due).
+fn apply(fleet: &mut Fleet, event: Event, carry: &impl Fn(Vec<Effect>), metrics: &Metrics) -> bool {
+    match event {
+        Event::State(serial, state, arrived) => {
+            metrics.state(arrived.elapsed());
+            carry(fleet.on_state(&serial, *state, &Clock::at(now_ms())));
+            true
+        }
+        Event::Connection(serial, connection, arrived) => {
+            metrics.waited(arrived.elapsed());
+            carry(fleet.on_connection(&serial, connection, &Clock::at(now_ms())));
+            true
+        }
+        Event::Submit(order, seq) => {
+            fleet.submit(*order, seq);
+            true
+        }
+        Event::Order(id, reply) => {
+            let _ = reply.send(fleet.order(&id));
+            false
+        }
+        Event::Vehicles(reply) => {
+            let _ = reply.send(fleet.vehicles());
+            false
+        }
+        Event::Stop => false,
+    }
+}
+
+/// Logs a notice and counts it.
+fn log(notice: &Notice, metrics: &Metrics) {
+    metrics.event(notice.name());
+    match notice {
+        Notice::Assigned { transport, vehicle, k } => {
+            tracing::info!(order = %transport, vehicle = %vehicle, k, "assigned");
+        }
+        Notice::Picked { transport, vehicle, ttd_s } => {
+            tracing::info!(order = %transport, vehicle = %vehicle, ttd_s, "picked");
+        }
+        Notice::Delivered { transport, vehicle } => {
+            tracing::info!(order = %transport, vehicle = %vehicle, "delivered");
+        }
+        Notice::TakenBack { transport, vehicle, reason, failed } => {
+            tracing::warn!(order = %transport, vehicle = %vehicle, failed, "taken back: {reason}");
+        }
+        Notice::Resent { transport, vehicle } => {
+            tracing::info!(order = %transport, vehicle = %vehicle, "order sent again: the vehicle has not shown it");
+        }
+        Notice::CancelSent { vehicle, order_id } => {
+            tracing::info!(vehicle = %vehicle, vda_order = %order_id, "cancelOrder sent");
+        }
+        Notice::UnknownOrder { vehicle, reported } => {
+            tracing::warn!(vehicle = %vehicle, reported = %reported, "the vehicle reports an order the adapter did not give it; not trusted");
+        }
+        Notice::Ignored { vehicle, reason } => {
+            tracing::warn!(vehicle = %vehicle, "state ignored: {reason}");
+        }
+        Notice::NoDecision { vehicle, reason } => {
+            tracing::warn!(vehicle = %vehicle, "no task for the free vehicle: {reason}");
+        }
+    }
+}
