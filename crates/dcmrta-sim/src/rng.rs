@@ -20,8 +20,13 @@ pub enum Stream {
     Noise = 4,
 }
 
+/// The generator of every stream, named here so that other crates can keep one (the mock
+/// vehicles of `dcmrta-agvs` keep the one their stuck vehicles wander by) without depending on
+/// `rand_chacha` themselves.
+pub type StreamRng = ChaCha8Rng;
+
 /// The generator for `purpose` under `seed`.
-pub fn stream(seed: u64, purpose: Stream) -> ChaCha8Rng {
+pub fn stream(seed: u64, purpose: Stream) -> StreamRng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(purpose as u64);
     rng

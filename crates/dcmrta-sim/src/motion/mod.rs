@@ -44,6 +44,7 @@ use paths::Site;
 pub use paths::{centre, segment_clear};
 use run::Run;
 pub use step::{follow_course, make_way, orca_simulator};
+pub use stuck::{Progress, WANDER_FOR};
 
 /// Runs `tasks` with continuous motion on `layout`, using `nav` (A* on the same layout) for
 /// paths and for the distances policies see. `observer`, if given, sees every decision and,

@@ -6,6 +6,7 @@ use dcmrta_layout::Cell;
 use dcmrta_orca::Vector;
 
 use super::paths::centre;
+use super::stuck::Progress;
 
 /// What a robot is doing with its task.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -38,14 +39,8 @@ pub(super) struct Mover {
     pub entered: f64,
     /// Its task's length, pickup to drop.
     pub l: f64,
-    /// Best remaining A* distance to the current goal, and when it was reached.
-    pub best: f64,
-    /// When the robot last made progress (see `best`).
-    pub last_progress: f64,
-    /// Until when, and in which direction, a recovering robot wanders.
-    pub wander_until: f64,
-    /// The direction a recovering robot wanders in (a unit vector).
-    pub wander: Vector,
+    /// Its progress towards the current goal (A* distance), and its wandering once stuck.
+    pub progress: Progress,
 }
 
 impl Mover {
@@ -61,10 +56,7 @@ impl Mover {
             assigned_at: 0.0,
             entered: 0.0,
             l: 0.0,
-            best: 0.0,
-            last_progress: 0.0,
-            wander_until: f64::NEG_INFINITY,
-            wander: Vector::zeros(),
+            progress: Progress::new(),
         }
     }
 
@@ -87,12 +79,6 @@ impl Mover {
     /// Follows `waypoints` to a new goal, counting progress afresh from `now`.
     pub fn set_course(&mut self, waypoints: Vec<Vector>, now: f64) {
         self.follow(waypoints);
-        self.best = f64::INFINITY;
-        self.last_progress = now;
-    }
-
-    /// Whether it has gone longer than `stuck_after` seconds without progress.
-    pub fn is_stuck(&self, now: f64, stuck_after: f64) -> bool {
-        now - self.last_progress > stuck_after
+        self.progress.restart(now);
     }
 }

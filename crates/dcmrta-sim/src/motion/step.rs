@@ -74,11 +74,8 @@ pub(super) fn preferred_velocities(movers: &mut [Mover], site: Site<'_>, now: f6
 /// on the last one, and mixed with its wander direction while it recovers from being stuck.
 fn steer(m: &mut Mover, Site { layout, motion, .. }: Site<'_>, now: f64) -> Vector {
     let a = motion.agent;
-    let mut v = follow_course(layout, motion, m.pos, &m.waypoints, &mut m.next);
-    if now < m.wander_until {
-        v = (v + m.wander * a.max_speed) * 0.5;
-    }
-    v
+    let v = follow_course(layout, motion, m.pos, &m.waypoints, &mut m.next);
+    m.progress.steer(v, now, a.max_speed)
 }
 
 /// The preferred velocity of a robot at `pos` following `waypoints` on `layout`, `next` the
