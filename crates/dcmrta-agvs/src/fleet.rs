@@ -8,13 +8,23 @@
 //! node with actions or at the end of the base. Idle vehicles make way for busy ones, as the
 //! simulator's robots do, so that a parked vehicle cannot block an aisle for good.
 //!
-//! Everything follows from the layout, the seed (the simulator's start cells) and the messages
-//! given: no clock, no randomness, so the same calls give the same states.
+//! Stuck recovery is the simulator's too ([`Progress`]): a driving vehicle whose distance to
+//! its next node has not shrunk by half a cell for the motion's `stuck_after` seconds is stuck.
+//! Inside the node's cell it counts as there (another vehicle keeps it from the centre);
+//! otherwise it wanders for [`WANDER_FOR`](dcmrta_sim::motion::WANDER_FOR) seconds in a
+//! direction drawn from the fleet's seed, then heads for the node again. Unlike the
+//! simulator's robots it cannot re-plan: its nodes are the order's. A vehicle that does not
+//! drive (paused, in an error, stalled, running actions) is never stuck, and its wait for
+//! progress starts afresh when it drives again.
+//!
+//! Everything follows from the layout, the seed (the simulator's start cells and the wander
+//! directions) and the messages given: no clock, so the same calls give the same states.
 
 use dcmrta_layout::{Cell, Layout};
 use dcmrta_orca::{Simulator, Vector};
 use dcmrta_sim::config::start_cells;
-use dcmrta_sim::motion::{follow_course, make_way, orca_simulator, segment_clear};
+use dcmrta_sim::motion::{Progress, follow_course, make_way, orca_simulator, segment_clear};
+use dcmrta_sim::rng::{Stream, StreamRng, stream};
 use dcmrta_sim::{MotionConfig, MotionMode, SimError};
 use dcmrta_vda5050::{
     ActionStatus, AgvPosition, BatteryState, EStop, ErrorLevel, ErrorReference, Header,
@@ -175,6 +185,15 @@ struct Scheduled {
     ended: bool,
 }
 
+/// A vehicle's progress towards the node it drives to, for stuck recovery.
+#[derive(Debug, Clone)]
+struct Recovery {
+    /// The sequence id of the node progress is counted towards; `None` when the vehicle did not
+    /// drive in the last step or has just reached a node, so that the count starts afresh.
+    towards: Option<u32>,
+    progress: Progress,
+}
+
 /// N mock VDA 5050 vehicles on one layout (see the [module doc](self)).
 pub struct MockFleet {
     layout: Layout,
@@ -182,6 +201,11 @@ pub struct MockFleet {
     config: FleetConfig,
     orca: Simulator,
     vehicles: Vec<Vehicle>,
+    /// By vehicle index, as `vehicles`.
+    recovery: Vec<Recovery>,
+    /// Draws the directions stuck vehicles wander in: the simulator's stream for it, so that
+    /// the fleet's seed fixes them.
+    wander_rng: StreamRng,
     faults: Vec<Scheduled>,
     steps: u64,
 }
@@ -217,7 +241,19 @@ impl MockFleet {
                 Ok(Vehicle::new(id, dcmrta_sim::motion::centre(cell)))
             })
             .collect::<Result<Vec<_>, TopicError>>()?;
-        Ok(Self { layout, frame, config, orca, vehicles, faults: Vec::new(), steps: 0 })
+        let recovery = vec![Recovery { towards: None, progress: Progress::new() }; vehicles.len()];
+        let wander_rng = stream(config.seed, Stream::Noise);
+        Ok(Self {
+            layout,
+            frame,
+            config,
+            orca,
+            vehicles,
+            recovery,
+            wander_rng,
+            faults: Vec::new(),
+            steps: 0,
+        })
     }
 
     /// How many vehicles.
@@ -262,9 +298,7 @@ impl MockFleet {
 
     /// The grid cell vehicle `i`'s centre is in.
     pub fn cell(&self, i: usize) -> Cell {
-        let p = self.vehicles[i].pos;
-        // Centres stay on the grid (walls enclose the main area), so the floors are in range.
-        Cell::new(p.x.max(0.0).floor() as u32, p.y.max(0.0).floor() as u32)
+        cell_of(self.vehicles[i].pos)
     }
 
     /// Puts `fault` on the schedule; it starts at the first step at or after its time.
@@ -520,8 +554,20 @@ impl MockFleet {
             .map(|(v, _)| v.pos)
             .collect();
         for (i, (v, course)) in self.vehicles.iter().zip(&courses).enumerate() {
+            let r = &mut self.recovery[i];
+            // Progress is counted per node and only while driving: a vehicle held by an action,
+            // a pause or a fault was not stuck, and must not count as stuck once it drives on.
+            let towards = course.as_ref().and_then(|_| v.nodes.front()).map(|t| t.node.sequence_id);
+            if towards.is_some() && r.towards != towards {
+                r.progress.restart(now);
+            }
+            r.towards = towards;
             let pref = match course {
-                Some(course) => follow_course(&self.layout, motion, v.pos, course, &mut 0),
+                Some(course) => r.progress.steer(
+                    follow_course(&self.layout, motion, v.pos, course, &mut 0),
+                    now,
+                    motion.agent.max_speed,
+                ),
                 None if v.is_free() && v.may_move() => make_way(
                     v.pos,
                     busy.iter().copied(),
@@ -556,7 +602,17 @@ impl MockFleet {
             v.battery = (v.battery - drain * dt).max(0.0);
             let mut kinds = Vec::new();
             v.run_actions(dt, default_duration_s, &mut kinds);
-            reach_nodes(v, &self.layout, motion, &mut kinds);
+            let r = &mut self.recovery[i];
+            let stuck = r.towards.is_some() && {
+                let next = v.nodes.front().map_or(v.pos, |t| t.at);
+                r.progress.note((next - v.pos).norm(), now, motion.stuck_after)
+            };
+            reach_nodes(v, &self.layout, motion, stuck, &mut kinds);
+            if kinds.iter().any(|k| matches!(k, EventKind::NodeReached { .. })) {
+                r.towards = None;
+            } else if stuck {
+                r.progress.wander(now, &mut self.wander_rng);
+            }
             v.run_actions(0.0, default_duration_s, &mut kinds);
             v.settle_order(&mut kinds);
             events.extend(kinds.into_iter().map(|kind| Event { vehicle: i, kind }));
@@ -633,18 +689,24 @@ impl MockFleet {
 }
 
 /// Passes the nodes the vehicle is at: pass-through nodes within their tolerance once the way
-/// on is clear (the rule by which `follow_course` moves on), stops when on them.
+/// on is clear (the rule by which `follow_course` moves on), stops when on them. A `stuck`
+/// vehicle inside the cell of the node it drives to counts as there, as the simulator's stuck
+/// robots do in their goal cell.
 fn reach_nodes(
     v: &mut Vehicle,
     layout: &Layout,
     motion: &MotionConfig,
+    stuck: bool,
     kinds: &mut Vec<EventKind>,
 ) {
+    let mut first = true;
     while v.has_way() {
         let Some(t) = v.nodes.front() else { break };
         let d = (t.at - v.pos).norm();
         let stop = v.is_stop(0);
-        let reached = if stop {
+        let reached = if first && stuck && cell_of(t.at) == cell_of(v.pos) {
+            true
+        } else if stop {
             d <= STOP_TOLERANCE || (d <= motion.goal_tolerance && v.velocity.norm() < STANDSTILL)
         } else {
             d < t.tolerance
@@ -655,11 +717,19 @@ fn reach_nodes(
         if !reached {
             break;
         }
+        first = false;
         v.reach_front(kinds);
         if stop {
             break;
         }
     }
+}
+
+/// The grid cell of a point of the main area (grid coordinates, cells, y down).
+fn cell_of(p: Vector) -> Cell {
+    // Centres and nodes stay on the grid (walls enclose the main area), so the floors are in
+    // range.
+    Cell::new(p.x.max(0.0).floor() as u32, p.y.max(0.0).floor() as u32)
 }
 
 /// `cancelOrder`: stop at the next node (at once if standing on one), fail what is left of the

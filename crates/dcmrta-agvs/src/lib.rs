@@ -6,7 +6,8 @@
 //!   simulator's seeded robots start, driving A*+ORCA as the simulator's do; it takes
 //!   [`Order`](dcmrta_vda5050::Order)s and [`InstantActions`](dcmrta_vda5050::InstantActions),
 //!   steps time and reports a [`State`](dcmrta_vda5050::State) per vehicle, and tells which
-//!   vehicles had an [`Event`] so that the edge publishes at once;
+//!   vehicles had an [`Event`] so that the edge publishes at once; a vehicle stuck short of
+//!   its next node (an ORCA deadlock) recovers by the simulator's rule, wandering off for 2 s;
 //! - [`fault`]: [`Fault`]s to inject per vehicle (drop off the broker, a FATAL error, a stall).
 //!
 //! The rules, after the spec: a new `orderId` is taken when the vehicle has no nodes left and
@@ -24,7 +25,8 @@
 //! `startPause` / `stopPause`, `stateRequest`; others fail with an `unknownActionType` WARNING.
 //!
 //! Pure: no I/O, no clock (the caller passes header timestamps and calls [`MockFleet::step`]
-//! for every 0.25 simulated seconds), no threads, no randomness beyond the seeded starts. The
+//! for every 0.25 simulated seconds), no threads, no randomness beyond the seeded starts and
+//! wander directions. The
 //! MQTT connections, the wall clock and signals are the binary's (`src/agvs_cmd.rs`).
 
 pub mod fault;

@@ -3,8 +3,9 @@
 
 use std::sync::Arc;
 
-use dcmrta_layout::{Cell, Layout, builtin};
+use dcmrta_layout::{Cell, CellKind, Layout, builtin};
 use dcmrta_nav::{Connectivity, DistanceOracle, GridNav};
+use dcmrta_sim::{TaskMode, generate_tasks};
 use dcmrta_vda5050::order::{drop_action_id, pick_action_id};
 use dcmrta_vda5050::{
     Action, ActionParameter, ActionStatus, BlockingType, ErrorLevel, ErrorReference,
@@ -566,4 +567,155 @@ fn edge_actions_fail_once_the_edge_is_done() {
     let state = w.state(0);
     assert_eq!(status(&state, "beep-1"), Some(ActionStatus::Failed));
     assert!(is_free(&state), "{state:?}");
+}
+
+/// A layout drawn as rows of `.` (free) and `#` (blocked).
+fn grid(rows: &[&str]) -> Layout {
+    let cells = rows
+        .iter()
+        .flat_map(|r| r.chars())
+        .map(|c| if c == '#' { CellKind::Blocked } else { CellKind::Free })
+        .collect();
+    Layout::new("test", rows[0].len() as u32, rows.len() as u32, cells).unwrap()
+}
+
+/// A fleet of `count` vehicles from `seed` on `layout`, with `stuck_after` seconds before a
+/// vehicle counts as stuck, and A* on the same layout.
+fn world_on(layout: Layout, count: usize, seed: u64, stuck_after: f64) -> World {
+    let frame = MapFrame::for_layout("test", &layout, 0.0, 0.0, 1.0).unwrap();
+    let nav = GridNav::new(Arc::new(layout.clone()), Connectivity::Four);
+    let mut config = FleetConfig::new("acme", count, seed);
+    config.motion.stuck_after = stuck_after;
+    let fleet = MockFleet::new(layout.clone(), frame, config).unwrap();
+    World { layout, nav, fleet }
+}
+
+impl World {
+    /// A transport order for vehicle `i` from where it is to `pickup`, then on to `drop`,
+    /// actions of no time.
+    fn order_to(&self, i: usize, id: &str, pickup: Cell, drop: Cell) -> Order {
+        let to_pickup = self.nav.path(self.fleet.cell(i), pickup).unwrap();
+        let to_drop = self.nav.path(pickup, drop).unwrap();
+        let transport = Transport {
+            order_id: id,
+            path_to_pickup: &to_pickup,
+            path_to_drop: &to_drop,
+            pick_duration_s: Some(0.0),
+            drop_duration_s: Some(0.0),
+        };
+        let vehicle = self.fleet.vehicle_id(i).clone();
+        build_order(&vehicle, &transport, self.fleet.frame(), 0, &now()).unwrap()
+    }
+}
+
+/// Steps until every vehicle has finished an order, or `max` steps have passed; the steps
+/// taken, if all finished.
+fn until_all_finished(w: &mut World, max: usize) -> Option<usize> {
+    let mut done = vec![false; w.fleet.len()];
+    for k in 1..=max {
+        for e in w.fleet.step() {
+            if matches!(e.kind, EventKind::OrderFinished { .. }) {
+                done[e.vehicle] = true;
+            }
+        }
+        if done.iter().all(|d| *d) {
+            return Some(k);
+        }
+    }
+    None
+}
+
+/// Two vehicles swap ends of a one-cell-wide corridor with a passing bay in the middle: head
+/// on, ORCA stops them nose to nose for good. A stuck vehicle wanders off (into the bay) and
+/// both orders finish; with recovery put off for ever they do not.
+fn corridor_swap(stuck_after: f64) -> (World, Option<usize>) {
+    let layout = grid(&["#####.#####", "...........", "#####.#####"]);
+    // Seed 4 starts the vehicles on (2, 1) and (8, 1), in the corridor on either side of the bay.
+    let mut w = world_on(layout, 2, 4, stuck_after);
+    let (a, b) = (w.fleet.cell(0), w.fleet.cell(1));
+    assert_eq!((a, b), (Cell::new(2, 1), Cell::new(8, 1)));
+    let there = w.order_to(0, "there", b, b);
+    let back = w.order_to(1, "back", a, a);
+    w.fleet.receive_order(0, &there);
+    w.fleet.receive_order(1, &back);
+    let steps = until_all_finished(&mut w, 1000);
+    (w, steps)
+}
+
+#[test]
+fn vehicles_deadlocked_head_on_recover_and_finish() {
+    let (mut w, steps) = corridor_swap(30.0);
+    let steps = steps.expect("both orders finish within 250 s");
+    // Not without being stuck: 30 s without progress come first.
+    assert!(steps as f64 * w.fleet.time_step() > 30.0, "{steps}");
+    let (a, b) = (w.state(0), w.state(1));
+    assert!(is_free(&a) && is_free(&b));
+    assert_eq!(w.fleet.cell(0), Cell::new(8, 1));
+    assert_eq!(w.fleet.cell(1), Cell::new(2, 1));
+
+    let (_, never) = corridor_swap(1e9);
+    assert_eq!(never, None, "without recovery the vehicles stay deadlocked");
+}
+
+#[test]
+fn recovery_is_deterministic() {
+    let (mut first, steps) = corridor_swap(30.0);
+    let (mut again, steps_again) = corridor_swap(30.0);
+    assert_eq!(steps, steps_again);
+    for i in 0..2 {
+        assert_eq!(first.state(i).to_json(), again.state(i).to_json());
+    }
+}
+
+#[test]
+fn a_stalled_vehicle_does_not_wander() {
+    // Stuck after 1 s without progress: a stall of 20 s would count many times over.
+    let mut w = world_on(builtin("A").unwrap(), 1, 1, 1.0);
+    let order = w.order(0, "s", 8.0, 2.0, None);
+    w.fleet.receive_order(0, &order);
+    w.fleet.schedule("stall:agv-1@2+20".parse().unwrap()).unwrap();
+    w.run(20, |e| e.kind == EventKind::FaultStarted(FaultKind::Stall));
+    w.steps(1);
+    let before = w.state(0);
+    w.steps(70);
+    let stalled = w.state(0);
+    assert!(stalled.driving);
+    assert_eq!(stalled.agv_position, before.agv_position);
+    w.run(20, |e| e.kind == EventKind::FaultEnded(FaultKind::Stall));
+    w.run(400, finished(0));
+}
+
+/// Ten vehicles on layout A work off 100 seeded tasks as a fleet manager would give them:
+/// every free vehicle gets the oldest task waiting, as an order along its A* path. This once
+/// left a vehicle short of its pickup for good (an ORCA deadlock with another vehicle).
+#[test]
+fn a_fleet_works_off_100_tasks_on_layout_a() {
+    let mut w = world(10, 1);
+    let tasks = generate_tasks(&w.layout, TaskMode::Gaussian, 100, 1).unwrap();
+    let mut queue = tasks.iter();
+    let mut busy = [false; 10];
+    let mut finished = 0;
+    let max_steps = (3000.0 / w.fleet.time_step()) as usize;
+    for _ in 0..max_steps {
+        for (i, busy) in busy.iter_mut().enumerate() {
+            if *busy {
+                continue;
+            }
+            let Some(task) = queue.next() else { break };
+            let order = w.order_to(i, &format!("t{}", task.id), task.origin, task.destination);
+            let accepted = w.fleet.receive_order(i, &order);
+            assert!(matches!(accepted[0].kind, EventKind::OrderAccepted { .. }), "{accepted:?}");
+            *busy = true;
+        }
+        for e in w.fleet.step() {
+            if matches!(e.kind, EventKind::OrderFinished { .. }) {
+                busy[e.vehicle] = false;
+                finished += 1;
+            }
+        }
+        if finished == tasks.len() {
+            return;
+        }
+    }
+    panic!("{finished} of 100 tasks done in 3000 s");
 }
