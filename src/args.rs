@@ -560,6 +560,11 @@ pub struct FleetArgs {
     /// Tasks the policy sees at once: the oldest queued orders.
     #[arg(long, default_value_t = 100)]
     pub visible_queue: usize,
+    /// Vehicle radius in cells for which order paths are smoothed: a node only where a
+    /// vehicle this wide cannot go straight on (the simulator's rule, 0.4 as its robots);
+    /// 0 sends a node for every cell of the A* path.
+    #[arg(long, default_value_t = 0.4, value_name = "CELLS")]
+    pub smooth_radius: f64,
     /// Fleet seconds per wall second: 1 for real vehicles, the `--speed` of `dcmrta agvs`.
     /// Travel delays and remaining times are in fleet seconds.
     #[arg(long, default_value_t = 1.0)]

@@ -113,6 +113,14 @@ fn settings(args: &FleetArgs) -> Result<Settings, CliError> {
         pick_duration_s: duration("--pick-duration-s", args.pick_duration_s)?,
         drop_duration_s: duration("--drop-duration-s", args.drop_duration_s)?,
         visible_queue: args.visible_queue,
+        smooth_radius_cells: match args.smooth_radius {
+            r if r.is_finite() && (0.0..0.5).contains(&r) => r,
+            r => {
+                return Err(CliError::Usage(format!(
+                    "--smooth-radius must be at least 0 and below 0.5 cells, not {r}"
+                )));
+            }
+        },
         max_attempts: args.max_attempts,
         resend_after_ms: i64::try_from(args.resend_after_ms.max(100)).unwrap_or(i64::MAX),
         max_resends: 3,

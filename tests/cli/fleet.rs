@@ -509,15 +509,15 @@ fn a_hundred_orders_through_mqtt_match_the_simulator_and_keep_the_policy_ranking
         "total TTD, MQTT loop vs in-process A*+ORCA: mpdm {mpdm:.1} vs {sim_mpdm:.1} s, \
          dcmrta/A {learned:.1} vs {sim_learned:.1} s"
     );
-    // The loop adds latency the simulator does not have (a state's trip to the adapter and the
-    // order's back, each a tick of the mock vehicles: 0.25 simulated seconds at --speed 25),
-    // and every vehicle stops on its pickup and drop nodes; the learned policy, which counts
-    // on other vehicles' exact free times, loses most of its margin to it (see the README).
+    // The loop adds what the simulator does not have: vehicles stop on their pickup and drop
+    // nodes, and a state's trip to the adapter and the order's back take a tick of the mock
+    // vehicles each (0.25 simulated seconds at --speed 25). Measured: +3% for MPDM, +13% for
+    // the learned policy (see the README); the ranking holds.
     for (loop_ttd, sim_ttd) in [(mpdm, sim_mpdm), (learned, sim_learned)] {
         let ratio = loop_ttd / sim_ttd;
-        assert!((0.9..=1.4).contains(&ratio), "loop {loop_ttd} vs simulator {sim_ttd}");
+        assert!((0.9..=1.25).contains(&ratio), "loop {loop_ttd} vs simulator {sim_ttd}");
     }
-    assert!(learned <= mpdm * 1.03, "the learned policy is no worse than MPDM through the loop");
+    assert!(learned < mpdm, "the learned policy beats MPDM through the loop too");
 }
 
 /// How many distinct VDA 5050 orders of each transport order the vehicles reported with their
@@ -690,4 +690,26 @@ fn a_broker_restart_mid_run_loses_no_order_and_delivers_none_twice() {
     // Delivered once each: the adapter counted 40 deliveries, not more.
     assert_eq!(fleet.metric("dcmrta_fleet_events_total{event=\"delivered\"}"), 40.0);
     assert_eq!(fleet.get("/readyz").status, 200);
+}
+
+#[test]
+fn orders_survive_a_restart_on_postgresql_in_a_database_shared_with_the_service() {
+    if !broker_or_skip("fleet on PostgreSQL") {
+        return;
+    }
+    let Some(db) = crate::service::support::TestDatabase::create() else { return };
+    // The service migrates the database first: the adapter's migrations live beside its own.
+    let server = crate::service::support::Server::start(db.url(), &[]);
+    assert!(server.stop().success());
+    let m = manufacturer("postgres");
+    let first = Fleet::start(&m, db.url(), &["--policy", "mpdm"]);
+    let body = r#"{"id":"pg-1","pickup":{"x":5,"y":1},"drop":{"x":20,"y":1}}"#;
+    assert_eq!(first.post(body).status, 201);
+    drop(first);
+    let second = Fleet::start(&m, db.url(), &["--policy", "mpdm"]);
+    let order = second.order("pg-1");
+    assert_eq!((order.status, order.pickup.x, order.drop.x), (TransportStatus::Queued, 5, 20));
+    assert_eq!(second.post(body).status, 200, "the same order again is not a new one");
+    let server = crate::service::support::Server::start(db.url(), &[]);
+    assert!(server.stop().success(), "the service still starts on the shared database");
 }

@@ -1,4 +1,5 @@
-//! The wire protocol of the DC-MRTA allocation service (`dcmrta serve`), and nothing else.
+//! The wire protocol of the DC-MRTA allocation service (`dcmrta serve`) and of the fleet
+//! adapter's REST API (`dcmrta fleet`), and nothing else.
 //!
 //! Every request and answer of the REST API and every WebSocket message is a type here, with
 //! its serde form and its OpenAPI schema. The service reads and writes these types; so do the

@@ -23,6 +23,7 @@ use dcmrta_alloc::{AllocationRequest, Policy, PolicyError, RobotState, Task};
 use dcmrta_api::{Point, TransportOrder, TransportStatus, VehiclePosition, VehicleView};
 use dcmrta_layout::{Cell, Layout};
 use dcmrta_nav::{DistanceOracle, GridNav};
+use dcmrta_sim::motion::smooth;
 use dcmrta_vda5050::vehicle::{BusyReason, Progress, Step};
 use dcmrta_vda5050::{
     ConnectionState, ErrorLevel, HeaderCounter, InstantActions, MapFrame, OperatingMode, Order,
@@ -48,6 +49,10 @@ pub struct Settings {
     pub drop_duration_s: Option<f64>,
     /// Tasks the policy sees at once: the oldest queued orders.
     pub visible_queue: usize,
+    /// Radius (cells) of the vehicles for which order paths are smoothed: nodes only where a
+    /// vehicle this wide cannot go straight on ([`dcmrta_sim::motion::smooth`], the
+    /// simulator's rule); 0 sends a node for every cell of the A* path.
+    pub smooth_radius_cells: f64,
     /// Attempts before a transport order fails.
     pub max_attempts: u32,
     /// Wall milliseconds after which an order the vehicle has not taken is sent again.
@@ -77,6 +82,7 @@ impl Default for Settings {
             pick_duration_s: None,
             drop_duration_s: None,
             visible_queue: 100,
+            smooth_radius_cells: 0.4,
             max_attempts: 3,
             resend_after_ms: 5_000,
             max_resends: 3,
@@ -986,6 +992,14 @@ impl Fleet {
             .ok_or_else(|| {
                 format!("no path from the pickup {} to the drop {}", task.origin, task.destination)
             })?;
+        // Nodes where the course turns, as the simulator's robots steer (a node per cell with
+        // radius 0): fewer, straighter legs than the grid's staircase.
+        let r = self.settings.smooth_radius_cells;
+        let (to_pickup, to_drop) = if r > 0.0 {
+            (smooth(&self.layout, &to_pickup, r), smooth(&self.layout, &to_drop, r))
+        } else {
+            (to_pickup, to_drop)
+        };
         let k = self.nav.distance(from, task.origin).unwrap_or(0.0);
         let entry = self.orders.get_mut(&transport.1).ok_or("the chosen order is gone")?;
         let attempt = entry.order.attempts + 1;
@@ -1155,3 +1169,6 @@ pub fn connection_name(c: ConnectionState) -> &'static str {
 
 #[cfg(test)]
 mod tests;
+
+#[cfg(test)]
+mod loop_tests;

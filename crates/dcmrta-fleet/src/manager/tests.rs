@@ -117,7 +117,7 @@ fn driving(
     s
 }
 
-fn transport(id: &str, pickup: Cell, drop: Cell) -> TransportOrder {
+pub(super) fn transport(id: &str, pickup: Cell, drop: Cell) -> TransportOrder {
     TransportOrder {
         id: id.to_owned(),
         pickup: Point { x: pickup.x, y: pickup.y },

@@ -41,7 +41,7 @@ pub use crate::report::MotionStats;
 use crate::report::{Report, report};
 use crate::trace::Observer;
 use paths::Site;
-pub use paths::{centre, segment_clear};
+pub use paths::{centre, segment_clear, smooth};
 use run::Run;
 pub use step::{follow_course, make_way, orca_simulator};
 pub use stuck::{Progress, WANDER_FOR};

@@ -79,7 +79,21 @@ fn waypoints(
     r: f64,
 ) -> Result<Vec<Vector>, SimError> {
     let path = nav.path(from, to).ok_or(SimError::Unreachable { from, to })?;
-    let mut out = Vec::new();
+    let mut out: Vec<Vector> = smooth(layout, &path, r).into_iter().skip(1).map(centre).collect();
+    if out.is_empty() {
+        out.push(centre(to));
+    }
+    Ok(out)
+}
+
+/// The cells of `path` a robot of radius `r` steers by: its first cell, then from each kept
+/// cell the farthest one of the next [`MAX_SHORTCUT`] that it sees in a straight line without
+/// touching a wall, to the last cell. What the simulator's robots drive (the continuous modes'
+/// waypoints are these cells' centres), so that a fleet adapter can send vehicles the same
+/// course as order nodes.
+pub fn smooth(layout: &Layout, path: &[Cell], r: f64) -> Vec<Cell> {
+    let mut out = Vec::with_capacity(path.len());
+    out.extend(path.first().copied());
     let mut anchor = 0;
     while anchor + 1 < path.len() {
         let mut reach = anchor + 1;
@@ -89,13 +103,10 @@ fn waypoints(
         {
             reach += 1;
         }
-        out.push(centre(path[reach]));
+        out.push(path[reach]);
         anchor = reach;
     }
-    if out.is_empty() {
-        out.push(centre(to));
-    }
-    Ok(out)
+    out
 }
 
 /// The main-area cell containing `p`, or the nearest neighbouring one, or `fallback`.
