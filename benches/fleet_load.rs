@@ -178,6 +178,7 @@ fn main() {
         }
     };
     post(2 * vehicles);
+    let idle = http(&addr, "GET", "/metrics", "").1;
     let started = Instant::now();
     let (agvs, _) = start(
         &[
@@ -209,6 +210,18 @@ fn main() {
         std::thread::sleep(Duration::from_secs(1));
         keep_full(&mut post);
     }
+    // The first decisions: every vehicle free at once, each decision waiting for the others.
+    let warm = http(&addr, "GET", "/metrics", "").1;
+    let first = (
+        buckets(&idle, "dcmrta_fleet_decision_seconds"),
+        buckets(&warm, "dcmrta_fleet_decision_seconds"),
+    );
+    println!(
+        "first decisions (all {vehicles} vehicles free at once): {:.0} made, p50 ≤ {} ms, p99 ≤ {} ms",
+        value(&warm, "dcmrta_fleet_decision_seconds_count"),
+        quantile(&first.0, &first.1, 0.5) * 1e3,
+        quantile(&first.0, &first.1, 0.99) * 1e3
+    );
     let pids = [("adapter", fleet.0.id()), ("mock vehicles", agvs.0.id())];
     let broker = broker_pid();
     let cpu_before: Vec<f64> = pids.iter().map(|p| cpu_seconds(p.1)).collect();

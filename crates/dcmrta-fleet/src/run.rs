@@ -263,9 +263,16 @@ fn manage(
             }
         }
     };
+    // Decisions left over when a round ran out of its time (below): the next round goes on
+    // with them after reading what arrived meanwhile.
+    let mut pending = false;
     loop {
-        let wait = next_tick.saturating_duration_since(Instant::now());
-        let mut changed = false;
+        let wait = if pending {
+            Duration::ZERO
+        } else {
+            next_tick.saturating_duration_since(Instant::now())
+        };
+        let mut changed = std::mem::take(&mut pending);
         match events.recv_timeout(wait) {
             Ok(Event::Stop) | Err(mpsc::RecvTimeoutError::Disconnected) => break,
             Ok(event) => {
@@ -290,7 +297,14 @@ fn manage(
         }
         if changed {
             let mut skip = HashSet::new();
+            // A round of decisions stops after 20 ms, so that states keep being read (and the
+            // vehicles' cells stay fresh) while a thousand vehicles wait for tasks.
+            let round = Instant::now() + Duration::from_millis(20);
             loop {
+                if Instant::now() >= round {
+                    pending = true;
+                    break;
+                }
                 let started = Instant::now();
                 let Some((serial, effects)) =
                     fleet.dispatch_one(&*policy, &mut rng, &skip, &Clock::at(now_ms()))

@@ -13,8 +13,10 @@
 //!
 //! A vehicle is *free* when its last state has no nodes left, no action active, automatic
 //! mode, no fatal error, its connection (if known) is online, the adapter has no attempt on it
-//! and no `cancelOrder` pending. Free vehicles are served in serial-number order, one decision
-//! each, by [`Fleet::dispatch_one`].
+//! and no `cancelOrder` pending. Free vehicles are served one decision each by
+//! [`Fleet::dispatch_one`]: in serial-number order while at least as many orders are queued as
+//! vehicles are free (the simulator's rule), else first the free vehicle nearest the oldest
+//! order's pickup.
 
 use std::collections::{BTreeMap, HashMap, HashSet};
 use std::sync::Arc;
@@ -260,6 +262,49 @@ struct Job {
     /// The last node and the finished actions the vehicle reported, and when they changed.
     progress: (u32, usize),
     progress_ms: i64,
+    /// The order's nodes in cells, for the remaining time.
+    course: Course,
+}
+
+/// An order's nodes as cell coordinates, and the length of the course from each to the last.
+#[derive(Debug, Clone, Default)]
+struct Course {
+    points: Vec<(f64, f64)>,
+    tail: Vec<f64>,
+}
+
+impl Course {
+    fn of(order: &Order, frame: &MapFrame) -> Course {
+        let points: Vec<(f64, f64)> = order
+            .nodes
+            .iter()
+            .filter_map(|n| n.node_position.as_ref())
+            .filter_map(|p| frame.cell_at(p.x, p.y).ok())
+            .map(|c| (f64::from(c.x) + 0.5, f64::from(c.y) + 0.5))
+            .collect();
+        let mut tail = vec![0.0; points.len()];
+        for i in (0..points.len().saturating_sub(1)).rev() {
+            tail[i] = tail[i + 1] + distance(points[i], points[i + 1]);
+        }
+        Course { points, tail }
+    }
+
+    /// Cells still to drive from `cell`: to the next node (by the state's last node, if the
+    /// state is about this order; else the first after the start), then along the rest.
+    fn remaining(&self, cell: Cell, state: Option<&State>, order_id: &str) -> f64 {
+        let last = state.filter(|s| s.order_id == order_id).map_or(0, |s| s.last_node_sequence_id);
+        let next = (last / 2 + 1) as usize;
+        match (self.points.get(next), self.tail.get(next)) {
+            (Some(&p), Some(&t)) => {
+                distance((f64::from(cell.x) + 0.5, f64::from(cell.y) + 0.5), p) + t
+            }
+            _ => 0.0,
+        }
+    }
+}
+
+fn distance(a: (f64, f64), b: (f64, f64)) -> f64 {
+    ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt()
 }
 
 #[derive(Debug)]
@@ -560,7 +605,10 @@ impl Fleet {
                 None
             }
         };
-        let restored = self.restored.remove(serial);
+        let restored = self.restored.remove(serial).map(|(transport, order)| {
+            let course = Course::of(&order, &self.frame);
+            (transport, order, course)
+        });
         let Some(v) = self.vehicle_entry(serial, &mut effects) else { return effects };
         v.cell = cell;
         v.last_state_ms = Some(clock.unix_ms);
@@ -568,7 +616,7 @@ impl Fleet {
         if v.connection.is_none() {
             v.connection = Some(ConnectionState::Online);
         }
-        if let Some((transport, order)) = restored {
+        if let Some((transport, order, course)) = restored {
             let seen = state.order_id == order.order_id;
             v.job = Some(Job {
                 transport,
@@ -578,6 +626,7 @@ impl Fleet {
                 resends: 0,
                 progress: (u32::MAX, 0),
                 progress_ms: clock.unix_ms,
+                course,
             });
         }
         v.state = Some(state);
@@ -902,14 +951,30 @@ impl Fleet {
         if waiting {
             return None;
         }
-        self.roster
+        let free: Vec<(&String, Cell)> = self
+            .roster
             .iter()
-            .find(|serial| {
-                self.vehicles.get(*serial).is_some_and(|v| v.condition() == "free")
-                    && !skip.contains(*serial)
-                    && !self.restored.contains_key(*serial)
+            .filter(|serial| !skip.contains(*serial) && !self.restored.contains_key(*serial))
+            .filter_map(|serial| {
+                let v = self.vehicles.get(serial)?;
+                (v.condition() == "free").then_some((serial, v.cell?))
             })
-            .cloned()
+            .collect();
+        if free.len() <= self.queue.len() {
+            return free.first().map(|(serial, _)| (*serial).clone());
+        }
+        // More vehicles wait than orders: the oldest order goes to the free vehicle nearest
+        // its pickup (the policy still decides, for that vehicle), not to whichever serial
+        // number comes first. With at least as many orders as free vehicles every free
+        // vehicle is served in turn, as the simulator serves its robots.
+        let oldest = self.queue.values().next().and_then(|id| self.orders.get(id))?.task.origin;
+        let field = self.nav.field(oldest);
+        free.iter()
+            .min_by(|a, b| {
+                let d = |c: Cell| field.as_ref().and_then(|f| f.get(c)).unwrap_or(f64::INFINITY);
+                d(a.1).total_cmp(&d(b.1))
+            })
+            .map(|(serial, _)| (*serial).clone())
     }
 
     /// Gives the first free vehicle (not in `skip`) a task, if one is queued: builds the
@@ -1028,6 +1093,7 @@ impl Fleet {
         )
         .map_err(|e| e.to_string())?;
         let json = order.to_json();
+        let course = Course::of(&order, &self.frame);
         v.job = Some(Job {
             transport: transport.1.clone(),
             order,
@@ -1036,6 +1102,7 @@ impl Fleet {
             resends: 0,
             progress: (u32::MAX, 0),
             progress_ms: clock.unix_ms,
+            course,
         });
         self.queue.remove(&transport.0);
         entry.order.status = TransportStatus::Assigned;
@@ -1061,13 +1128,13 @@ impl Fleet {
     }
 
     /// What the policy sees of every vehicle with a known cell, as the simulator's continuous
-    /// modes report robots: its cell, its remaining time (A* distance to its goal, plus the
-    /// task's length while it drives to the pickup, over the top speed) and its drop cell.
-    /// Vehicles busy with orders of others count by their remaining nodes. Returns the states
-    /// and the index of `free`.
+    /// modes report robots: its cell, its remaining time (the length of its order's course
+    /// still ahead — to the pickup and on to the drop, or to the drop — over the top speed)
+    /// and its drop cell. Vehicles busy with orders of others count by their remaining nodes.
+    /// No distance field is computed here: with a thousand vehicles a field per goal would cost
+    /// a second per decision. Returns the states and the index of `free`.
     fn robot_states(&self, free: &str) -> (Vec<RobotState>, usize) {
         let speed = self.settings.speed_cells_per_s.max(f64::MIN_POSITIVE);
-        let nav: &dyn DistanceOracle = &*self.nav;
         let mut robots = Vec::new();
         let mut free_index = 0;
         let vehicles = self.roster.iter().filter_map(|s| self.vehicles.get(s).map(|v| (s, v)));
@@ -1076,22 +1143,15 @@ impl Fleet {
             if serial == free {
                 free_index = robots.len();
             }
-            let task = v
+            let destination = v
                 .job
                 .as_ref()
                 .and_then(|j| self.orders.get(&j.transport))
-                .map(|e| (e.task, e.order.status));
-            let (remaining, destination) = match task {
-                Some((t, TransportStatus::Assigned)) => (
-                    nav.distance(cell, t.origin).unwrap_or(0.0)
-                        + nav.distance(t.origin, t.destination).unwrap_or(0.0),
-                    Some(t.destination),
-                ),
-                Some((t, _)) => {
-                    (nav.distance(cell, t.destination).unwrap_or(0.0), Some(t.destination))
-                }
-                None if serial == free => (0.0, None),
-                None => (v.state.as_ref().map_or(0, |s| s.node_states.len()) as f64, None),
+                .map(|e| e.task.destination);
+            let remaining = match (&v.job, v.state.as_ref()) {
+                (Some(job), state) => job.course.remaining(cell, state, &job.order.order_id),
+                (None, _) if serial == free => 0.0,
+                (None, state) => state.map_or(0, |s| s.node_states.len()) as f64,
             };
             robots.push(RobotState {
                 id: u32::try_from(i).unwrap_or(u32::MAX),

@@ -511,3 +511,24 @@ fn a_vehicle_that_makes_no_progress_has_its_order_taken_back() {
     assert_eq!(notices(&e), ["taken_back", "cancel_sent"]);
     assert!(f.order("t1").unwrap().failure.unwrap().contains("no new node"));
 }
+
+#[test]
+fn with_more_free_vehicles_than_orders_the_nearest_one_takes_the_oldest() {
+    let (start, pickup, drop) = cells();
+    let mut f = fleet(Settings::default());
+    f.on_state("agv-1", state("agv-1", 1, start, None), &Clock::at(0));
+    f.on_state("agv-2", state("agv-2", 1, drop, None), &Clock::at(0));
+    // The order's pickup is the other vehicle's cell: agv-2 is 0 cells from it.
+    f.submit(transport("t1", drop, pickup), 1);
+    let order = sent_order(&dispatch(&mut f, 100));
+    assert_eq!(order.header.serial_number, "agv-2");
+    // With as many orders as free vehicles, serial order: agv-1 decides first.
+    let mut g = fleet(Settings::default());
+    g.on_state("agv-1", state("agv-1", 1, start, None), &Clock::at(0));
+    g.on_state("agv-2", state("agv-2", 1, drop, None), &Clock::at(0));
+    g.submit(transport("t1", drop, pickup), 1);
+    g.submit(transport("t2", pickup, drop), 2);
+    let effects = dispatch(&mut g, 100);
+    let first = published(&effects).into_iter().find(|o| o.subtopic == Subtopic::Order).unwrap();
+    assert_eq!(first.topic, "uagv/v2/acme/agv-1/order");
+}
