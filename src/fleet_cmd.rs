@@ -5,14 +5,14 @@ use std::collections::BTreeSet;
 use std::sync::Arc;
 
 use dcmrta_alloc::Policy;
-use dcmrta_fleet::{Config, Settings};
+use dcmrta_fleet::{Config, FleetError, Settings};
 use dcmrta_nav::{Connectivity, GridNav};
 
 use crate::args::FleetArgs;
 use crate::error::CliError;
 use crate::remote::RemotePolicy;
 use crate::resolve;
-use crate::serve_cmd::{init_logging, stop_signal};
+use crate::serve_cmd::{init_logging, redact, stop_signal};
 
 /// Runs the adapter until it is told to stop.
 pub fn run(args: &FleetArgs) -> Result<(), CliError> {
@@ -48,7 +48,7 @@ pub fn run(args: &FleetArgs) -> Result<(), CliError> {
         .build()
         .map_err(|e| CliError::Usage(format!("cannot start the async runtime: {e}")))?;
     let policy_name = args.policy.clone();
-    let mqtt = args.mqtt.mqtt.clone();
+    let mqtt = redact(&args.mqtt.mqtt);
     let topics = format!("{}/v2/{}/+/…", args.mqtt.interface, args.mqtt.manufacturer);
     let map = frame.map_id().to_owned();
     runtime
@@ -66,7 +66,13 @@ pub fn run(args: &FleetArgs) -> Result<(), CliError> {
             },
             stop_signal(),
         ))
-        .map_err(|e| CliError::Usage(e.to_string()))
+        .map_err(|e| match e {
+            FleetError::Database(e) => {
+                CliError::Usage(format!("database {}: {e}", redact(&args.database_url)))
+            }
+            FleetError::MqttUrl(e) => CliError::Usage(format!("--mqtt {}: {e}", redact(&args.mqtt.mqtt))),
+            e => CliError::Usage(e.to_string()),
+        })
 }
 
 /// The manager's settings from the flags, each checked.

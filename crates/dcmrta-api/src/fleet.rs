@@ -124,6 +124,28 @@ pub struct TransportOrder {
     pub ttd_s: Option<f64>,
 }
 
+impl TransportOrder {
+    /// A new order from `pickup` to `drop`, queued at `submitted_at_ms`: nothing has happened
+    /// to it yet.
+    pub fn queued(id: &str, pickup: Point, drop: Point, submitted_at_ms: i64) -> Self {
+        Self {
+            id: id.to_owned(),
+            pickup,
+            drop,
+            status: TransportStatus::Queued,
+            vehicle: None,
+            vda_order_id: None,
+            attempts: 0,
+            failure: None,
+            submitted_at_ms,
+            assigned_at_ms: None,
+            picked_at_ms: None,
+            delivered_at_ms: None,
+            ttd_s: None,
+        }
+    }
+}
+
 /// What the adapter knows of one vehicle.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct VehicleView {

@@ -25,14 +25,14 @@ use crate::run::{Event, FleetError};
 /// The adapter's client options for `url` (`mqtt://HOST:PORT`).
 pub fn options(url: &str, manufacturer: &str) -> Result<MqttOptions, FleetError> {
     if !url.starts_with("mqtt://") {
-        return Err(FleetError::MqttUrl(url.to_owned(), "only mqtt:// is supported".to_owned()));
+        return Err(FleetError::MqttUrl("only mqtt:// is supported".to_owned()));
     }
     // The client id must be unique on the broker: two adapters of one manufacturer would
     // otherwise throw each other off. The process id tells them apart.
     let client_id = format!("dcmrta-fleet-{manufacturer}-{}", std::process::id());
     let separator = if url.contains('?') { '&' } else { '?' };
     let mut options = MqttOptions::parse_url(format!("{url}{separator}client_id={client_id}"))
-        .map_err(|e| FleetError::MqttUrl(url.to_owned(), e.to_string()))?;
+        .map_err(|e| FleetError::MqttUrl(e.to_string()))?;
     options.set_keep_alive(Duration::from_secs(5));
     options.set_clean_session(true);
     // A state of a vehicle with a long order is a few tens of kilobytes.

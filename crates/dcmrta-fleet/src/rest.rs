@@ -23,7 +23,7 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use dcmrta_api::{
     FleetReady, NewTransportOrder, PROBLEM_JSON, Place, Point, Problem, ProblemKind,
-    TransportOrder, TransportStatus, VehicleList,
+    TransportOrder, VehicleList,
 };
 use dcmrta_layout::Cell;
 use tokio::sync::oneshot;
@@ -149,21 +149,12 @@ async fn accept(shared: &Shared, body: &[u8]) -> Result<Response, Refusal> {
             ),
         ));
     }
-    let order = TransportOrder {
-        id: new.id.clone(),
-        pickup: Point { x: pickup.x, y: pickup.y },
-        drop: Point { x: drop.x, y: drop.y },
-        status: TransportStatus::Queued,
-        vehicle: None,
-        vda_order_id: None,
-        attempts: 0,
-        failure: None,
-        submitted_at_ms: now_ms(),
-        assigned_at_ms: None,
-        picked_at_ms: None,
-        delivered_at_ms: None,
-        ttd_s: None,
-    };
+    let order = TransportOrder::queued(
+        &new.id,
+        Point { x: pickup.x, y: pickup.y },
+        Point { x: drop.x, y: drop.y },
+        now_ms(),
+    );
     // The canonical form of the body: field order and spacing do not make a repeat a conflict.
     let canonical = serde_json::to_string(&new).unwrap_or_default();
     let seq = shared.next_seq.fetch_add(1, Ordering::Relaxed);

@@ -52,17 +52,13 @@ pub struct Config {
 /// Why the adapter could not start.
 #[derive(Debug, thiserror::Error)]
 pub enum FleetError {
-    /// The database could not be opened or migrated.
-    #[error("database {url}: {source}")]
-    Database {
-        /// The URL (without credentials).
-        url: String,
-        /// The cause.
-        source: sqlx::Error,
-    },
-    /// The MQTT URL does not parse.
-    #[error("MQTT broker URL '{0}': {1}")]
-    MqttUrl(String, String),
+    /// The database could not be opened, migrated or read (the caller knows the URL, which
+    /// may hold a password, and names it as it sees fit).
+    #[error("{0}")]
+    Database(sqlx::Error),
+    /// The MQTT broker URL does not parse (the reason; the caller names the URL).
+    #[error("{0}")]
+    MqttUrl(String),
     /// The REST address cannot be bound.
     #[error("cannot listen on {0}: {1}")]
     Listen(String, std::io::Error),
@@ -119,12 +115,9 @@ pub async fn run(
             config.settings.time_scale
         )));
     }
-    let store = Store::connect(&config.database_url, 4)
-        .await
-        .map_err(|source| FleetError::Database { url: redact(&config.database_url), source })?;
-    let db_error = |source| FleetError::Database { url: redact(&config.database_url), source };
-    let restored = store.active().await.map_err(db_error)?;
-    let max_seq = store.max_seq().await.map_err(db_error)?;
+    let store = Store::connect(&config.database_url, 4).await.map_err(FleetError::Database)?;
+    let restored = store.active().await.map_err(FleetError::Database)?;
+    let max_seq = store.max_seq().await.map_err(FleetError::Database)?;
     let mqtt_options = mqtt::options(&config.mqtt_url, &config.manufacturer)?;
     let listener = tokio::net::TcpListener::bind(&config.listen)
         .await
@@ -206,14 +199,6 @@ pub async fn run(
     link.stop().await;
     store.close().await;
     Ok(())
-}
-
-/// The database URL without a password, for messages.
-fn redact(url: &str) -> String {
-    match (url.find("://"), url.find('@')) {
-        (Some(scheme), Some(at)) if at > scheme => format!("{}://…{}", &url[..scheme], &url[at..]),
-        _ => url.to_owned(),
-    }
 }
 
 /// Writes every status change, in order; a failed write is retried (the manager's state stays

@@ -591,6 +591,17 @@ pub enum ConnectionState {
     ConnectionBroken,
 }
 
+impl ConnectionState {
+    /// The spec's name, as in JSON: `ONLINE`, `OFFLINE`, `CONNECTIONBROKEN`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ConnectionState::Online => "ONLINE",
+            ConnectionState::Offline => "OFFLINE",
+            ConnectionState::ConnectionBroken => "CONNECTIONBROKEN",
+        }
+    }
+}
+
 /// The `connection` message.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "camelCase")]
@@ -757,6 +768,11 @@ mod tests {
         let names = |value: serde_json::Value| value.as_str().unwrap().to_owned();
         let check = |value: serde_json::Value, expected: &str| assert_eq!(names(value), expected);
         check(serde_json::json!(ConnectionState::ConnectionBroken), "CONNECTIONBROKEN");
+        for c in
+            [ConnectionState::Online, ConnectionState::Offline, ConnectionState::ConnectionBroken]
+        {
+            assert_eq!(serde_json::json!(c), c.as_str());
+        }
         check(serde_json::json!(OperatingMode::SemiAutomatic), "SEMIAUTOMATIC");
         check(serde_json::json!(OperatingMode::TeachIn), "TEACHIN");
         check(serde_json::json!(EStop::AutoAck), "AUTOACK");

@@ -25,12 +25,11 @@ use dcmrta_alloc::{AllocationRequest, Policy, PolicyError, RobotState, Task};
 use dcmrta_api::{Point, TransportOrder, TransportStatus, VehiclePosition, VehicleView};
 use dcmrta_layout::{Cell, Layout};
 use dcmrta_nav::{DistanceOracle, GridNav};
-use dcmrta_sim::motion::smooth;
+use dcmrta_sim::motion::{centre, smooth};
 use dcmrta_vda5050::vehicle::{BusyReason, Progress, Step};
 use dcmrta_vda5050::{
-    ConnectionState, ErrorLevel, HeaderCounter, InstantActions, MapFrame, OperatingMode, Order,
-    State, Subtopic, Timestamp, Topic, Transport, VehicleError, VehicleId, VehicleStatus,
-    build_order, progress,
+    ConnectionState, ErrorLevel, HeaderCounter, InstantActions, MapFrame, Order, State, Subtopic,
+    Timestamp, Topic, Transport, VehicleError, VehicleId, VehicleStatus, build_order, progress,
 };
 use rand::RngCore;
 
@@ -266,27 +265,26 @@ struct Job {
     course: Course,
 }
 
-/// An order's nodes as cell coordinates, and the length of the course from each to the last.
-#[derive(Debug, Clone, Default)]
+/// An order's nodes as cells, and the length of the course from each to the last.
+#[derive(Debug, Clone)]
 struct Course {
-    points: Vec<(f64, f64)>,
+    cells: Vec<Cell>,
     tail: Vec<f64>,
 }
 
 impl Course {
     fn of(order: &Order, frame: &MapFrame) -> Course {
-        let points: Vec<(f64, f64)> = order
+        let cells: Vec<Cell> = order
             .nodes
             .iter()
             .filter_map(|n| n.node_position.as_ref())
             .filter_map(|p| frame.cell_at(p.x, p.y).ok())
-            .map(|c| (f64::from(c.x) + 0.5, f64::from(c.y) + 0.5))
             .collect();
-        let mut tail = vec![0.0; points.len()];
-        for i in (0..points.len().saturating_sub(1)).rev() {
-            tail[i] = tail[i + 1] + distance(points[i], points[i + 1]);
+        let mut tail = vec![0.0; cells.len()];
+        for i in (0..cells.len().saturating_sub(1)).rev() {
+            tail[i] = tail[i + 1] + (centre(cells[i]) - centre(cells[i + 1])).norm();
         }
-        Course { points, tail }
+        Course { cells, tail }
     }
 
     /// Cells still to drive from `cell`: to the next node (by the state's last node, if the
@@ -294,17 +292,11 @@ impl Course {
     fn remaining(&self, cell: Cell, state: Option<&State>, order_id: &str) -> f64 {
         let last = state.filter(|s| s.order_id == order_id).map_or(0, |s| s.last_node_sequence_id);
         let next = (last / 2 + 1) as usize;
-        match (self.points.get(next), self.tail.get(next)) {
-            (Some(&p), Some(&t)) => {
-                distance((f64::from(cell.x) + 0.5, f64::from(cell.y) + 0.5), p) + t
-            }
+        match (self.cells.get(next), self.tail.get(next)) {
+            (Some(&node), Some(&t)) => (centre(cell) - centre(node)).norm() + t,
             _ => 0.0,
         }
     }
-}
-
-fn distance(a: (f64, f64), b: (f64, f64)) -> f64 {
-    ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt()
 }
 
 #[derive(Debug)]
@@ -427,38 +419,27 @@ impl Fleet {
         }
     }
 
-    /// The settings.
-    pub fn settings(&self) -> &Settings {
-        &self.settings
-    }
-
     /// Takes up the stored orders that were not final when the adapter stopped: queued ones
     /// are queued again; an attempt that was running waits for its vehicle to report it.
     pub fn restore(&mut self, stored: Vec<Stored>) {
-        for s in stored {
-            if s.order.status.is_final() {
-                continue;
-            }
+        for s in stored.into_iter().filter(|s| !s.order.status.is_final()) {
+            let mut order = s.order;
             let running =
-                matches!(s.order.status, TransportStatus::Assigned | TransportStatus::Picked);
-            let order = s.vda_order.as_deref().and_then(|json| Order::from_json(json).ok());
-            match (running, s.order.vehicle.clone(), order) {
-                (true, Some(vehicle), Some(order)) => {
-                    self.restored.insert(vehicle, (s.order.id.clone(), order));
+                matches!(order.status, TransportStatus::Assigned | TransportStatus::Picked);
+            let sent = s.vda_order.as_deref().and_then(|json| Order::from_json(json).ok());
+            match (running, order.vehicle.clone(), sent) {
+                (true, Some(vehicle), Some(sent)) => {
+                    self.restored.insert(vehicle, (order.id.clone(), sent));
                 }
+                // Queued, or an attempt that cannot be followed (no vehicle, unreadable order).
                 _ => {
-                    self.queue.insert(s.seq, s.order.id.clone());
+                    order.status = TransportStatus::Queued;
+                    order.vehicle = None;
+                    self.queue.insert(s.seq, order.id.clone());
                 }
             }
-            let task = task_of(&s.order, s.seq);
-            self.orders.insert(s.order.id.clone(), Entry { order: s.order, seq: s.seq, task });
-        }
-        // An attempt restored as queued (no vehicle or unreadable order) must say so.
-        for id in self.queue.values() {
-            if let Some(e) = self.orders.get_mut(id) {
-                e.order.status = TransportStatus::Queued;
-                e.order.vehicle = None;
-            }
+            let task = task_of(&order, s.seq);
+            self.orders.insert(order.id.clone(), Entry { order, seq: s.seq, task });
         }
     }
 
@@ -510,7 +491,7 @@ impl Fleet {
         VehicleView {
             serial_number: v.id.serial_number().to_owned(),
             condition: v.condition().to_owned(),
-            connection: v.connection.map(|c| connection_name(c).to_owned()),
+            connection: v.connection.map(|c| c.as_str().to_owned()),
             cell: v.cell.map(|c| Point { x: c.x, y: c.y }),
             position: state.and_then(|s| s.agv_position.as_ref()).map(|p| VehiclePosition {
                 map_id: p.map_id.clone(),
@@ -566,7 +547,7 @@ impl Fleet {
         let Some(v) = self.vehicle_entry(serial, &mut effects) else { return effects };
         v.connection = Some(connection);
         if connection != ConnectionState::Online {
-            let reason = format!("the vehicle's connection is {}", connection_name(connection));
+            let reason = format!("the vehicle's connection is {}", connection.as_str());
             self.take_back(serial, &reason, true, clock, &mut effects);
         } else {
             self.send_pending_cancel(serial, clock, &mut effects);
@@ -1162,19 +1143,6 @@ impl Fleet {
         }
         (robots, free_index)
     }
-
-    /// The layout.
-    pub fn layout(&self) -> &Arc<Layout> {
-        &self.layout
-    }
-
-    /// Whether a vehicle is in automatic mode (for logs).
-    pub fn is_automatic(&self, serial: &str) -> bool {
-        self.vehicles
-            .get(serial)
-            .and_then(|v| v.state.as_ref())
-            .is_some_and(|s| s.operating_mode == OperatingMode::Automatic)
-    }
 }
 
 /// The natural-order key of a serial number: digit runs compare as numbers.
@@ -1216,15 +1184,6 @@ fn task_of(order: &TransportOrder, seq: u64) -> Task {
 /// `noRouteError`, `validationError`).
 fn is_order_error(error_type: &str) -> bool {
     matches!(error_type, "orderError" | "orderUpdateError" | "noRouteError" | "validationError")
-}
-
-/// The spec's name of a connection state.
-pub fn connection_name(c: ConnectionState) -> &'static str {
-    match c {
-        ConnectionState::Online => "ONLINE",
-        ConnectionState::Offline => "OFFLINE",
-        ConnectionState::ConnectionBroken => "CONNECTIONBROKEN",
-    }
 }
 
 #[cfg(test)]

@@ -118,21 +118,12 @@ fn driving(
 }
 
 pub(super) fn transport(id: &str, pickup: Cell, drop: Cell) -> TransportOrder {
-    TransportOrder {
-        id: id.to_owned(),
-        pickup: Point { x: pickup.x, y: pickup.y },
-        drop: Point { x: drop.x, y: drop.y },
-        status: TransportStatus::Queued,
-        vehicle: None,
-        vda_order_id: None,
-        attempts: 0,
-        failure: None,
-        submitted_at_ms: 0,
-        assigned_at_ms: None,
-        picked_at_ms: None,
-        delivered_at_ms: None,
-        ttd_s: None,
-    }
+    TransportOrder::queued(
+        id,
+        Point { x: pickup.x, y: pickup.y },
+        Point { x: drop.x, y: drop.y },
+        0,
+    )
 }
 
 fn published(effects: &[Effect]) -> Vec<&Outgoing> {
