@@ -58,6 +58,7 @@ fn message_tail(policy: &str, fleet: u32) -> String {
         policy: Some(policy.to_owned()),
         experiment: None,
         fleet: None,
+        time_s: None,
         seed: None,
     };
     let text = serde_json::to_string(&ClientMessage::Allocate { seq: 0, body: Box::new(body) })

@@ -190,26 +190,52 @@ fn print_text(
         text += &format!("  this run   {arm}: {n} decisions, mean TTD {:.2} s\n", sum / *n as f64);
     }
     text += &format!("outcomes     {created} reported ({repeated} already known)\n");
-    text += &format!("\nexperiment   {} ({})\n", a.experiment, experiment_report.status);
-    text += "arm            weight  decisions  outcomes  mean TTD      sd  95% CI\n";
-    let num = |v: Option<f64>| v.map_or("—".to_owned(), |v| format!("{v:.2}"));
-    for arm in &experiment_report.arms {
-        let ci = arm.ci95.map_or("—".to_owned(), |[lo, hi]| format!("[{lo:.2}, {hi:.2}]"));
+    let r = experiment_report;
+    text += &format!("\nexperiment   {} ({}, unit {})\n", a.experiment, r.status, r.unit);
+    text += &format!("design       {}\n", r.design);
+    text += &format!(
+        "arm            weight  decisions  outcomes  mean TTD  {:>9}  analysed  unit TTD  unit sd  tasks/h\n",
+        format!("{}s", r.unit_of_analysis)
+    );
+    let num =
+        |v: Option<f64>, digits: usize| v.map_or("—".to_owned(), |v| format!("{v:.digits$}"));
+    for arm in &r.arms {
         text += &format!(
-            "{:<14} {:>6}  {:>9}  {:>8}  {:>8}  {:>6}  {ci}\n",
+            "{:<14} {:>6}  {:>9}  {:>8}  {:>8}  {:>9}  {:>8}  {:>8}  {:>7}  {:>7}\n",
             arm.policy,
             arm.weight,
             arm.decisions,
             arm.outcomes,
-            num(arm.mean_ttd),
-            num(arm.sd_ttd),
+            num(arm.mean_ttd, 2),
+            arm.units,
+            arm.analysed_units,
+            num(arm.unit_mean_ttd, 2),
+            num(arm.unit_sd_ttd, 2),
+            num(arm.throughput_per_h, 1),
         );
     }
-    for c in &experiment_report.comparisons {
+    for c in r.comparisons.iter().chain(&r.throughput) {
         text += &format!(
-            "{} − {}: {:+.2} s, 95% CI [{:+.2}, {:+.2}], Welch t = {:.2}, df = {:.1}, p = {:.4}\n",
-            c.treatment, c.control, c.difference, c.ci95[0], c.ci95[1], c.t, c.df, c.p_value,
+            "{} {} − {}: {:+.2} ({:+.1}%), {:.1}% CI [{:+.2}, {:+.2}], Welch t = {:.2}, df = {:.1}, {}\n",
+            c.metric,
+            c.treatment,
+            c.control,
+            c.difference,
+            c.relative * 100.0,
+            c.confidence * 100.0,
+            c.ci[0],
+            c.ci[1],
+            c.t,
+            c.df,
+            if c.p_value < 1e-4 {
+                "p < 0.0001".to_owned()
+            } else {
+                format!("p = {:.4}", c.p_value)
+            },
         );
+    }
+    if let Some(w) = &r.warning {
+        text += &format!("warning      {w}\n");
     }
     text += &format!("verdict      {}\n", experiment_report.verdict);
     output::print(&text)

@@ -304,6 +304,8 @@ impl Policy for RemotePolicy {
             policy: self.experiment.is_none().then(|| self.name.clone()),
             experiment: self.experiment.clone(),
             fleet: self.fleet.clone(),
+            // The simulator's clock: switchback experiments cut their windows from it.
+            time_s: Some(request.time),
             // JSON numbers above 2^53 lose precision; keep the seed exact.
             seed: self.sends_seed.then(|| rng.next_u64() >> 11),
         };

@@ -6,6 +6,9 @@ use utoipa::ToSchema;
 /// Largest id accepted: 2^53 − 1, the largest integer every JSON client represents exactly.
 pub const MAX_ID: u64 = (1 << 53) - 1;
 
+/// Largest `time_s` accepted, in seconds (about 3 200 years of Unix time).
+pub const MAX_CLOCK_S: f64 = 1e11;
+
 /// Largest `remaining_time` accepted, in seconds (about 11.6 days): far beyond any task, and
 /// small enough that every sum and every normalised network input stays finite.
 pub const MAX_REMAINING_TIME: f64 = 1e6;
@@ -81,9 +84,14 @@ macro_rules! allocation_request {
             #[serde(default)]
             pub experiment: Option<String>,
             /// The fleet (warehouse) this request comes from: the unit id of `fleet`
-            /// experiments.
+            /// experiments; a switchback experiment gives every fleet its own order of arms.
             #[serde(default)]
             pub fleet: Option<String>,
+            /// The fleet's clock at this event, in seconds (Unix time, or a simulator's
+            /// time): finite, 0 to 10^11. Needed by switchback experiments, whose windows are
+            /// cut from it; logged with the decision.
+            #[serde(default)]
+            pub time_s: Option<f64>,
             /// Seed of the `random` policy (one generator for all decisions of the request);
             /// without it a fresh seed is drawn and returned.
             #[serde(default)]
@@ -102,6 +110,7 @@ macro_rules! allocation_request {
                     policy: self.policy.as_deref(),
                     experiment: self.experiment.as_deref(),
                     fleet: self.fleet.as_deref(),
+                    time_s: self.time_s,
                     seed: self.seed,
                 }
             }
@@ -146,6 +155,8 @@ pub struct SceneRef<'a> {
     pub experiment: Option<&'a str>,
     /// Fleet id.
     pub fleet: Option<&'a str>,
+    /// The fleet's clock, seconds.
+    pub time_s: Option<f64>,
     /// Seed of the `random` policy.
     pub seed: Option<u64>,
 }

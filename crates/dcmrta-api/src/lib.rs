@@ -25,8 +25,8 @@ pub mod problem;
 pub mod ws;
 
 pub use allocate::{
-    AllocateBody, BatchBody, BatchDecision, Decision, Distance, MAX_ID, MAX_REMAINING_TIME, Point,
-    RobotBody, SceneRef, Score, TaskBody,
+    AllocateBody, BatchBody, BatchDecision, Decision, Distance, MAX_CLOCK_S, MAX_ID,
+    MAX_REMAINING_TIME, Point, RobotBody, SceneRef, Score, TaskBody,
 };
 pub use experiment::{
     Arm, ArmReport, Comparison, Experiment, ExperimentList, NewExperiment, Report, Unit,

@@ -118,6 +118,11 @@ pub enum ProblemKind {
     ExperimentNotRunning,
     /// The experiment assigns fleets to arms and the request has no fleet id.
     MissingFleet,
+    /// The request names a switchback experiment but carries no `time_s` (the fleet's clock).
+    MissingTime,
+    /// The experiment's design fields do not fit its unit (window of a switchback, planned
+    /// horizon, the interference override of `robot`/`request`).
+    InvalidDesign,
     /// An experiment name is not 1 to 64 characters of A-Z a-z 0-9 _ - .
     InvalidExperimentName,
     /// An experiment needs 2 to 16 arms with distinct policies and weights in 1 ..= 1 000 000.
@@ -144,7 +149,7 @@ pub enum ProblemKind {
 
 impl ProblemKind {
     /// Every kind, by status.
-    pub const ALL: [ProblemKind; 46] = [
+    pub const ALL: [ProblemKind; 48] = [
         ProblemKind::MalformedJson,
         ProblemKind::LayoutSyntax,
         ProblemKind::Unauthorized,
@@ -180,6 +185,8 @@ impl ProblemKind {
         ProblemKind::UnknownExperiment,
         ProblemKind::ExperimentNotRunning,
         ProblemKind::MissingFleet,
+        ProblemKind::MissingTime,
+        ProblemKind::InvalidDesign,
         ProblemKind::InvalidExperimentName,
         ProblemKind::InvalidArms,
         ProblemKind::InvalidMinOutcomes,
@@ -231,6 +238,8 @@ impl ProblemKind {
             ProblemKind::UnknownExperiment => "unknown-experiment",
             ProblemKind::ExperimentNotRunning => "experiment-not-running",
             ProblemKind::MissingFleet => "missing-fleet",
+            ProblemKind::MissingTime => "missing-time",
+            ProblemKind::InvalidDesign => "invalid-design",
             ProblemKind::InvalidExperimentName => "invalid-experiment-name",
             ProblemKind::InvalidArms => "invalid-arms",
             ProblemKind::InvalidMinOutcomes => "invalid-min-outcomes",
@@ -283,6 +292,8 @@ impl ProblemKind {
             ProblemKind::UnknownExperiment => 422,
             ProblemKind::ExperimentNotRunning => 422,
             ProblemKind::MissingFleet => 422,
+            ProblemKind::MissingTime => 422,
+            ProblemKind::InvalidDesign => 422,
             ProblemKind::InvalidExperimentName => 422,
             ProblemKind::InvalidArms => 422,
             ProblemKind::InvalidMinOutcomes => 422,
@@ -335,6 +346,8 @@ impl ProblemKind {
             ProblemKind::UnknownExperiment => "Unknown experiment",
             ProblemKind::ExperimentNotRunning => "Experiment not running",
             ProblemKind::MissingFleet => "Missing fleet",
+            ProblemKind::MissingTime => "Missing time",
+            ProblemKind::InvalidDesign => "Invalid experiment design",
             ProblemKind::InvalidExperimentName => "Invalid experiment name",
             ProblemKind::InvalidArms => "Invalid arms",
             ProblemKind::InvalidMinOutcomes => "Invalid min_outcomes",
@@ -436,6 +449,12 @@ impl ProblemKind {
             }
             ProblemKind::MissingFleet => {
                 "The experiment assigns fleets to arms and the request has no fleet id."
+            }
+            ProblemKind::MissingTime => {
+                "The experiment is a switchback and the request has no time_s (the fleet's clock)."
+            }
+            ProblemKind::InvalidDesign => {
+                "The experiment's design fields do not fit its unit: window_s and burn_in_s are for switchback, planned_units for switchback and fleet, and robot or request need allow_interference."
             }
             ProblemKind::InvalidExperimentName => {
                 "An experiment name is not 1 to 64 characters of A-Z a-z 0-9 _ - ."

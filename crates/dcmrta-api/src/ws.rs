@@ -76,6 +76,7 @@ struct RawMessage {
     policy: Option<String>,
     experiment: Option<String>,
     fleet: Option<String>,
+    time_s: Option<f64>,
     seed: Option<u64>,
     decision_id: Option<String>,
     ttd: Option<f64>,
@@ -149,6 +150,7 @@ impl ClientMessage {
                     policy: raw.policy,
                     experiment: raw.experiment,
                     fleet: raw.fleet,
+                    time_s: raw.time_s,
                     seed: raw.seed,
                 };
                 Ok(ClientMessage::Allocate { seq, body: Box::new(body) })
@@ -164,6 +166,7 @@ impl ClientMessage {
                     ("policy", raw.policy.is_some()),
                     ("experiment", raw.experiment.is_some()),
                     ("fleet", raw.fleet.is_some()),
+                    ("time_s", raw.time_s.is_some()),
                     ("seed", raw.seed.is_some()),
                 ];
                 if let Some(e) = misplaced(&extra, "outcome") {
@@ -266,6 +269,7 @@ mod tests {
             policy: Some("mpdm".to_owned()),
             experiment: Some("e".to_owned()),
             fleet: Some("f".to_owned()),
+            time_s: Some(1.5),
             seed: Some(3),
         }
     }

@@ -16,8 +16,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use dcmrta_api::{
-    AllocateBody, BatchBody, BatchDecision, Decision, Distance, MAX_ID, MAX_REMAINING_TIME, Point,
-    SceneRef, Score,
+    AllocateBody, BatchBody, BatchDecision, Decision, Distance, MAX_CLOCK_S, MAX_ID,
+    MAX_REMAINING_TIME, Point, SceneRef, Score,
 };
 
 use super::db::DecisionRow;
@@ -42,6 +42,8 @@ pub struct Scene {
     pub experiment: Option<Arc<Experiment>>,
     /// The request's fleet id.
     pub fleet: Option<String>,
+    /// The request's clock, seconds.
+    pub time_s: Option<f64>,
     /// Seed of the random policy (drawn if the request had none).
     pub seed: Option<u64>,
 }
@@ -165,6 +167,14 @@ impl Scene {
                 ));
             }
         }
+        if let Some(t) = input.time_s
+            && !(0.0..=MAX_CLOCK_S).contains(&t)
+        {
+            return Err(ApiError::unprocessable(
+                ProblemKind::InvalidNumber,
+                format!("time_s {t} is not a number in 0 ..= {MAX_CLOCK_S} seconds"),
+            ));
+        }
         seen.clear();
         for t in input.queue {
             check_id(t.id, "task")?;
@@ -187,6 +197,15 @@ impl Scene {
                         format!(
                             "experiment '{name}' assigns fleets to arms; the request needs a \
                              `fleet` id"
+                        ),
+                    ));
+                }
+                if e.unit == Unit::Switchback && input.time_s.is_none() {
+                    return Err(ApiError::unprocessable(
+                        ProblemKind::MissingTime,
+                        format!(
+                            "experiment '{name}' is a switchback: the request needs `time_s`, \
+                             the fleet's clock in seconds, to find its window"
                         ),
                     ));
                 }
@@ -256,6 +275,7 @@ impl Scene {
             policies,
             experiment,
             fleet: input.fleet.map(str::to_owned),
+            time_s: input.time_s,
             seed,
         })
     }
@@ -289,19 +309,27 @@ impl Scene {
             uuid::Uuid::new_v7(uuid::Timestamp::now(uuid::timestamp::context::NoContext))
                 .to_string();
         let robot = self.robots[free];
-        let arm = self.experiment.as_ref().map(|e| {
-            let unit = match e.unit {
-                Unit::Robot => robot.id.to_string(),
-                Unit::Fleet => self.fleet.clone().unwrap_or_default(),
-                Unit::Request => decision_id.clone(),
-            };
-            super::experiments::arm_for(e, &unit)
+        let fleet = self.fleet.as_deref().unwrap_or_default();
+        let mut window = None;
+        let mut analysed = true;
+        let arm = self.experiment.as_ref().map(|e| match e.unit {
+            Unit::Switchback => {
+                // Checked present at parsing.
+                let (arm, w, counted) =
+                    super::experiments::switchback_for(e, fleet, self.time_s.unwrap_or(0.0));
+                window = Some(w);
+                analysed = counted;
+                arm
+            }
+            Unit::Robot => super::experiments::arm_for(e, &robot.id.to_string()),
+            Unit::Fleet => super::experiments::arm_for(e, fleet),
+            Unit::Request => super::experiments::arm_for(e, &decision_id),
         });
         let resolved = &self.policies[arm.unwrap_or(0)];
         let policy = resolved.policy.as_ref();
         let oracle = self.entry.oracle();
         let request = AllocationRequest {
-            time: 0.0,
+            time: self.time_s.unwrap_or(0.0),
             free_robot: free,
             robots: &self.robots,
             queue: &self.queue,
@@ -362,6 +390,10 @@ impl Scene {
             latency_us: i64::try_from(latency_us).unwrap_or(i64::MAX),
             experiment: decision.experiment.clone(),
             arm: decision.arm.clone(),
+            fleet: self.fleet.clone(),
+            time_s: self.time_s,
+            window_index: window,
+            analysed,
         };
         state.metrics.decision(&decision.policy, start.elapsed());
         Ok((decision, row))

@@ -5,7 +5,7 @@ use std::collections::HashMap;
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use dcmrta_api::{Experiment, ExperimentList, NewExperiment, Report};
-use dcmrta_stats::report::build_report;
+use dcmrta_stats::report::{ReportInput, build_report};
 
 use crate::auth::Admin;
 use crate::db::now_ms;
@@ -142,5 +142,10 @@ pub async fn report(
     let decisions: HashMap<String, i64> =
         db.decisions_per_arm(&name).await.map_err(|e| db.unavailable(e))?.into_iter().collect();
     let outcomes = db.outcomes_per_arm(&name).await.map_err(|e| db.unavailable(e))?;
-    Ok(ApiJson(build_report(&experiment, &decisions, &outcomes)))
+    let mut input = ReportInput { decisions, outcomes, ..ReportInput::default() };
+    if !experiment.unit.interferes() {
+        input.units = db.units(&name).await.map_err(|e| db.unavailable(e))?;
+        input.clocks = db.clocks(&name).await.map_err(|e| db.unavailable(e))?.into_iter().collect();
+    }
+    Ok(ApiJson(build_report(&experiment, &input)))
 }

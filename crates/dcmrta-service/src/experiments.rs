@@ -4,14 +4,18 @@
 //!
 //! An experiment has a name (its id), two or more arms `{policy, weight}` and an assignment
 //! unit. An allocation request that names the experiment instead of a policy is routed to an
-//! arm by [`unit_hash`] of the experiment name and the request's unit id:
+//! arm by the unit:
 //!
-//! - `robot`: the free robot's id (in decimal), so a robot always runs under one arm;
-//! - `fleet`: the request's `fleet` field, so a whole fleet (warehouse) runs under one arm;
-//! - `request`: the decision id (a fresh v4 UUID), so every decision is drawn independently.
+//! - `switchback`: the window of the request's `time_s` (the fleet's clock), each fleet with
+//!   its own seeded, balanced order of arms ([`dcmrta_stats::assign::switchback_arm`]);
+//! - `fleet`: [`unit_hash`] of the request's `fleet` field, so a whole fleet runs one arm;
+//! - `robot`: the hash of the free robot's id (in decimal);
+//! - `request`: the hash of the decision id (a fresh UUID), every decision drawn on its own.
 //!
-//! The hash depends on nothing but those two strings, so every replica routes a unit to the
-//! same arm without sharing memory, and a unit stays in its arm for the experiment's life.
+//! The arm depends on nothing but the request and the experiment, so every replica routes a
+//! unit to the same arm without sharing memory. `robot` and `request` let arms that share a
+//! fleet interfere (each arm's decisions change what the other's robots can take next), so
+//! creating one needs `allow_interference`, and its report carries a warning.
 //! Experiments live in the database; a replica caches each one for the registry's TTL (so a
 //! stop made through another replica is seen within `--layout-ttl-secs`).
 //!
@@ -28,6 +32,8 @@ use super::cache::{Cached, Expiring, stale_or_unavailable};
 use super::db::now_ms;
 use super::db::{Db, StoredExperiment};
 use super::problem::{ApiError, ProblemKind};
+use dcmrta_stats::assign::{MAX_SWITCHBACK_BLOCK, switchback_arm, window_of};
+use dcmrta_stats::report::DEFAULT_PLANNED_UNITS;
 use dcmrta_stats::{arm_index, unit_hash};
 
 /// Most arms of one experiment.
@@ -36,6 +42,10 @@ pub const MAX_ARMS: usize = 16;
 pub const MAX_WEIGHT: u32 = 1_000_000;
 /// Default minimum number of outcomes per arm before a report calls a winner.
 pub const DEFAULT_MIN_OUTCOMES: u64 = 30;
+/// Longest switchback window, in seconds (a week).
+pub const MAX_WINDOW_S: f64 = 604_800.0;
+/// Most units per arm of a fixed horizon.
+pub const MAX_PLANNED_UNITS: u64 = 1_000_000;
 
 /// `scheduled`, `running` or `stopped` at Unix milliseconds `now`.
 fn status_at(e: &Experiment, now: i64) -> &'static str {
@@ -61,6 +71,10 @@ pub(crate) fn from_stored(s: StoredExperiment) -> Result<Experiment, ApiError> {
         arms,
         unit,
         status: String::new(),
+        window_s: s.window_s,
+        burn_in_s: s.burn_in_s,
+        planned_units: s.planned_units.and_then(|n| u64::try_from(n).ok()),
+        allow_interference: s.allow_interference,
         min_outcomes: u64::try_from(s.min_outcomes).unwrap_or(DEFAULT_MIN_OUTCOMES),
         created_at_ms: s.created_at_ms,
         starts_at_ms: s.starts_at_ms,
@@ -88,6 +102,93 @@ pub fn check_running(e: &Experiment) -> Result<(), ApiError> {
 /// The index of the arm of `e` that `unit` is assigned to ([`dcmrta_stats::assign`]).
 pub fn arm_for(e: &Experiment, unit: &str) -> usize {
     arm_index(e.arms.iter().map(|a| a.weight), unit_hash(&e.name, unit))
+}
+
+/// The arm of a switchback experiment `e` for `fleet` at `time_s`, the window and whether the
+/// decision is analysed (past the window's burn-in).
+pub fn switchback_for(e: &Experiment, fleet: &str, time_s: f64) -> (usize, i64, bool) {
+    let (window, analysed) =
+        window_of(time_s, e.window_s.unwrap_or(MAX_WINDOW_S), e.burn_in_s.unwrap_or(0.0));
+    let weights: Vec<u32> = e.arms.iter().map(|a| a.weight).collect();
+    (switchback_arm(&e.name, fleet, window, &weights), window, analysed)
+}
+
+fn invalid_design(detail: String) -> ApiError {
+    ApiError::unprocessable(ProblemKind::InvalidDesign, detail)
+}
+
+/// The design fields of `e` checked against its unit: (window_s, burn_in_s, planned_units).
+#[allow(clippy::type_complexity)]
+fn check_design(e: &NewExperiment) -> Result<(Option<f64>, Option<f64>, Option<u64>), ApiError> {
+    let unit = e.unit;
+    if unit != Unit::Switchback {
+        for (field, given) in
+            [("window_s", e.window_s.is_some()), ("burn_in_s", e.burn_in_s.is_some())]
+        {
+            if given {
+                return Err(invalid_design(format!(
+                    "{field} is for unit `switchback`, not `{unit}`"
+                )));
+            }
+        }
+    }
+    if unit.interferes() {
+        if e.planned_units.is_some() {
+            return Err(invalid_design(format!(
+                "planned_units is for units `switchback` and `fleet`, not `{unit}` (it uses \
+                 min_outcomes)"
+            )));
+        }
+        if !e.allow_interference {
+            return Err(invalid_design(format!(
+                "with unit `{unit}` the arms share one fleet and one queue, so each arm's \
+                 decisions change what the other's robots can take next and the comparison is \
+                 biased for any policies that interact through the queue; use unit \
+                 `switchback` or `fleet`, or set \"allow_interference\": true for policies \
+                 that do not interact"
+            )));
+        }
+        return Ok((None, None, None));
+    }
+    if e.allow_interference {
+        return Err(invalid_design(format!(
+            "allow_interference is for units `robot` and `request`; `{unit}` has no interference \
+             to allow"
+        )));
+    }
+    let planned = e.planned_units.unwrap_or(DEFAULT_PLANNED_UNITS);
+    if !(2..=MAX_PLANNED_UNITS).contains(&planned) {
+        return Err(invalid_design(format!(
+            "planned_units {planned} is outside 2..={MAX_PLANNED_UNITS}"
+        )));
+    }
+    if unit == Unit::Fleet {
+        return Ok((None, None, Some(planned)));
+    }
+    let Some(window) = e.window_s else {
+        return Err(invalid_design(
+            "a switchback experiment needs window_s, the window length in seconds".to_owned(),
+        ));
+    };
+    if !(1.0..=MAX_WINDOW_S).contains(&window) {
+        return Err(invalid_design(format!(
+            "window_s {window} is outside 1 ..= {MAX_WINDOW_S} seconds"
+        )));
+    }
+    let burn_in = e.burn_in_s.unwrap_or(0.0);
+    if !(0.0..window).contains(&burn_in) {
+        return Err(invalid_design(format!(
+            "burn_in_s {burn_in} is outside 0 ..< window_s ({window})"
+        )));
+    }
+    let total: u32 = e.arms.iter().map(|a| a.weight).sum();
+    if total > MAX_SWITCHBACK_BLOCK {
+        return Err(invalid_design(format!(
+            "a switchback runs every arm `weight` times per block of windows; the weights add \
+             up to {total}, more than {MAX_SWITCHBACK_BLOCK}"
+        )));
+    }
+    Ok((Some(window), Some(burn_in), Some(planned)))
 }
 
 fn check_name(name: &str) -> Result<(), ApiError> {
@@ -118,6 +219,7 @@ pub(crate) fn parse_new(e: NewExperiment, now: i64) -> Result<StoredExperiment, 
             ));
         }
     }
+    let (window_s, burn_in_s, planned_units) = check_design(&e)?;
     let min_outcomes = e.min_outcomes.unwrap_or(DEFAULT_MIN_OUTCOMES);
     if !(2..=1_000_000_000).contains(&min_outcomes) {
         return Err(ApiError::unprocessable(
@@ -148,6 +250,10 @@ pub(crate) fn parse_new(e: NewExperiment, now: i64) -> Result<StoredExperiment, 
         arms,
         unit: e.unit.to_string(),
         min_outcomes: i64::try_from(min_outcomes).unwrap_or(i64::MAX),
+        window_s,
+        burn_in_s,
+        planned_units: planned_units.map(|n| i64::try_from(n).unwrap_or(i64::MAX)),
+        allow_interference: e.allow_interference,
         created_at_ms: now,
         starts_at_ms: e.starts_at_ms,
         stops_at_ms: e.stops_at_ms,

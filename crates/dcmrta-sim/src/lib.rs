@@ -13,6 +13,7 @@
 //!   ([`DecisionRecord`]); [`trace`]: observers of decisions and frames for replays.
 //! - [`nav_kind`]: the navigation modes by name ([`NavKind`]).
 //! - [`stats`]: mean and 95% confidence intervals over seeds (from `dcmrta-stats`).
+//! - [`experiment`]: A/B experiments in process, routed and reported as the service does.
 //! - [`table`]: the paper's Table I as a grid of runs, aggregated and rendered as markdown/CSV.
 //!
 //! Nothing here does I/O or reads the clock: the caller passes text in and gets values out, so
@@ -20,6 +21,7 @@
 
 pub mod config;
 mod dispatch;
+pub mod experiment;
 pub mod motion;
 pub mod nav_kind;
 pub mod report;

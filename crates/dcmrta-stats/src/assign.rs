@@ -46,6 +46,50 @@ where
     last
 }
 
+/// Largest total weight of a switchback experiment's arms: one block of windows holds every
+/// arm `weight` times.
+pub const MAX_SWITCHBACK_BLOCK: u32 = 64;
+
+/// The window of `time_s` on a clock cut into windows of `window_s` seconds, and whether the
+/// time lies past the window's first `burn_in_s` seconds (is analysed). `time_s` and `window_s`
+/// are finite, `time_s ≥ 0`, `window_s > 0` (the service checks them).
+pub fn window_of(time_s: f64, window_s: f64, burn_in_s: f64) -> (i64, bool) {
+    let w = (time_s / window_s).floor();
+    // Checked finite and non-negative by the caller; saturates for absurdly large clocks.
+    let index = w as i64;
+    (index, time_s - w * window_s >= burn_in_s)
+}
+
+/// The arm a switchback experiment gives window `window` of `fleet`: windows come in blocks of
+/// `W` (the sum of the weights, at most [`MAX_SWITCHBACK_BLOCK`]), and each block runs every
+/// arm `weight` times in an order shuffled by Fisher–Yates with a SplitMix64 stream seeded by
+/// [`unit_hash`]`(experiment, "{fleet}/{block}")`. So the arms are balanced within every block
+/// (no long run of one arm by chance), the order is random, and any replica computes the same
+/// arm from the request alone.
+pub fn switchback_arm(experiment: &str, fleet: &str, window: i64, weights: &[u32]) -> usize {
+    let total: u32 = weights.iter().sum();
+    if total == 0 || total > MAX_SWITCHBACK_BLOCK {
+        return 0;
+    }
+    let block = window.div_euclid(i64::from(total));
+    let position = window.rem_euclid(i64::from(total)) as usize;
+    let mut order: Vec<usize> = weights
+        .iter()
+        .enumerate()
+        .flat_map(|(arm, &w)| std::iter::repeat_n(arm, w as usize))
+        .collect();
+    let mut state = unit_hash(experiment, &format!("{fleet}/{block}"));
+    for i in (1..order.len()).rev() {
+        state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^= z >> 31;
+        order.swap(i, (z % (i as u64 + 1)) as usize);
+    }
+    order[position]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -76,6 +120,37 @@ mod tests {
         assert!((9_600..=10_400).contains(&counts[0]), "{counts:?}");
         assert_eq!(arm_index([5], u64::MAX), 0);
     }
+
+    #[test]
+    fn switchback_blocks_are_balanced_shuffled_and_pinned() {
+        let weights = [1, 1];
+        let arms: Vec<usize> =
+            (0..16).map(|w| switchback_arm("sb", "fleet-1", w, &weights)).collect();
+        for block in arms.chunks(2) {
+            assert_ne!(block[0], block[1], "each block runs both arms once: {arms:?}");
+        }
+        // Not always the same order: some blocks start with arm 1, some with arm 0.
+        assert!(arms.chunks(2).any(|b| b[0] == 0) && arms.chunks(2).any(|b| b[0] == 1));
+        assert_eq!(arms, PINNED_SWITCHBACK);
+        // Weights: a block of 4 windows runs arm 1 three times.
+        for block in 0..50 {
+            let n1 = (0..4).filter(|p| switchback_arm("w", "f", block * 4 + p, &[1, 3]) == 1);
+            assert_eq!(n1.count(), 3);
+        }
+        // Another fleet gets its own order; out-of-range weights fall back to the control.
+        let other: Vec<usize> =
+            (0..16).map(|w| switchback_arm("sb", "fleet-2", w, &weights)).collect();
+        assert_ne!(arms, other);
+        assert_eq!(switchback_arm("sb", "f", 3, &[40, 40]), 0);
+        assert_eq!(window_of(1799.9, 600.0, 120.0), (2, true));
+        assert_eq!(window_of(1200.0, 600.0, 120.0), (2, false));
+        assert_eq!(window_of(1319.99, 600.0, 120.0), (2, false));
+        assert_eq!(window_of(1320.0, 600.0, 120.0), (2, true));
+    }
+
+    /// The first 16 windows of fleet `fleet-1` in experiment `sb` (arms of weight 1 and 1),
+    /// computed independently (a Python transcription of the documented rule).
+    const PINNED_SWITCHBACK: [usize; 16] = [1, 0, 0, 1, 1, 0, 0, 1, 1, 0, 0, 1, 1, 0, 0, 1];
 
     #[test]
     fn weights_share_the_hash_range() {

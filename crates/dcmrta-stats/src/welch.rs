@@ -32,6 +32,8 @@ impl Sample {
 pub struct Welch {
     /// `b.mean − a.mean`.
     pub difference: f64,
+    /// Standard error of the difference.
+    pub se: f64,
     /// Half-width of its 95% confidence interval.
     pub ci95_half_width: f64,
     /// The t statistic.
@@ -57,7 +59,7 @@ pub fn welch(a: &Sample, b: &Sample) -> Option<Welch> {
     let t = difference / se;
     let df = se2 * se2 / (va * va / (a.n - 1) as f64 + vb * vb / (b.n - 1) as f64);
     let p_value = (2.0 * (1.0 - t_cdf(t.abs(), df))).clamp(0.0, 1.0);
-    Some(Welch { difference, ci95_half_width: t_quantile(0.975, df) * se, t, df, p_value })
+    Some(Welch { difference, se, ci95_half_width: t_quantile(0.975, df) * se, t, df, p_value })
 }
 
 #[cfg(test)]

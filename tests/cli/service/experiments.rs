@@ -4,7 +4,7 @@
 use std::collections::HashMap;
 use std::process::Command;
 
-use dcmrta_api::{Decision, Outcome, OutcomeBody, Report, Unit};
+use dcmrta_api::{Decision, Experiment, NewExperiment, Outcome, OutcomeBody, Report, Unit};
 use serde_json::{Value, json};
 
 use super::support::*;
@@ -106,5 +106,67 @@ fn ab_runs_an_experiment_end_to_end() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("no experiment named 'nope'"));
+    assert!(server.stop().success());
+}
+
+/// `dcmrta ab` under a switchback experiment through the service decides and reports exactly
+/// what the same experiment run in process does (`dcmrta_sim::experiment`, which
+/// benches/ab_designs.rs runs hundreds of times): the same arm for every decision, the same
+/// windows, the same report.
+#[test]
+fn ab_switchback_through_the_service_matches_the_run_in_process() {
+    use std::sync::Arc;
+
+    use dcmrta_alloc::{Mpdm, Policy, Rbts};
+    use dcmrta_nav::{Connectivity, GridNav};
+    use dcmrta_sim::{SimConfig, TaskMode, generate_tasks, simulate};
+
+    let dir = temp_dir("ab-switchback");
+    let server = Server::start(&sqlite_url(&dir), &[]);
+    let create = NewExperiment {
+        window_s: Some(900.0),
+        burn_in_s: Some(120.0),
+        planned_units: Some(2),
+        ..two_arms("sb-e2e", Unit::Switchback)
+    };
+    let r = server.post_admin("/v1/experiments", &create);
+    assert_eq!(r.status, 201, "{r}");
+    let ws = server.ws_url();
+    let args = ["ab", "--server", &ws, "--experiment", "sb-e2e", "--layout", "A", "--robots", "10"];
+    let o = Command::new(env!("CARGO_BIN_EXE_dcmrta"))
+        .args(args)
+        .args(["--tasks", "700", "--seed", "3", "--json"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let served: Report = serde_json::from_value(v["report"].clone()).unwrap();
+    let experiment: Experiment = server.get("/v1/experiments/sb-e2e").json();
+    let layout = Arc::new(dcmrta_layout::builtin("A").unwrap());
+    let nav = GridNav::new(Arc::clone(&layout), Connectivity::Four);
+    let tasks = generate_tasks(&layout, TaskMode::Gaussian, 700, 3).unwrap();
+    let config = SimConfig { robots: 10, seed: 3, ..SimConfig::default() };
+    let arms: [&dyn Policy; 2] = [&Mpdm, &Rbts];
+    let local = dcmrta_sim::experiment::run_experiment(&experiment, &arms, "", |p, obs| {
+        simulate(&layout, &nav, p, &tasks, &config, Some(obs))
+    })
+    .unwrap();
+    let r = &local.report;
+    assert_eq!(served.unit_of_analysis, "window");
+    assert!(served.horizon_reached, "{}", served.verdict);
+    for (s, l) in served.arms.iter().zip(&r.arms) {
+        assert_eq!(
+            (s.decisions, s.outcomes, s.units),
+            (l.decisions, l.outcomes, l.units),
+            "{served:?}"
+        );
+        assert_eq!(s.analysed_units, 2);
+        let close = |a: Option<f64>, b: Option<f64>| (a.unwrap() - b.unwrap()).abs() < 1e-9;
+        assert!(close(s.unit_mean_ttd, l.unit_mean_ttd), "{s:?} vs {l:?}");
+        assert!(close(s.throughput_per_h, l.throughput_per_h), "{s:?} vs {l:?}");
+    }
+    let (s, l) = (&served.comparisons[0], &r.comparisons[0]);
+    assert!((s.p_value - l.p_value).abs() < 1e-9 && (s.df - l.df).abs() < 1e-9, "{s:?} vs {l:?}");
+    assert_eq!(served.verdict, r.verdict);
     assert!(server.stop().success());
 }

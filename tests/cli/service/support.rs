@@ -299,6 +299,7 @@ pub fn allocate_body(layout: &str) -> AllocateBody {
         policy: Some("mpdm".to_owned()),
         experiment: None,
         fleet: None,
+        time_s: None,
         seed: None,
     }
 }
@@ -319,6 +320,10 @@ pub fn two_arms(name: &str, unit: Unit) -> NewExperiment {
         name: name.to_owned(),
         arms: ["mpdm", "rbts"].map(|p| Arm { policy: p.to_owned(), weight: 1 }).to_vec(),
         unit,
+        window_s: (unit == Unit::Switchback).then_some(600.0),
+        burn_in_s: None,
+        planned_units: None,
+        allow_interference: unit.interferes(),
         starts_at_ms: None,
         stops_at_ms: None,
         min_outcomes: None,

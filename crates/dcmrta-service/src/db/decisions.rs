@@ -2,6 +2,8 @@
 
 use sqlx::Row;
 
+use dcmrta_stats::report::UnitOutcomes;
+
 use super::Db;
 
 /// One decision as logged.
@@ -29,9 +31,17 @@ pub struct DecisionRow {
     pub experiment: Option<String>,
     /// The experiment's arm that decided (its policy name), if any.
     pub arm: Option<String>,
+    /// The request's fleet id.
+    pub fleet: Option<String>,
+    /// The request's clock, seconds.
+    pub time_s: Option<f64>,
+    /// The switchback window of `time_s`.
+    pub window_index: Option<i64>,
+    /// Whether the analysis counts it (not in a switchback window's burn-in).
+    pub analysed: bool,
 }
 
-/// Binds one decision's 11 columns in table order.
+/// Binds one decision's 15 columns in table order.
 fn bind_decision<'q>(
     query: sqlx::query::Query<'q, sqlx::Any, sqlx::any::AnyArguments>,
     r: &DecisionRow,
@@ -48,6 +58,10 @@ fn bind_decision<'q>(
         .bind(r.latency_us)
         .bind(r.experiment.clone())
         .bind(r.arm.clone())
+        .bind(r.fleet.clone())
+        .bind(r.time_s)
+        .bind(r.window_index)
+        .bind(i64::from(r.analysed))
 }
 
 impl Db {
@@ -59,12 +73,13 @@ impl Db {
     /// parameters have no names to scan. PostgreSQL numbers them `$N`. Full chunks reuse one
     /// prepared statement per connection.
     pub async fn insert_decisions(&self, rows: &[DecisionRow]) -> Result<(), sqlx::Error> {
-        const COLUMNS: usize = 11;
+        const COLUMNS: usize = 15;
         let mut tx = self.pool.begin().await?;
         for chunk in rows.chunks(100) {
             let mut sql = String::from(
                 "INSERT INTO decisions (id, decided_at_ms, layout, policy, version, free_robot, \
-                 task_id, candidates, latency_us, experiment, arm) VALUES ",
+                 task_id, candidates, latency_us, experiment, arm, fleet, time_s, window_index, \
+                 analysed) VALUES ",
             );
             for i in 0..chunk.len() {
                 sql.push_str(if i == 0 { "(" } else { ", (" });
@@ -94,7 +109,8 @@ impl Db {
     pub async fn decisions(&self, limit: i64) -> Result<Vec<DecisionRow>, sqlx::Error> {
         let rows = sqlx::query(
             "SELECT id, decided_at_ms, layout, policy, version, free_robot, task_id, candidates, \
-             latency_us, experiment, arm FROM decisions ORDER BY decided_at_ms, id LIMIT $1",
+             latency_us, experiment, arm, fleet, time_s, window_index, analysed FROM decisions \
+             ORDER BY decided_at_ms, id LIMIT $1",
         )
         .bind(limit)
         .fetch_all(&self.pool)
@@ -113,6 +129,10 @@ impl Db {
                     latency_us: r.try_get(8)?,
                     experiment: r.try_get(9)?,
                     arm: r.try_get(10)?,
+                    fleet: r.try_get(11)?,
+                    time_s: r.try_get(12)?,
+                    window_index: r.try_get(13)?,
+                    analysed: r.try_get::<i64, _>(14)? != 0,
                 })
             })
             .collect()
@@ -129,6 +149,46 @@ impl Db {
             .fetch_optional(&self.pool)
             .await?;
         row.map(|r| Ok((r.try_get(0)?, r.try_get(1)?))).transpose()
+    }
+
+    /// The candidate units of analysis of an experiment: its analysed decisions grouped by arm,
+    /// fleet and window (switchback) or by arm and fleet (fleet), with their outcomes.
+    pub async fn units(&self, experiment: &str) -> Result<Vec<UnitOutcomes>, sqlx::Error> {
+        let rows = sqlx::query(
+            "SELECT d.arm, COALESCE(d.fleet, ''), d.window_index, COUNT(*), COUNT(o.ttd), \
+             AVG(o.ttd), MIN(d.time_s), MAX(d.time_s) FROM decisions d LEFT JOIN outcomes o ON \
+             o.decision_id = d.id WHERE d.experiment = $1 AND d.arm IS NOT NULL AND d.analysed \
+             = 1 GROUP BY d.arm, COALESCE(d.fleet, ''), d.window_index",
+        )
+        .bind(experiment.to_owned())
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|r| {
+                Ok(UnitOutcomes {
+                    arm: r.try_get(0)?,
+                    fleet: r.try_get(1)?,
+                    window: r.try_get(2)?,
+                    decisions: r.try_get(3)?,
+                    outcomes: r.try_get(4)?,
+                    mean_ttd: r.try_get(5)?,
+                    first_s: r.try_get(6)?,
+                    last_s: r.try_get(7)?,
+                })
+            })
+            .collect()
+    }
+
+    /// Every fleet's clock in an experiment: the latest `time_s` of its decisions.
+    pub async fn clocks(&self, experiment: &str) -> Result<Vec<(String, f64)>, sqlx::Error> {
+        let rows = sqlx::query(
+            "SELECT COALESCE(fleet, ''), MAX(time_s) FROM decisions WHERE experiment = $1 AND \
+             time_s IS NOT NULL GROUP BY COALESCE(fleet, '')",
+        )
+        .bind(experiment.to_owned())
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter().map(|r| Ok((r.try_get(0)?, r.try_get(1)?))).collect()
     }
 
     /// Decisions logged per arm of an experiment.

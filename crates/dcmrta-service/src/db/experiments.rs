@@ -15,6 +15,14 @@ pub struct StoredExperiment {
     pub unit: String,
     /// Outcomes per arm before the report calls a winner.
     pub min_outcomes: i64,
+    /// Switchback window, seconds.
+    pub window_s: Option<f64>,
+    /// Switchback burn-in, seconds.
+    pub burn_in_s: Option<f64>,
+    /// Units per arm of the fixed horizon.
+    pub planned_units: Option<i64>,
+    /// Created with `allow_interference`.
+    pub allow_interference: bool,
     /// Unix milliseconds of creation.
     pub created_at_ms: i64,
     /// Requests are routed from this time on (always, if `None`).
@@ -25,8 +33,8 @@ pub struct StoredExperiment {
     pub stopped_at_ms: Option<i64>,
 }
 
-const EXPERIMENT_COLUMNS: &str =
-    "name, arms, unit, min_outcomes, created_at_ms, starts_at_ms, stops_at_ms, stopped_at_ms";
+const EXPERIMENT_COLUMNS: &str = "name, arms, unit, min_outcomes, created_at_ms, starts_at_ms, \
+     stops_at_ms, stopped_at_ms, window_s, burn_in_s, planned_units, allow_interference";
 
 fn experiment_row(r: &sqlx::any::AnyRow) -> Result<StoredExperiment, sqlx::Error> {
     Ok(StoredExperiment {
@@ -38,6 +46,10 @@ fn experiment_row(r: &sqlx::any::AnyRow) -> Result<StoredExperiment, sqlx::Error
         starts_at_ms: r.try_get(5)?,
         stops_at_ms: r.try_get(6)?,
         stopped_at_ms: r.try_get(7)?,
+        window_s: r.try_get(8)?,
+        burn_in_s: r.try_get(9)?,
+        planned_units: r.try_get(10)?,
+        allow_interference: r.try_get::<i64, _>(11)? != 0,
     })
 }
 
@@ -46,7 +58,7 @@ impl Db {
     pub async fn insert_experiment(&self, e: &StoredExperiment) -> Result<bool, sqlx::Error> {
         let sql = format!(
             "INSERT INTO experiments ({EXPERIMENT_COLUMNS}) VALUES ($1, $2, $3, $4, $5, $6, $7, \
-             $8) ON CONFLICT (name) DO NOTHING"
+             $8, $9, $10, $11, $12) ON CONFLICT (name) DO NOTHING"
         );
         let done = sqlx::query(sqlx::AssertSqlSafe(sql))
             .bind(e.name.clone())
@@ -57,6 +69,10 @@ impl Db {
             .bind(e.starts_at_ms)
             .bind(e.stops_at_ms)
             .bind(e.stopped_at_ms)
+            .bind(e.window_s)
+            .bind(e.burn_in_s)
+            .bind(e.planned_units)
+            .bind(i64::from(e.allow_interference))
             .execute(&self.pool)
             .await?;
         Ok(done.rows_affected() > 0)

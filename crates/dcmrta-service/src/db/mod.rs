@@ -40,17 +40,19 @@ pub struct Db {
 }
 
 fn migrator(url: &str) -> Migrator {
-    let migrations: [(&'static str, &'static str); 3] = if url.starts_with("postgres") {
+    let migrations: [(&'static str, &'static str); 4] = if url.starts_with("postgres") {
         [
             (include_str!("../../../../migrations/postgres/0001_init.sql"), "init (postgres)"),
             (include_str!("../../../../migrations/postgres/0002_experiments.sql"), "experiments"),
             (include_str!("../../../../migrations/postgres/0003_policies.sql"), "policies"),
+            (include_str!("../../../../migrations/postgres/0004_designs.sql"), "designs"),
         ]
     } else {
         [
             (include_str!("../../../../migrations/sqlite/0001_init.sql"), "init (sqlite)"),
             (include_str!("../../../../migrations/sqlite/0002_experiments.sql"), "experiments"),
             (include_str!("../../../../migrations/sqlite/0003_policies.sql"), "policies"),
+            (include_str!("../../../../migrations/sqlite/0004_designs.sql"), "designs"),
         ]
     };
     Migrator::with_migrations(

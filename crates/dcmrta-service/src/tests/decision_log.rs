@@ -25,6 +25,10 @@ fn log_row(i: usize) -> DecisionRow {
         latency_us: 1,
         experiment: None,
         arm: None,
+        fleet: None,
+        time_s: None,
+        window_index: None,
+        analysed: true,
     }
 }
 

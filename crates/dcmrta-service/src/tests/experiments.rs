@@ -52,33 +52,59 @@ async fn experiments_are_created_listed_and_stopped_by_the_admin_only() {
             ProblemKind::InvalidExperimentName,
         ),
         (
-            json!({"name": "x", "unit": "robot", "arms": [{"policy": "mpdm"}]}),
+            json!({"name": "x", "unit": "robot", "allow_interference": true, "arms": [{"policy": "mpdm"}]}),
             ProblemKind::InvalidArms,
         ),
         (
-            json!({"name": "x", "unit": "robot", "arms": [{"policy": "mpdm"}, {"policy": "mpdm"}]}),
+            json!({"name": "x", "unit": "robot", "allow_interference": true, "arms": [{"policy": "mpdm"}, {"policy": "mpdm"}]}),
             ProblemKind::InvalidArms,
         ),
         (
-            json!({"name": "x", "unit": "robot", "arms": [{"policy": "mpdm"}, {"policy": "nope"}]}),
+            json!({"name": "x", "unit": "robot", "allow_interference": true, "arms": [{"policy": "mpdm"}, {"policy": "nope"}]}),
             ProblemKind::UnknownPolicy,
         ),
         (
-            json!({"name": "x", "unit": "robot", "arms": [{"policy": "mpdm", "weight": 0}, {"policy": "rbts"}]}),
+            json!({"name": "x", "unit": "robot", "allow_interference": true, "arms": [{"policy": "mpdm", "weight": 0}, {"policy": "rbts"}]}),
             ProblemKind::InvalidArms,
         ),
         (
-            json!({"name": "x", "unit": "robot", "arms": arms, "starts_at_ms": 10, "stops_at_ms": 5}),
+            json!({"name": "x", "unit": "robot", "allow_interference": true, "arms": arms, "starts_at_ms": 10, "stops_at_ms": 5}),
             ProblemKind::InvalidTime,
         ),
         (
-            json!({"name": "x", "unit": "robot", "arms": arms, "min_outcomes": 1}),
+            json!({"name": "x", "unit": "robot", "allow_interference": true, "arms": arms, "min_outcomes": 1}),
             ProblemKind::InvalidMinOutcomes,
         ),
     ];
     for (bad, kind) in cases {
         let r = post_admin(&app, "/v1/experiments", &bad).await;
         assert_problem(&r, 422, kind, "", &bad.to_string());
+    }
+    // Designs: each field fits its unit, and interfering units need the override.
+    let designs = [
+        (json!({"unit": "request"}), "the comparison is biased"),
+        (json!({"unit": "robot", "allow_interference": false}), "allow_interference"),
+        (json!({"unit": "robot", "allow_interference": true, "planned_units": 5}), "min_outcomes"),
+        (json!({"unit": "fleet", "window_s": 60}), "window_s is for unit `switchback`"),
+        (json!({"unit": "fleet", "allow_interference": true}), "no interference to allow"),
+        (json!({"unit": "switchback"}), "needs window_s"),
+        (json!({"unit": "switchback", "window_s": 0.5}), "window_s 0.5 is outside"),
+        (json!({"unit": "switchback", "window_s": 1e9}), "is outside 1 ..= 604800"),
+        (json!({"unit": "switchback", "window_s": 60, "burn_in_s": 60}), "burn_in_s 60 is outside"),
+        (json!({"unit": "switchback", "window_s": 60, "burn_in_s": -1}), "burn_in_s -1 is outside"),
+        (json!({"unit": "switchback", "window_s": 60, "planned_units": 1}), "planned_units 1"),
+        (
+            json!({"unit": "switchback", "window_s": 60, "arms": [{"policy": "mpdm", "weight": 40}, {"policy": "rbts", "weight": 40}]}),
+            "add up to 80, more than 64",
+        ),
+    ];
+    for (fields, detail) in designs {
+        let mut bad = json!({"name": "x", "arms": arms});
+        for (k, v) in fields.as_object().unwrap() {
+            bad[k] = v.clone();
+        }
+        let r = post_admin(&app, "/v1/experiments", &bad).await;
+        assert_problem(&r, 422, ProblemKind::InvalidDesign, detail, &bad.to_string());
     }
     let team = json!({"name": "x", "unit": "team", "arms": []});
     let r = post_admin(&app, "/v1/experiments", &team).await;
@@ -215,7 +241,9 @@ async fn outcomes_are_idempotent_and_reports_compare_the_arms() {
     let report = |app: Router| async move { get(&app, "/v1/experiments/rep/report").await };
     let r = report(app.clone()).await;
     assert_eq!(r.status, StatusCode::OK, "{r}");
-    assert!(r.json::<Report>().verdict.starts_with("Not enough data"), "{r}");
+    let r: Report = r.json();
+    assert!(r.verdict.starts_with("No verdict yet"), "{r:?}");
+    assert!(r.warning.as_deref().unwrap().starts_with("Biased under interference"), "{r:?}");
     // mpdm outcomes around 10 s, rbts around 5 s: a clear winner once both have 5.
     let mut counts = HashMap::new();
     let mut first = None;
@@ -263,4 +291,83 @@ async fn outcomes_are_idempotent_and_reports_compare_the_arms() {
     assert!((c.difference + 5.0).abs() < 0.6, "{b:?}");
     assert!(c.p_value < 1e-6, "{b:?}");
     assert!(b.verdict.starts_with("rbts has a lower (better) mean TTD than mpdm"), "{b:?}");
+}
+
+/// Switchback: the window of the request's clock picks the arm (the documented balanced
+/// order), burn-in decisions are logged but not analysed, and the report tests complete
+/// windows at the planned horizon.
+#[tokio::test]
+async fn switchbacks_route_by_the_fleet_clock_and_report_windows() {
+    let limits = Limits { outcome_wait: Duration::from_millis(300), ..Limits::default() };
+    let (state, writer) = state(limits).await;
+    let db = state.registry.db().clone();
+    let app = app(state);
+    let create = NewExperiment {
+        burn_in_s: Some(10.0),
+        planned_units: Some(3),
+        ..two_arms("sb", Unit::Switchback)
+    };
+    let r = post_admin(&app, "/v1/experiments", &create).await;
+    assert_eq!(r.status, StatusCode::CREATED, "{r}");
+    let e: Experiment = r.json();
+    assert_eq!((e.window_s, e.burn_in_s, e.planned_units), (Some(600.0), Some(10.0), Some(3)));
+    let r = post(&app, "/v1/allocate", &experiment_body("sb", 1)).await;
+    assert_problem(&r, 422, ProblemKind::MissingTime, "needs `time_s`", "no clock");
+    for bad in [-1.0, 1e12] {
+        let body = AllocateBody { time_s: Some(bad), ..experiment_body("sb", 1) };
+        let r = post(&app, "/v1/allocate", &body).await;
+        assert_problem(&r, 422, ProblemKind::InvalidNumber, "time_s", &bad.to_string());
+    }
+    let at = |t: f64| AllocateBody {
+        time_s: Some(t),
+        fleet: Some("north".to_owned()),
+        ..experiment_body("sb", 1 + (t as u64) % 10)
+    };
+    let mut analysed = HashMap::<(String, i64), usize>::new();
+    // Irregular gaps (30 to 69 s), so windows differ in their numbers of decisions.
+    let mut t = 0.0;
+    for step in 0..=80 {
+        t += f64::from(30 + (step * 7) % 40);
+        let d: Decision = post(&app, "/v1/allocate", &at(t)).await.json();
+        let window = (t / 600.0).floor() as i64;
+        let arm =
+            ["mpdm", "rbts"][dcmrta_stats::assign::switchback_arm("sb", "north", window, &[1, 1])];
+        assert_eq!(d.arm.as_deref(), Some(arm), "t = {t}");
+        // mpdm windows around 10 s, rbts windows around 6 s.
+        let ttd = if arm == "mpdm" { 10.0 } else { 6.0 } + f64::from(step % 7) * 0.5;
+        let uri = format!("/v1/decisions/{}/outcome", d.decision_id);
+        let r = post(&app, &uri, &OutcomeBody { ttd, completion_s: None }).await;
+        assert_eq!(r.status, StatusCode::CREATED, "{r}");
+        if t - window as f64 * 600.0 >= 10.0 {
+            *analysed.entry((arm.to_owned(), window)).or_default() += 1;
+        }
+    }
+    let r: Report = get(&app, "/v1/experiments/sb/report").await.json();
+    assert_eq!(r.unit_of_analysis, "window");
+    assert!(r.warning.is_none());
+    // Windows before the clock's are complete.
+    let open = (t / 600.0).floor() as i64;
+    assert!(open >= 6, "{t}");
+    let complete =
+        |arm: &str| (0..open).filter(|w| analysed.contains_key(&(arm.to_owned(), *w))).count();
+    for a in &r.arms {
+        assert_eq!(a.units as usize, complete(&a.policy), "{r:?}");
+        assert_eq!(a.analysed_units, 3, "the planned horizon: {r:?}");
+    }
+    assert!(r.horizon_reached, "{}", r.verdict);
+    let c = &r.comparisons[0];
+    assert!(c.difference < -3.0 && c.p_value < r.significance, "{r:?}");
+    assert!(c.df < 5.0, "degrees of freedom from 3 windows per arm: {c:?}");
+    assert!(r.verdict.starts_with("rbts has a lower (better) mean TTD than mpdm"), "{}", r.verdict);
+    assert_eq!(r.throughput.len(), 1, "{r:?}");
+    writer.shutdown().await;
+    let rows = db.decisions(1000).await.unwrap();
+    let logged: Vec<_> = rows.iter().filter(|d| d.experiment.as_deref() == Some("sb")).collect();
+    assert_eq!(logged.len(), 81);
+    for d in logged {
+        let t = d.time_s.unwrap();
+        let w = (t / 600.0).floor() as i64;
+        assert_eq!((d.window_index, d.analysed), (Some(w), t - w as f64 * 600.0 >= 10.0), "{d:?}");
+        assert_eq!(d.fleet.as_deref(), Some("north"));
+    }
 }

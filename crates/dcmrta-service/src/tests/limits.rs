@@ -158,6 +158,7 @@ async fn fuzzed_json_bodies_are_never_a_server_error() {
     let outcome_uri = format!("/v1/decisions/{}/outcome", decision.decision_id);
     let in_experiment = dcmrta_api::AllocateBody {
         fleet: Some("f".to_owned()),
+        time_s: None,
         layout: "A".to_owned(),
         ..experiment_body("fz", 1)
     };

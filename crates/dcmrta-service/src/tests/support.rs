@@ -177,6 +177,7 @@ pub fn direct_body() -> AllocateBody {
         policy: Some("mpdm".to_owned()),
         experiment: None,
         fleet: None,
+        time_s: None,
         seed: None,
     }
 }
@@ -226,6 +227,7 @@ pub fn scene_body(
         policy: Some(policy.to_owned()),
         experiment: None,
         fleet: None,
+        time_s: None,
         seed: None,
     }
 }
@@ -242,6 +244,7 @@ pub fn batch_of(body: AllocateBody, free_robots: Vec<u64>) -> BatchBody {
         policy: body.policy,
         experiment: body.experiment,
         fleet: body.fleet,
+        time_s: body.time_s,
         seed: body.seed,
     }
 }
@@ -267,6 +270,10 @@ pub fn two_arms(name: &str, unit: Unit) -> NewExperiment {
             Arm { policy: "rbts".to_owned(), weight: 1 },
         ],
         unit,
+        window_s: (unit == Unit::Switchback).then_some(600.0),
+        burn_in_s: None,
+        planned_units: None,
+        allow_interference: unit.interferes(),
         starts_at_ms: None,
         stops_at_ms: None,
         min_outcomes: None,

@@ -174,6 +174,7 @@ async fn websocket_messages_carry_every_field_and_answer_as_http() {
     let full = AllocateBody {
         experiment: Some("e".to_owned()),
         fleet: Some("f".to_owned()),
+        time_s: None,
         seed: Some(3),
         width: Some(12),
         ..direct_body()
