@@ -39,7 +39,10 @@
 //!   with `rand()` and magnitude 0.0001).
 //!
 //! Unknown fields are errors, so that a misspelt parameter is not silently
-//! replaced by its default.
+//! replaced by its default. Numbers are read correctly rounded (serde_json's
+//! `float_roundtrip` parser, which the workspace enables), so a coordinate
+//! written with Rust's shortest round-trip formatting, as [`write_csv_rows`]
+//! writes them, reads back bit for bit.
 //!
 //! # Preferred velocities
 //!
@@ -843,6 +846,38 @@ mod tests {
         for (i, &(x, y)) in expected.iter().enumerate() {
             assert_eq!(sim.position(i), v(x, y), "agent {i}");
         }
+    }
+
+    /// Coordinates are read correctly rounded. These are `f32` values printed as `f64` by
+    /// Rust's shortest round-trip formatting (as the trajectory CSV writes numbers); serde_json's
+    /// default parser reads each of them one ulp off, its `float_roundtrip` parser exactly.
+    #[test]
+    fn coordinates_read_bit_exactly() {
+        let texts = [
+            "3.2948875427246094",
+            "24.482257843017578",
+            "37.332679748535156",
+            "7.6722869873046875",
+        ];
+        for text in texts {
+            let x: Real = text.parse().unwrap();
+            assert_eq!(Real::from(x as f32), x, "{text} is an f32 value");
+            assert_eq!(x.to_string(), text, "{text} is the shortest text of its value");
+        }
+        let [a, b, c, d] = texts;
+        let scenario = Scenario::from_json(&format!(
+            r#"{{"time_step": 0.25, "defaults": {{"neighbor_dist": 15, "max_neighbors": 10,
+                "time_horizon": 5, "time_horizon_obst": 5, "radius": 1, "max_speed": 2}},
+                "agents": [{{"start": [{a}, {b}], "goal": [{c}, {d}]}}],
+                "obstacles": [[[{d}, {c}], [{b}, {a}]]]}}"#
+        ))
+        .unwrap();
+        let bits = |v: Vector| (v.x.to_bits(), v.y.to_bits());
+        let exact = |x: &str, y: &str| bits(v(x.parse().unwrap(), y.parse().unwrap()));
+        assert_eq!(bits(scenario.agents[0].start), exact(a, b));
+        assert_eq!(bits(scenario.agents[0].goal), exact(c, d));
+        assert_eq!(bits(scenario.obstacles[0][0]), exact(d, c));
+        assert_eq!(bits(scenario.obstacles[0][1]), exact(b, a));
     }
 
     #[test]
