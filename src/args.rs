@@ -289,6 +289,11 @@ pub struct OrcaArgs {
     /// Circle example; its Blocks example uses 20).
     #[arg(long)]
     pub goal_tolerance: Option<f64>,
+    /// Do not scale velocities that rounding makes a hair faster than the top speed back onto
+    /// it: every step is then RVO2's arithmetic (built with `double`) bit for bit. Overrides
+    /// the scenario's `speed_clamp`.
+    #[arg(long)]
+    pub no_speed_clamp: bool,
 }
 
 /// Arguments shared by `sim` and `table` that describe the runs.
@@ -327,6 +332,16 @@ pub struct SimArgs {
     /// Simulated-time cap in seconds for the continuous modes (default: scaled to the run).
     #[arg(long)]
     pub max_time: Option<f64>,
+    /// Robot radius in cells for the continuous modes, more than 0 and at most 0.75 (default
+    /// 0.4). Above 0.5, up to the paper's 0.75, it is a sensitivity check: such robots overlap
+    /// a shelf beside their cell's centre, cannot pass a 1-cell gap, and cannot pass each other
+    /// in a 2-cell aisle.
+    #[arg(long, value_name = "CELLS")]
+    pub radius: Option<f64>,
+    /// Continuous modes: ORCA keeps velocities that rounding makes a hair faster than the top
+    /// speed as they are (RVO2's arithmetic) instead of scaling them back onto it.
+    #[arg(long)]
+    pub no_speed_clamp: bool,
     /// Number of robots.
     #[arg(long, default_value_t = 10)]
     pub robots: usize,

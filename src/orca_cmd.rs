@@ -10,8 +10,11 @@ use crate::{output, parallel};
 
 pub fn run(a: &OrcaArgs) -> Result<(), CliError> {
     let text = std::fs::read_to_string(&a.scenario).map_err(CliError::io(&a.scenario))?;
-    let scenario = Scenario::from_json(&text)
+    let mut scenario = Scenario::from_json(&text)
         .map_err(|e| CliError::Usage(format!("{}: {e}", a.scenario.display())))?;
+    if a.no_speed_clamp {
+        scenario.speed_clamp = false;
+    }
     let every = a.every.max(1);
     let mut run =
         scenario.start().map_err(|e| CliError::Usage(format!("{}: {e}", a.scenario.display())))?;
@@ -54,13 +57,15 @@ pub fn run(a: &OrcaArgs) -> Result<(), CliError> {
         std::fs::write(path, text).map_err(CliError::io(path))?;
     }
     output::print(&format!(
-        "{n} agents, {} steps of {} s in {wall:.3} s ({:.2} M agent-steps/s, {} thread(s))\n\
+        "{n} agents, {} steps of {} s in {wall:.3} s ({:.2} M agent-steps/s, {} thread(s), \
+         speed clamp {})\n\
          agents at their goals at the end: {} of {n}; all at their goals: {}\n\
          deepest overlap in the final state: {:.1}% of the radius\n",
         a.steps,
         sim.time_step(),
         (n * a.steps) as f64 / wall.max(1e-9) / 1e6,
         a.threads.max(1),
+        if sim.speed_clamp() { "on" } else { "off" },
         at_goal(&run, a.goal_tolerance),
         match reached_at {
             Some(s) => format!("yes, from step {s}"),

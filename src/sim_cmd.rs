@@ -137,9 +137,23 @@ fn check_picture_args(a: &SimArgs) -> Result<(), CliError> {
 pub fn run(a: &SimArgs) -> Result<(), CliError> {
     let layout = Arc::new(resolve::layout(&a.layout)?);
     let mut nav = resolve::navigation(&a.nav, &layout)?;
-    if let resolve::Navigation::Motion(_, motion) = &mut nav {
-        motion.threads = a.threads.max(1);
-        motion.max_time = a.max_time;
+    match &mut nav {
+        resolve::Navigation::Motion(_, motion) => {
+            motion.threads = a.threads.max(1);
+            motion.max_time = a.max_time;
+            if let Some(r) = a.radius {
+                motion.agent.radius = r;
+            }
+            motion.speed_clamp = !a.no_speed_clamp;
+        }
+        resolve::Navigation::Metric(_) if a.radius.is_some() || a.no_speed_clamp => {
+            let flag = if a.radius.is_some() { "--radius" } else { "--no-speed-clamp" };
+            return Err(CliError::Usage(format!(
+                "{flag} is for the continuous modes (--nav orca or astar-continuous), not --nav {}",
+                a.nav
+            )));
+        }
+        resolve::Navigation::Metric(_) => {}
     }
     let policy: Box<dyn dcmrta_alloc::Policy> = match &a.server {
         // Check the name here too, so a typo fails before connecting.
@@ -269,7 +283,10 @@ pub fn run(a: &SimArgs) -> Result<(), CliError> {
                 100.0 * m.max_overlap,
                 m.wall_collisions
             );
-            text += &format!("stuck        {} recoveries\n", m.stuck_events);
+            text += &format!(
+                "stuck        {} recoveries, {} pickups/drops reached stuck inside the goal cell\n",
+                m.stuck_events, m.stuck_arrivals
+            );
         }
         text += &format!("wall time    {:.3} s\n", wall_time_s);
         output::print(&text)

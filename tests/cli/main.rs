@@ -278,7 +278,14 @@ fn sim_with_orca_motion() {
     assert_eq!(m["completed"], 40, "{r}");
     assert_eq!(m["incomplete"], false);
     assert_eq!(m["radius"], 0.4);
-    for key in ["robot_collisions", "wall_collisions", "stuck_events", "steps", "max_overlap"] {
+    for key in [
+        "robot_collisions",
+        "wall_collisions",
+        "stuck_events",
+        "stuck_arrivals",
+        "steps",
+        "max_overlap",
+    ] {
         assert!(m.get(key).is_some(), "{key} in {m}");
     }
     // Identical with two threads computing the velocities.
@@ -302,6 +309,25 @@ fn sim_with_orca_motion() {
     assert_eq!(one, two);
     // The event-driven report has no motion section.
     assert!(sim_json(&["--tasks", "5"]).get("motion").is_none());
+}
+
+/// `--radius` sets the robots' radius in a continuous run, up to the paper's 0.75 cells.
+#[test]
+fn sim_radius_flag() {
+    let run = ["--layout", "A", "--nav", "orca", "--robots", "4", "--tasks", "10", "--seed", "3"];
+    let r = sim_json(&[&run[..], &["--radius", "0.75"]].concat());
+    assert_eq!(r["motion"]["radius"], 0.75);
+    assert_eq!(r["motion"]["completed"], 10, "{r}");
+    for bad in ["0", "0.8", "NaN"] {
+        check_error(
+            &["sim", "--nav", "orca", "--radius", bad],
+            &format!("robot radius {bad} cells: give more than 0 and at most 0.75"),
+        );
+    }
+    check_error(
+        &["sim", "--nav", "astar", "--radius", "0.5"],
+        "--radius is for the continuous modes (--nav orca or astar-continuous), not --nav astar",
+    );
 }
 
 #[test]
@@ -376,6 +402,30 @@ fn orca_scenario_dump() {
 
     std::fs::write(&scenario, r#"{"time_step": 0.25}"#).unwrap();
     check_error(&["orca", "--scenario", scenario.to_str().unwrap()], "pair.json:");
+}
+
+/// `dcmrta orca` clamps speeds unless told not to (by the flag or the scenario), and says which.
+#[test]
+fn orca_speed_clamp_flag() {
+    let path = format!("{}/crates/dcmrta-orca/scenarios/blocks.json", env!("CARGO_MANIFEST_DIR"));
+    let on = dcmrta(&["orca", "--scenario", &path, "--steps", "2"]);
+    assert!(stdout(&on).contains("speed clamp on)"), "{}", stdout(&on));
+    let off = dcmrta(&["orca", "--scenario", &path, "--steps", "2", "--no-speed-clamp"]);
+    assert!(off.status.success(), "{}", stderr(&off));
+    assert!(stdout(&off).contains("speed clamp off)"), "{}", stdout(&off));
+    let scenario = temp("unclamped.json");
+    let text = std::fs::read_to_string(&path).unwrap();
+    std::fs::write(&scenario, text.replacen('{', r#"{"speed_clamp": false, "#, 1)).unwrap();
+    let o = dcmrta(&["orca", "--scenario", scenario.to_str().unwrap(), "--steps", "2"]);
+    assert!(stdout(&o).contains("speed clamp off)"), "{}{}", stdout(&o), stderr(&o));
+
+    let run = ["--layout", "A", "--nav", "orca", "--robots", "4", "--tasks", "10", "--seed", "3"];
+    let r = sim_json(&[&run[..], &["--no-speed-clamp"]].concat());
+    assert_eq!(r["motion"]["completed"], 10, "{r}");
+    check_error(
+        &["sim", "--nav", "astar", "--no-speed-clamp"],
+        "--no-speed-clamp is for the continuous modes (--nav orca or astar-continuous), not --nav astar",
+    );
 }
 
 #[test]

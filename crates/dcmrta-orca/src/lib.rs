@@ -53,8 +53,11 @@
 //! RVO2's Circle (250 agents) and Blocks (100 agents, 4 obstacles) set-ups and
 //! on a mixed scenario (concave and convex polygons, a segment, an edge split by
 //! the obstacle tree, per-agent parameters) for 1500 steps each: every position
-//! of every step agreed bit for bit (with the speed clamp of deviation 6
-//! switched off, which only the tests can do). The test
+//! of every step agreed bit for bit with the speed clamp of deviation 6
+//! switched off ([`Simulator::set_speed_clamp`], a scenario's
+//! `"speed_clamp": false`, `dcmrta orca --no-speed-clamp`); with the clamp on,
+//! the default, the trajectories in which a speed overshoots differ from
+//! RVO2's from that step on. The test
 //! `scenario::tests::reproduces_the_rvo2_reference_bit_for_bit` pins the
 //! reference's positions after 300 steps of the mixed scenario. Reproducing
 //! the reference's rounding is also why vector-by-scalar division multiplies
@@ -97,8 +100,10 @@
 //!    `linearProgram3` intersects two nearly parallel lines far from the
 //!    origin). Such a result is scaled back onto the speed circle, so
 //!    `|v| ≤ max_speed` holds up to one rounding. This changes the bits of the
-//!    trajectories in which it happens (in the reference comparison below, 3
-//!    agent-steps of 9600 overshot, by less than 1e-9 relative).
+//!    trajectories in which it happens (in the reference comparison above, 3
+//!    agent-steps of 9600 overshot, by less than 1e-9 relative). The clamp is
+//!    on by default and can be switched off
+//!    ([`Simulator::set_speed_clamp`]) to reproduce RVO2 exactly.
 //! 7. **Last-resort NaN guard**: if a computed velocity is nevertheless not
 //!    finite (only possible through overflow with extreme coordinates), the
 //!    agent keeps its previous velocity, scaled down to `max_speed` if faster.

@@ -18,7 +18,8 @@
 //!   ],
 //!   "circle": { "n": 250, "radius": 200.0 },
 //!   "obstacles": [ [[-10.0, 40.0], [-40.0, 40.0], [-40.0, 10.0], [-10.0, 10.0]] ],
-//!   "perturbation": { "seed": 1, "magnitude": 0.0001 }
+//!   "perturbation": { "seed": 1, "magnitude": 0.0001 },
+//!   "speed_clamp": true
 //! }
 //! ```
 //!
@@ -37,6 +38,10 @@
 //!   `[0, magnitude)`, drawn from a generator seeded with `seed`, to break the
 //!   perfect symmetries that can deadlock ORCA (RVO2's Blocks example does this
 //!   with `rand()` and magnitude 0.0001).
+//! * `speed_clamp` (optional, default `true`): whether velocities that rounding
+//!   makes a hair faster than `max_speed` are scaled back onto the speed circle
+//!   ([`Simulator::set_speed_clamp`]); `false` reproduces RVO2 (built with
+//!   `double`) bit for bit.
 //!
 //! Unknown fields are errors, so that a misspelt parameter is not silently
 //! replaced by its default. Numbers are read correctly rounded (serde_json's
@@ -90,6 +95,9 @@ pub struct Scenario {
     pub obstacles: Vec<Vec<Vector>>,
     /// Optional random perturbation of the preferred velocities.
     pub perturbation: Option<Perturbation>,
+    /// Whether the simulator clamps rounding overshoots of the speed limit
+    /// ([`Simulator::set_speed_clamp`]; `true` unless the scenario says otherwise).
+    pub speed_clamp: bool,
 }
 
 /// One explicitly placed agent.
@@ -177,6 +185,12 @@ struct RawScenario {
     #[serde(default)]
     obstacles: Vec<Vec<Point>>,
     perturbation: Option<Perturbation>,
+    #[serde(default = "clamp_by_default")]
+    speed_clamp: bool,
+}
+
+fn clamp_by_default() -> bool {
+    true
 }
 
 #[derive(Deserialize)]
@@ -292,6 +306,7 @@ impl Scenario {
             circle: raw.circle,
             obstacles,
             perturbation: raw.perturbation,
+            speed_clamp: raw.speed_clamp,
         })
     }
 
@@ -321,6 +336,7 @@ impl Scenario {
     /// with zero velocity, obstacles processed.
     pub fn build(&self) -> Result<Simulator, OrcaError> {
         let mut sim = Simulator::new(self.time_step, self.defaults)?;
+        sim.set_speed_clamp(self.speed_clamp);
         for a in &self.agents {
             sim.add_agent_with(a.start, a.params, Vector::zeros())?;
         }
@@ -609,7 +625,7 @@ mod tests {
             (
                 format!("{{\"time_step\": 0.25, {D}, \"circles\": {{\"n\": 3, \"radius\": 1}}}}"),
                 "scenario JSON, line 1, column 157: unknown field `circles`, expected one of `time_step`, \
-                 `defaults`, `agents`, `circle`, `obstacles`, `perturbation`",
+                 `defaults`, `agents`, `circle`, `obstacles`, `perturbation`, `speed_clamp`",
             ),
             (format!("{{\"time_step\": 0, {D}}}"), "time_step: time step must be finite and positive, got 0"),
             (
@@ -768,7 +784,8 @@ mod tests {
     /// polygons, a segment, an edge split by the obstacle tree, per-agent
     /// parameters, a circle crowd), as printed (`%a`) by RVO2's own
     /// `Agent.cpp`/`KdTree.cpp` compiled with `float` replaced by `double`.
-    /// This port reproduces them bit for bit.
+    /// With the speed clamp off this port reproduces them bit for bit; with it
+    /// on (the default) it stays within 1e-6 of them.
     #[test]
     fn reproduces_the_rvo2_reference_bit_for_bit() {
         let mixed = r#"{"time_step": 0.1, "defaults": {"neighbor_dist": 8.0, "max_neighbors": 6, "time_horizon": 3.0,
@@ -822,30 +839,55 @@ mod tests {
             (2.173128966609552, -4.4668962136798385),
             (4.794176234459275, -4.938798078017196),
         ];
-        let scenario = Scenario::from_json(mixed).unwrap();
-        let mut run = scenario.start().unwrap();
-        // RVO2 lets rounding overshoot the speed limit; reproduce that too.
-        run.simulator_mut().clamp_speed = false;
-        let (mut overshoots, mut worst): (usize, Real) = (0, 0.0);
-        for _ in 0..300 {
-            run.advance();
-            let sim = run.simulator();
-            for i in 0..sim.num_agents() {
-                let (speed, max) = (sim.velocity(i).norm(), sim.params(i).max_speed);
-                if abs_sq(sim.velocity(i)) > max * max {
-                    overshoots += 1;
-                    worst = worst.max(speed / max - 1.0);
+        // 300 steps; the agent-steps whose speed exceeds `max_speed` and the largest excess
+        // (relative).
+        let run_300 = |text: &str| {
+            let mut run = Scenario::from_json(text).unwrap().start().unwrap();
+            let (mut overshoots, mut worst): (usize, Real) = (0, 0.0);
+            for _ in 0..300 {
+                run.advance();
+                let sim = run.simulator();
+                for i in 0..sim.num_agents() {
+                    let (speed, max) = (sim.velocity(i).norm(), sim.params(i).max_speed);
+                    if abs_sq(sim.velocity(i)) > max * max {
+                        overshoots += 1;
+                        worst = worst.max(speed / max - 1.0);
+                    }
                 }
             }
-        }
-        // RVO2's rounding overshoots the speed limit now and then, by a hair; the
-        // default clamp (deviation 6) removes them.
+            (run, overshoots, worst)
+        };
+
+        // With the clamp off, RVO2's arithmetic: its rounding overshoots the speed limit now
+        // and then, by a hair, and every position is RVO2's bit for bit.
+        let unclamped =
+            mixed.replacen(r#"{"time_step""#, r#"{"speed_clamp": false, "time_step""#, 1);
+        assert!(!Scenario::from_json(&unclamped).unwrap().speed_clamp);
+        let (run, overshoots, worst) = run_300(&unclamped);
+        assert!(!run.simulator().speed_clamp());
         assert!(overshoots > 0 && worst < 1e-9, "{overshoots} overshoots, worst {worst}");
         let sim = run.simulator();
         assert_eq!(sim.obstacle_count(), 17, "one edge split, as in RVO2");
         for (i, &(x, y)) in expected.iter().enumerate() {
             assert_eq!(sim.position(i), v(x, y), "agent {i}");
         }
+
+        // With the clamp on (the default), speeds stay within the limit up to one rounding;
+        // the trajectories in which a speed was clamped leave RVO2's by far less than a
+        // radius.
+        assert!(Scenario::from_json(mixed).unwrap().speed_clamp);
+        let (run, overshoots, worst) = run_300(mixed);
+        assert!(run.simulator().speed_clamp());
+        assert!(worst <= 2.0 * Real::EPSILON, "{overshoots} overshoots, worst {worst}");
+        let sim = run.simulator();
+        let moved: Vec<Real> = expected
+            .iter()
+            .enumerate()
+            .map(|(i, &(x, y))| (sim.position(i) - v(x, y)).norm())
+            .collect();
+        assert!(moved.iter().any(|&d| d > 0.0), "the clamp changed no position");
+        let largest = moved.iter().copied().fold(0.0, Real::max);
+        assert!(largest < 1e-6, "a clamped trajectory moved {largest} from RVO2's");
     }
 
     /// Coordinates are read correctly rounded. These are `f32` values printed as `f64` by

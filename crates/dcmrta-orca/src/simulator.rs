@@ -53,8 +53,8 @@ pub struct Simulator {
     /// `step`), kept across steps for the capacity of their buffers.
     scratch: Vec<Scratch>,
     /// Clamp rounding overshoots of the speed limit (deviation 6 of the crate
-    /// docs); tests switch it off to compare with RVO2 bit for bit.
-    pub(crate) clamp_speed: bool,
+    /// docs); off, the step is RVO2's arithmetic bit for bit.
+    clamp_speed: bool,
 }
 
 impl Simulator {
@@ -124,6 +124,20 @@ impl Simulator {
     pub fn process_obstacles(&mut self) {
         self.obstacle_tree = ObstacleTree::build(&mut self.obstacles);
         self.obstacles_dirty = false;
+    }
+
+    /// Switches the speed clamp (deviation 6 of the crate docs) on or off; it
+    /// is on in a new simulator. On, a velocity the linear programs return a
+    /// hair faster than `max_speed` (through rounding) is scaled back onto the
+    /// speed circle. Off, every step is RVO2's arithmetic (built with `double`)
+    /// bit for bit, and a speed may exceed `max_speed` by about 1e-9 relative.
+    pub fn set_speed_clamp(&mut self, on: bool) {
+        self.clamp_speed = on;
+    }
+
+    /// Whether the speed clamp is on (see [`set_speed_clamp`](Self::set_speed_clamp)).
+    pub fn speed_clamp(&self) -> bool {
+        self.clamp_speed
     }
 
     /// Sets the velocity agent `agent` would like to move with (typically

@@ -53,6 +53,10 @@ impl MotionMode {
     }
 }
 
+/// The largest robot radius of the continuous modes, in cells: the paper's 1.5 units at 2 units
+/// per cell. Robots wider than half a cell are a sensitivity check (see [`crate::motion`]).
+pub const MAX_RADIUS: f64 = 0.75;
+
 /// Parameters of the continuous modes (see [`crate::motion`] for the units).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct MotionConfig {
@@ -74,6 +78,10 @@ pub struct MotionConfig {
     /// Threads for the ORCA velocity computation, on one pool built per run (results are
     /// identical for any count; crowds of fewer than 512 robots use the calling thread alone).
     pub threads: usize,
+    /// Whether ORCA scales velocities that rounding makes a hair faster than the top speed
+    /// back onto it (`dcmrta_orca::Simulator::set_speed_clamp`; on by default, off is RVO2's
+    /// arithmetic bit for bit).
+    pub speed_clamp: bool,
 }
 
 impl MotionConfig {
@@ -97,16 +105,21 @@ impl MotionConfig {
             stuck_after: 30.0,
             max_time: None,
             threads: 1,
+            speed_clamp: true,
         }
     }
 
     /// Checks that the parameters a continuous run divides by or compares with are finite and
-    /// positive, and that a robot fits in a cell.
+    /// positive, and that the radius is at most [`MAX_RADIUS`].
     pub(crate) fn check(&self) -> Result<(), SimError> {
         let a = self.agent;
-        let params_ok = a.radius > 0.0
-            && a.radius < 0.5
-            && a.max_speed > 0.0
+        if !(a.radius > 0.0 && a.radius <= MAX_RADIUS) {
+            return Err(SimError::Config(format!(
+                "robot radius {} cells: give more than 0 and at most {MAX_RADIUS}",
+                a.radius
+            )));
+        }
+        let params_ok = a.max_speed > 0.0
             && self.time_step > 0.0
             && self.goal_tolerance > 0.0
             && self.stuck_after > 0.0
@@ -114,10 +127,7 @@ impl MotionConfig {
                 .iter()
                 .all(|v| v.is_finite());
         if !params_ok {
-            return Err(SimError::Config(
-                "motion parameters must be finite and positive, with a radius below half a cell"
-                    .into(),
-            ));
+            return Err(SimError::Config("motion parameters must be finite and positive".into()));
         }
         Ok(())
     }

@@ -99,6 +99,10 @@ pub struct MotionStats {
     pub max_overlap: f64,
     /// Times a robot was found stuck and recovered.
     pub stuck_events: u64,
+    /// Pickups and drops reached by the stuck rule, not by the goal tolerance: the robot was
+    /// inside its goal cell but kept from its centre (by other robots, or by walls) for as long
+    /// as counts as stuck.
+    pub stuck_arrivals: u64,
     /// Tasks delivered.
     pub completed: usize,
     /// Whether the run hit the time cap before every task was delivered.
@@ -117,6 +121,7 @@ impl MotionStats {
             wall_collisions: 0,
             max_overlap: 0.0,
             stuck_events: 0,
+            stuck_arrivals: 0,
             completed: 0,
             incomplete: false,
         }

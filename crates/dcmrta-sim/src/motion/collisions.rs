@@ -75,11 +75,14 @@ impl Collisions {
                 .or_default()
                 .push(i);
         }
+        // Two disks overlap only when their centres are closer than 2r, so the cells to search
+        // around a robot's reach that far: one on each side up to r = 0.5, two up to r = 1.
+        let reach = (2.0 * r).ceil().max(1.0) as i64;
         let mut now_overlapping = HashSet::new();
         for (i, m) in movers.iter().enumerate() {
             let (bx, by) = (m.pos.x.floor() as i64, m.pos.y.floor() as i64);
-            for dy in -1..=1 {
-                for dx in -1..=1 {
+            for dy in -reach..=reach {
+                for dx in -reach..=reach {
                     let Some(list) = self.buckets.get(&(bx + dx, by + dy)) else { continue };
                     for &j in list {
                         if j <= i {
@@ -100,5 +103,38 @@ impl Collisions {
     /// The pairs that started overlapping since the last call (empty unless recording).
     pub fn take_started(&mut self) -> Vec<(u32, u32)> {
         std::mem::take(&mut self.started)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use dcmrta_layout::{Cell, CellKind, Layout};
+    use dcmrta_nav::{Connectivity, GridNav};
+    use dcmrta_orca::Vector;
+
+    use super::*;
+    use crate::config::{MotionConfig, MotionMode};
+
+    /// Robots whose centres lie two cells apart overlap once the radius exceeds half a cell;
+    /// the count finds them (and not below that radius, where they cannot overlap).
+    #[test]
+    fn overlaps_two_cells_apart_count_for_wide_robots() {
+        let layout = Layout::new("strip", 6, 3, vec![CellKind::Free; 18]).unwrap();
+        let nav = GridNav::new(Arc::new(layout.clone()), Connectivity::Four);
+        let mut movers = [Mover::at(Cell::new(1, 1)), Mover::at(Cell::new(3, 1))];
+        // Cells 1 and 3, 1.15 apart.
+        movers[0].pos = Vector::new(1.9, 1.5);
+        movers[1].pos = Vector::new(3.05, 1.5);
+        for (radius, collisions) in [(0.4, 0), (0.5, 0), (0.6, 1), (0.75, 1)] {
+            let mut motion = MotionConfig::new(MotionMode::Free);
+            motion.agent.radius = radius;
+            let site = Site { layout: &layout, nav: &nav, motion: &motion };
+            let mut stats = MotionStats::new(&motion);
+            Collisions::new(2, false).count(site, &movers, &mut stats);
+            assert_eq!(stats.robot_collisions, collisions, "radius {radius}");
+            assert_eq!(stats.wall_collisions, 0, "radius {radius}");
+        }
     }
 }

@@ -11,6 +11,14 @@
 //! every continuous mode: a robot on any free cell centre clears the walls by 0.1 cells, and two
 //! robots pass side by side in a 2-cell aisle.
 //!
+//! Radii up to the paper's 0.75 cells ([`MAX_RADIUS`]) are accepted as a sensitivity check.
+//! A robot wider than half a cell cannot keep its radius from a shelf beside a cell centre, so
+//! its course keeps half a cell from the walls, as the grid path itself does, and ORCA's walls
+//! hold the robot off the shelves. It cannot pass a 1-cell gap (A* still routes through them: a
+//! robot facing one is stuck and recovers until it gets through or the time cap ends the run),
+//! and two such robots cannot pass each other in a 2-cell aisle. Collision counting searches as
+//! many cells around a robot as two radii reach.
+//!
 //! Each step (Δt = 0.25 s): every busy robot's preferred velocity points at its next waypoint
 //! at top speed (slowing to stop on its goal); ORCA (or nothing) turns preferred velocities
 //! into velocities; positions advance; collisions are counted; robots within the goal
@@ -33,7 +41,7 @@ use dcmrta_alloc::{Policy, Task};
 use dcmrta_layout::Layout;
 use dcmrta_nav::GridNav;
 
-pub use crate::config::{MotionConfig, MotionMode};
+pub use crate::config::{MAX_RADIUS, MotionConfig, MotionMode};
 // The pieces of a continuous run that other drivers of robots reuse (the mock VDA 5050
 // vehicles of `dcmrta-agvs`), so that their robots move exactly as the simulator's do.
 use crate::config::{SimConfig, SimError};
@@ -194,18 +202,111 @@ mod tests {
         assert!(r.makespan < 1000.0, "{}", r.makespan);
     }
 
+    /// Robots of the paper's radius, 0.75 cells, deliver every task on layout A: their courses
+    /// keep half a cell from the shelves, as the grid path does, so that they move on from one
+    /// waypoint to the next although they cannot keep their own radius from a shelf. They take
+    /// a little longer than robots of 0.4 cells (with courses planned for the full radius, 500
+    /// tasks took them twelve times the travel delay, in over 8000 recoveries).
+    #[test]
+    fn robots_of_the_papers_radius_deliver_on_layout_a() {
+        let layout = builtin("A").unwrap();
+        let tasks = generate_tasks(&layout, TaskMode::Gaussian, 60, 3).unwrap();
+        let nav = GridNav::new(Arc::new(layout.clone()), Connectivity::Four);
+        let config = SimConfig { robots: 10, queue: 10, seed: 3, ..SimConfig::default() };
+        let go = |radius| {
+            let mut motion = MotionConfig::new(MotionMode::Orca);
+            motion.agent.radius = radius;
+            simulate_motion(&layout, &nav, &Mpdm, &tasks, &config, &motion, None).unwrap()
+        };
+        let (narrow, wide) = (go(0.4), go(MAX_RADIUS));
+        let m = wide.motion.as_ref().unwrap();
+        assert!(!m.incomplete, "{wide:?}");
+        assert_eq!((m.completed, m.radius), (60, 0.75));
+        assert!(wide.ttd < 1.5 * narrow.ttd, "TTD {} against {} at 0.4", wide.ttd, narrow.ttd);
+        assert_eq!(wide, go(MAX_RADIUS), "deterministic");
+    }
+
+    /// A robot of 0.75 cells cannot bring its centre closer than 0.35 cells to the centre of a
+    /// corner cell (ORCA holds it 0.75 from both walls). With a goal tolerance of 0.2 it reaches
+    /// its corner pickup and its corner drop only by the stuck rule, and the report counts both;
+    /// with the default tolerance of 0.5 it reaches both the usual way.
+    #[test]
+    fn arrivals_by_the_stuck_rule_are_counted() {
+        let layout = Layout::new("room", 4, 4, vec![CellKind::Free; 16]).unwrap();
+        let tasks = [Task { id: 0, origin: Cell::new(0, 0), destination: Cell::new(3, 0) }];
+        let nav = GridNav::new(Arc::new(layout.clone()), Connectivity::Four);
+        let config = SimConfig {
+            robots: 1,
+            queue: 1,
+            starts: Some(vec![Cell::new(3, 3)]),
+            ..SimConfig::default()
+        };
+        let go = |goal_tolerance| {
+            let mut motion = MotionConfig { goal_tolerance, ..MotionConfig::new(MotionMode::Orca) };
+            motion.agent.radius = MAX_RADIUS;
+            simulate_motion(&layout, &nav, &Mpdm, &tasks, &config, &motion, None).unwrap()
+        };
+        let strict = go(0.2);
+        let m = strict.motion.as_ref().unwrap();
+        assert_eq!((m.completed, m.stuck_arrivals, m.incomplete), (1, 2, false), "{m:?}");
+        // Each arrival waited out the 30 s without progress.
+        assert!(strict.makespan > 60.0, "{}", strict.makespan);
+        let usual = go(0.5);
+        let m = usual.motion.as_ref().unwrap();
+        assert_eq!((m.completed, m.stuck_arrivals), (1, 0), "{m:?}");
+        assert!(usual.makespan < 10.0, "{}", usual.makespan);
+    }
+
+    /// The motion configuration's speed clamp reaches the ORCA simulator; runs with it on and
+    /// off both deliver everything.
+    #[test]
+    fn the_speed_clamp_follows_the_motion_config() {
+        let layout = builtin("gen:24x24").unwrap();
+        let tasks = generate_tasks(&layout, TaskMode::Regions, 40, 3).unwrap();
+        let nav = GridNav::new(Arc::new(layout.clone()), Connectivity::Four);
+        let config = SimConfig { robots: 8, queue: 10, seed: 3, ..SimConfig::default() };
+        for on in [true, false] {
+            let motion = MotionConfig { speed_clamp: on, ..MotionConfig::new(MotionMode::Orca) };
+            let sim = orca_simulator(&layout, &layout.main_area()[..3], &motion).unwrap();
+            assert_eq!(sim.speed_clamp(), on);
+            let r = simulate_motion(&layout, &nav, &Mpdm, &tasks, &config, &motion, None).unwrap();
+            assert_eq!(r.motion.unwrap().completed, 40, "clamp {on}");
+        }
+        assert!(MotionConfig::new(MotionMode::Orca).speed_clamp, "on by default");
+    }
+
     #[test]
     fn bad_motion_parameters_are_rejected() {
         let layout = builtin("direct:8x8").unwrap();
         let tasks = generate_tasks(&layout, TaskMode::Gaussian, 3, 1).unwrap();
         let nav = GridNav::new(Arc::new(layout.clone()), Connectivity::Four);
         let config = SimConfig { robots: 1, ..SimConfig::default() };
-        for radius in [0.0, 0.6, f64::NAN] {
+        for radius in [0.0, -0.4, 0.76, f64::NAN, f64::INFINITY] {
             let mut motion = MotionConfig::new(MotionMode::Orca);
             motion.agent.radius = radius;
             let err =
                 simulate_motion(&layout, &nav, &Mpdm, &tasks, &config, &motion, None).unwrap_err();
-            assert!(err.to_string().contains("radius below half a cell"), "{err}");
+            assert_eq!(
+                err.to_string(),
+                format!(
+                    "invalid configuration: robot radius {radius} cells: give more than 0 and at \
+                     most 0.75"
+                )
+            );
+        }
+        let mut motion = MotionConfig::new(MotionMode::Orca);
+        motion.agent.max_speed = 0.0;
+        let err =
+            simulate_motion(&layout, &nav, &Mpdm, &tasks, &config, &motion, None).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "invalid configuration: motion parameters must be finite and positive"
+        );
+        for radius in [0.45, 0.5, 0.6, MAX_RADIUS] {
+            let mut motion = MotionConfig::new(MotionMode::Orca);
+            motion.agent.radius = radius;
+            let r = simulate_motion(&layout, &nav, &Mpdm, &tasks, &config, &motion, None).unwrap();
+            assert_eq!(r.motion.unwrap().completed, 3, "radius {radius}");
         }
     }
 }

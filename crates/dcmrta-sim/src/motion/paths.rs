@@ -24,8 +24,17 @@ impl Site<'_> {
     /// The smoothed course from `from` to `to` for a robot of the run's radius (see
     /// [`waypoints`]).
     pub fn course(&self, from: Cell, to: Cell) -> Result<Vec<Vector>, SimError> {
-        waypoints(self.layout, self.nav, from, to, self.motion.agent.radius)
+        waypoints(self.layout, self.nav, from, to, course_clearance(self.motion.agent.radius))
     }
+}
+
+/// The clearance from walls that the course of a robot of radius `r` keeps: `r`, but at most
+/// half a cell, the clearance of the grid path itself (a cell centre beside a shelf). A robot
+/// wider than that cannot keep its radius from the walls on such a centre; its course keeps
+/// half a cell, as the grid path does, and ORCA's walls keep the robot itself off the shelves
+/// (without avoidance it brushes them, and the contacts are counted).
+pub(super) fn course_clearance(r: f64) -> f64 {
+    r.min(0.5)
 }
 
 /// The centre of cell `c`, in the cell coordinates of continuous motion (cell `(x, y)` is the

@@ -9,6 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use super::collisions::Collisions;
 use super::mover::{Mover, Phase};
 use super::paths::{Site, cell_of};
+use super::stuck::Arrival;
 use super::{step, stuck};
 use crate::config::{SimConfig, SimError, prepare};
 use crate::dispatch::{Assignment, Dispatcher, initial_states};
@@ -204,11 +205,17 @@ impl<'a> Run<'a> {
         let (site, now) = (self.site, self.now);
         for (i, m) in self.movers.iter_mut().enumerate() {
             let (Some(task), Some(goal)) = (m.task, m.goal()) else { continue };
-            if !stuck::arrived(m, goal, now, site.motion) {
+            let arrival = stuck::arrived(m, goal, now, site.motion);
+            if arrival == Arrival::No {
                 if stuck::track_progress(m, goal, now, site, &mut self.wander_rng)? {
                     self.stats.stuck_events += 1;
                 }
-            } else if m.phase == Phase::ToPickup {
+                continue;
+            }
+            if arrival == Arrival::StuckInCell {
+                self.stats.stuck_arrivals += 1;
+            }
+            if m.phase == Phase::ToPickup {
                 self.ttd += now - m.assigned_at;
                 self.waits.push(now - m.entered);
                 m.phase = Phase::ToDrop;

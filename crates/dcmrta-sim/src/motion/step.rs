@@ -6,7 +6,7 @@ use dcmrta_layout::{Cell, Layout};
 use dcmrta_orca::{Simulator, Vector};
 
 use super::mover::{Mover, Phase};
-use super::paths::{Site, centre, segment_clear};
+use super::paths::{Site, centre, course_clearance, segment_clear};
 use crate::config::{MotionConfig, MotionMode, SimError};
 use crate::walls::wall_polygons;
 
@@ -34,9 +34,9 @@ pub(super) fn orca_for(
     }
 }
 
-/// An ORCA simulator of `motion`'s time step and agent parameters with `layout`'s walls (see
-/// [`wall_polygons`]) as obstacles and one agent at the centre of each of `starts`, by index:
-/// the world of a continuous run, for callers that drive the agents themselves.
+/// An ORCA simulator of `motion`'s time step, agent parameters and speed clamp with `layout`'s
+/// walls (see [`wall_polygons`]) as obstacles and one agent at the centre of each of `starts`,
+/// by index: the world of a continuous run, for callers that drive the agents themselves.
 pub fn orca_simulator(
     layout: &Layout,
     starts: &[Cell],
@@ -44,6 +44,7 @@ pub fn orca_simulator(
 ) -> Result<Simulator, SimError> {
     let mut sim = Simulator::new(motion.time_step, motion.agent)
         .map_err(|e| SimError::Config(format!("ORCA: {e}")))?;
+    sim.set_speed_clamp(motion.speed_clamp);
     for polygon in wall_polygons(layout) {
         let vertices: Vec<Vector> = polygon.iter().map(|&(x, y)| Vector::new(x, y)).collect();
         sim.add_obstacle(&vertices).map_err(|e| SimError::Config(format!("ORCA obstacle: {e}")))?;
@@ -81,8 +82,9 @@ fn steer(m: &mut Mover, Site { layout, motion, .. }: Site<'_>, now: f64) -> Vect
 /// The preferred velocity of a robot at `pos` following `waypoints` on `layout`, `next` the
 /// index of the waypoint it heads for (moved on here): at top speed towards it, slowing to stop
 /// on the last one so that it arrives within a step. It moves on to the following waypoint
-/// once within `motion.waypoint_tolerance`, but only when the way there is clear: turning
-/// early must not cut a corner into a shelf. No waypoints: standing still.
+/// once within `motion.waypoint_tolerance`, but only when the way there is clear (by the
+/// clearance the course was planned for, at most half a cell): turning early must not cut a
+/// corner into a shelf. No waypoints: standing still.
 pub fn follow_course(
     layout: &Layout,
     motion: &MotionConfig,
@@ -96,7 +98,7 @@ pub fn follow_course(
     }
     while *next + 1 < waypoints.len()
         && (waypoints[*next] - pos).norm() < motion.waypoint_tolerance
-        && segment_clear(layout, pos, waypoints[*next + 1], a.radius)
+        && segment_clear(layout, pos, waypoints[*next + 1], course_clearance(a.radius))
     {
         *next += 1;
     }

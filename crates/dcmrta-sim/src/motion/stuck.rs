@@ -87,11 +87,27 @@ impl Progress {
     }
 }
 
+/// Whether, and by which rule, a robot is at its goal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Arrival {
+    /// Not yet.
+    No,
+    /// Its centre is within the goal tolerance of the goal cell's centre.
+    Close,
+    /// It is inside the goal cell, kept from the centre for as long as counts as stuck.
+    StuckInCell,
+}
+
 /// Whether `m` is at `goal` at `now`: close to its centre, or inside the goal cell and kept
 /// from the centre by other robots for as long as counts as stuck.
-pub(super) fn arrived(m: &Mover, goal: Cell, now: f64, motion: &MotionConfig) -> bool {
-    (centre(goal) - m.pos).norm() <= motion.goal_tolerance
-        || (m.progress.is_stuck(now, motion.stuck_after) && m.cell == goal)
+pub(super) fn arrived(m: &Mover, goal: Cell, now: f64, motion: &MotionConfig) -> Arrival {
+    if (centre(goal) - m.pos).norm() <= motion.goal_tolerance {
+        Arrival::Close
+    } else if m.progress.is_stuck(now, motion.stuck_after) && m.cell == goal {
+        Arrival::StuckInCell
+    } else {
+        Arrival::No
+    }
 }
 
 /// Notes the progress of `m` towards `goal`, which it has not reached; if it is stuck, it
