@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use clap::builder::TypedValueParser;
 use clap::{Args, Parser, Subcommand};
-use dcmrta_sim::TaskMode;
+use dcmrta_sim::{NoiseModel, TaskMode};
 
 use dcmrta_service::decision_log::LogMode;
 
@@ -304,9 +304,18 @@ pub struct RunArgs {
     /// regions of the layout).
     #[arg(long, default_value = "gaussian")]
     pub task_mode: TaskMode,
-    /// Add execution-time noise N(0.25, 0.25) s per task, as in the authors' code.
-    #[arg(long)]
-    pub noise: bool,
+    /// Execution-time model, how much longer than planned each task takes: `none`, `paper`
+    /// (N(0.25, 0.25) s per task, clipped at 0, as in the authors' code; a bare `--noise`) or
+    /// `exp:F` (an exponential delay of mean F·(TTD + task length), 0 < F <= 10). Policies see
+    /// planned remaining times, never the delays to come.
+    #[arg(
+        long,
+        value_name = "MODEL",
+        default_value = "none",
+        num_args = 0..=1,
+        default_missing_value = "paper"
+    )]
+    pub noise: NoiseModel,
 }
 
 /// `dcmrta sim`.

@@ -3,6 +3,7 @@
 
 use std::time::Instant;
 
+use dcmrta_sim::NoiseModel;
 use dcmrta_sim::stats::Summary;
 
 use crate::args::{CollisionArgs, RunArgs};
@@ -18,7 +19,8 @@ pub fn run(a: &CollisionArgs) -> Result<(), CliError> {
     if a.robots == 0 {
         return Err(CliError::Usage("--robots must be at least 1".into()));
     }
-    let run = RunArgs { tasks: a.tasks, queue: a.queue, task_mode: a.task_mode, noise: false };
+    let run =
+        RunArgs { tasks: a.tasks, queue: a.queue, task_mode: a.task_mode, noise: NoiseModel::None };
     // rows[mode][layout]
     let rows: Vec<Vec<Row>> = MODES
         .iter()

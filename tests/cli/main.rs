@@ -268,6 +268,32 @@ fn errors_are_messages_with_status_2() {
     check_error(&["sim", "--layout", bad.to_str().unwrap()], "bad.map:6:2:");
 }
 
+/// `--noise MODEL` chooses the execution-time model; a bare `--noise` is `paper`; bad models
+/// are clap errors naming what is wrong.
+#[test]
+fn noise_models_on_the_command_line() {
+    let run = |noise: &[&str]| {
+        let mut args = noise.to_vec();
+        args.extend(["--layout", "A", "--robots", "10", "--tasks", "100", "--seed", "4"]);
+        args.extend(["--policy", "lookahead"]);
+        let mut r = sim_json(&args);
+        r.as_object_mut().unwrap().remove("wall_time_s");
+        r
+    };
+    let default = run(&[]);
+    assert_eq!(default, run(&["--noise", "none"]));
+    let paper = run(&["--noise", "paper"]);
+    assert_eq!(paper, run(&["--noise"]), "a bare --noise is paper");
+    let exp = run(&["--noise=exp:0.3"]);
+    let makespan = |r: &serde_json::Value| r["makespan"].as_f64().unwrap();
+    assert!(makespan(&default) < makespan(&paper), "{default} {paper}");
+    assert!(makespan(&paper) < makespan(&exp), "{paper} {exp}");
+    check_error(&["sim", "--noise", "foo"], "unknown noise model \"foo\": expected none, paper");
+    check_error(&["sim", "--noise", "exp:"], "exp:F needs a factor F after the colon");
+    check_error(&["sim", "--noise", "exp:-1"], "the factor must be finite, above 0 and at most 10");
+    check_error(&["table", "--noise", "exp:nan"], "the factor must be finite, above 0");
+}
+
 #[test]
 fn sim_with_orca_motion() {
     let r = sim_json(&[

@@ -18,7 +18,8 @@ use dcmrta_alloc::{Mpdm, Policy, Rbts};
 use dcmrta_layout::builtin;
 use dcmrta_nav::{Connectivity, Direct, GridNav};
 use dcmrta_sim::{
-    MotionConfig, MotionMode, SimConfig, TaskMode, generate_tasks, simulate, simulate_motion,
+    MotionConfig, MotionMode, NoiseModel, SimConfig, TaskMode, generate_tasks, simulate,
+    simulate_motion,
 };
 
 fn table_iv(c: &mut Criterion) {
@@ -27,7 +28,8 @@ fn table_iv(c: &mut Criterion) {
         .sample_size(10)
         .measurement_time(Duration::from_secs(20))
         .warm_up_time(Duration::from_secs(2));
-    let config = SimConfig { robots: 1000, queue: 10, seed: 1, noise: false, starts: None };
+    let config =
+        SimConfig { robots: 1000, queue: 10, seed: 1, noise: NoiseModel::None, starts: None };
 
     let c256 = Arc::new(builtin("C-256").expect("built-in layout"));
     let tasks = generate_tasks(&c256, TaskMode::Gaussian, 5000, 1).expect("tasks");
@@ -63,7 +65,8 @@ fn table_ii(c: &mut Criterion) {
         .warm_up_time(Duration::from_secs(1));
     let layout = Arc::new(builtin("A").expect("built-in layout"));
     let tasks = generate_tasks(&layout, TaskMode::Gaussian, 500, 1).expect("tasks");
-    let config = SimConfig { robots: 100, queue: 10, seed: 1, noise: false, starts: None };
+    let config =
+        SimConfig { robots: 100, queue: 10, seed: 1, noise: NoiseModel::None, starts: None };
     for mode in [MotionMode::Orca, MotionMode::Free] {
         group.bench_function(format!("{}_A_mpdm", mode.nav_name()), |b| {
             b.iter(|| {

@@ -9,6 +9,7 @@ use rand::seq::index::sample;
 use serde::Serialize;
 use thiserror::Error;
 
+use crate::noise::NoiseModel;
 use crate::rng::{Stream, stream};
 
 /// Parameters of one run.
@@ -20,16 +21,16 @@ pub struct SimConfig {
     pub queue: usize,
     /// Run seed: robot starts, policy randomness and noise are drawn from its streams.
     pub seed: u64,
-    /// Add execution-time noise N(0.25, 0.25) s, clipped at 0, to each task, as the authors'
-    /// code does. Off by default.
-    pub noise: bool,
+    /// How much longer than planned each task takes (see [`NoiseModel`]); `none` by default.
+    /// Policies never see the delay before it has happened: they are told planned times.
+    pub noise: NoiseModel,
     /// Start cells, one per robot; `None` draws distinct cells of the main area from the seed.
     pub starts: Option<Vec<Cell>>,
 }
 
 impl Default for SimConfig {
     fn default() -> Self {
-        Self { robots: 10, queue: 10, seed: 1, noise: false, starts: None }
+        Self { robots: 10, queue: 10, seed: 1, noise: NoiseModel::None, starts: None }
     }
 }
 

@@ -12,6 +12,8 @@
 //! - [`report`]: what a run reports ([`Report`]) and the record of each decision
 //!   ([`DecisionRecord`]); [`trace`]: observers of decisions and frames for replays.
 //! - [`nav_kind`]: the navigation modes by name ([`NavKind`]).
+//! - [`noise`]: execution-time models ([`NoiseModel`]: `none`, `paper`, `exp:F`), the delay a
+//!   task takes beyond its plan.
 //! - [`stats`]: mean and 95% confidence intervals over seeds (from `dcmrta-stats`).
 //! - [`table`]: the paper's Table I as a grid of runs, aggregated and rendered as markdown/CSV.
 //!
@@ -22,6 +24,7 @@ pub mod config;
 mod dispatch;
 pub mod motion;
 pub mod nav_kind;
+pub mod noise;
 pub mod report;
 pub mod rng;
 pub mod sim;
@@ -34,6 +37,7 @@ pub mod walls;
 pub use config::{MotionConfig, MotionMode, SimConfig, SimError};
 pub use motion::simulate_motion;
 pub use nav_kind::NavKind;
+pub use noise::{NoiseError, NoiseModel};
 pub use report::{DecisionRecord, MotionStats, QueuedTaskRecord, Report};
 pub use sim::simulate;
 pub use tasks::{TaskError, TaskMode, generate_tasks, parse_tasks};

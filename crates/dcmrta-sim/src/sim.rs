@@ -5,9 +5,15 @@
 //! taken. Repeatedly, the free robot is the one that becomes free earliest (ties: lowest robot
 //! index); the policy picks a queued task for it; its travel delay (TTD) is the navigation
 //! distance to the pickup (robots move one cell per second, as in the paper's Table I); it is
-//! then busy for `TTD + l` seconds, `l` being the task length (pickup to drop), plus optional
-//! noise, and becomes free again at the drop. The run ends when every task of the stream has
-//! been completed.
+//! then busy for `TTD + l` seconds, `l` being the task length (pickup to drop), plus the delay
+//! the run's [`NoiseModel`](crate::NoiseModel) draws, and becomes free again at the drop. The
+//! run ends when every task of the stream has been completed.
+//!
+//! **What policies know.** A warehouse system knows a busy robot's plan, not its future: every
+//! request tells each robot's *planned* remaining time, `TTD + l` from its decision minus the
+//! time elapsed since, clipped at 0, the same for every policy. The delay is drawn when the
+//! task is handed out but only moves the robot's free event; it reaches a policy only as the
+//! time at which that robot asks for its next task.
 //!
 //! Robots are not tracked along their paths between decisions: a busy robot is reported to
 //! policies at its drop cell, with its remaining time. Task length is computed as the distance
@@ -26,7 +32,7 @@ pub use crate::config::{SimConfig, SimError, start_cells};
 use crate::dispatch::{Assignment, Dispatcher, initial_states};
 pub use crate::report::{DecisionRecord, QueuedTaskRecord, Report};
 use crate::report::{Totals, report};
-use crate::rng::{Stream, standard_normal, stream};
+use crate::rng::{Stream, stream};
 use crate::trace::{Frame, Observer, Polyline, RobotFrame, RobotPhase};
 
 /// A robot becoming free: ordered so that `BinaryHeap` pops the earliest time, then the lowest
@@ -59,15 +65,45 @@ pub fn simulate(
     policy: &dyn Policy,
     tasks: &[Task],
     config: &SimConfig,
+    observer: Option<&mut dyn Observer>,
+) -> Result<Report, SimError> {
+    let mut noise_rng = stream(config.seed, Stream::Noise);
+    let mut delay = |planned: f64| config.noise.delay(planned, &mut noise_rng);
+    run_events(layout, nav, policy, tasks, config, &mut delay, Told::Planned, observer)
+}
+
+/// What the event loop tells policies a busy robot's remaining time is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Told {
+    /// The plan's prediction: the decision's `k + l` minus the time elapsed since, clipped at 0.
+    Planned,
+    /// The realised time, delay included: information no warehouse has, kept only so that the
+    /// tests can show they detect a loop that leaks it.
+    #[cfg(test)]
+    Realised,
+}
+
+/// The event loop of [`simulate`], with the delays drawn by `delay` (called once per decision,
+/// in decision order, with the task's planned time `k + l`) and the remaining times `told`.
+#[allow(clippy::too_many_arguments)]
+fn run_events(
+    layout: &Layout,
+    nav: &dyn DistanceOracle,
+    policy: &dyn Policy,
+    tasks: &[Task],
+    config: &SimConfig,
+    delay: &mut dyn FnMut(f64) -> f64,
+    told: Told,
     mut observer: Option<&mut dyn Observer>,
 ) -> Result<Report, SimError> {
     let starts = prepare(layout, tasks, config)?;
     let mut robots = initial_states(&starts);
+    // When each robot becomes free, and when its plan said it would: only the plan is told.
     let mut free_at = vec![0.0f64; robots.len()];
+    let mut planned_at = vec![0.0f64; robots.len()];
     let mut busy = 0.0f64;
     let mut events: BinaryHeap<FreeEvent> =
         (0..robots.len()).map(|robot| FreeEvent { time: 0.0, robot }).collect();
-    let mut noise_rng = stream(config.seed, Stream::Noise);
     let mut dispatcher =
         Dispatcher::new(nav, policy, (layout.width(), layout.height()), tasks, config)?;
 
@@ -83,28 +119,30 @@ pub fn simulate(
         if let (Some(f), Some(obs)) = (frames.as_mut(), observer.as_deref_mut()) {
             f.up_to(now, &robots, &dispatcher, obs);
         }
-        for (r, &f) in robots.iter_mut().zip(&free_at) {
-            r.remaining_time = (f - now).max(0.0);
+        let ends = match told {
+            Told::Planned => &planned_at,
+            #[cfg(test)]
+            Told::Realised => &free_at,
+        };
+        for (r, &end) in robots.iter_mut().zip(ends) {
+            r.remaining_time = (end - now).max(0.0);
         }
         robots[robot].destination = None;
         let Assignment { task, l, entered, k } =
             dispatcher.assign(now, robot, &robots, &mut observer)?;
-        let noise = if config.noise {
-            (0.25 + 0.25 * standard_normal(&mut noise_rng)).max(0.0)
-        } else {
-            0.0
-        };
-        let duration = k + l + noise;
+        let planned = k + l;
+        let duration = planned + delay(planned);
         ttd += k;
         busy += duration;
         waits.push(now + k - entered);
         let done = now + duration;
         makespan = makespan.max(done);
         free_at[robot] = done;
+        planned_at[robot] = now + planned;
         if let Some(f) = frames.as_mut() {
             f.plans[robot] = Some(Plan::new(nav, robots[robot].position, task, now, k, done));
         }
-        robots[robot] = robots[robot].assigned(&task, duration);
+        robots[robot] = robots[robot].assigned(&task, planned);
         events.push(FreeEvent { time: done, robot });
     }
     if let (Some(f), Some(obs)) = (frames, observer) {
@@ -246,6 +284,7 @@ mod tests {
     use proptest::prelude::*;
 
     use super::*;
+    use crate::NoiseModel;
     use crate::tasks::{TaskMode, generate_tasks};
 
     fn open(w: u32, h: u32) -> Layout {
@@ -373,10 +412,11 @@ mod tests {
         /// Invariants on random runs: every task assigned exactly once, TTD ≥ 0, makespan at
         /// least the longest single task, identical reports for identical seeds.
         #[test]
-        fn invariants(robots in 1usize..30, queue in 1usize..12, n in 1usize..120, seed in 0u64..1000, policy in 0usize..3, noise: bool) {
+        fn invariants(robots in 1usize..30, queue in 1usize..12, n in 1usize..120, seed in 0u64..1000, policy in 0usize..3, noise in 0usize..3) {
             let layout = open(32, 24);
             let tasks = generate_tasks(&layout, TaskMode::Gaussian, n, seed).unwrap();
             let policy = baseline(["random", "mpdm", "rbts"][policy]).unwrap();
+            let noise = [NoiseModel::None, NoiseModel::Paper, NoiseModel::Exponential { factor: 0.3 }][noise];
             let config = SimConfig { robots, queue, seed, noise, starts: None };
             let mut ids = Vec::new();
             let mut longest = 0.0f64;
@@ -397,6 +437,160 @@ mod tests {
             let again = simulate(&layout, &Direct, policy.as_ref(), &tasks, &config, None).unwrap();
             prop_assert_eq!(r, again);
         }
+    }
+
+    /// One request as a policy saw it, bit for bit: the time, the free robot, every robot's
+    /// id, position, remaining time and destination, and the queue's task ids.
+    #[derive(Debug, Clone, PartialEq, Eq)]
+    struct Seen {
+        time: u64,
+        free_robot: usize,
+        robots: Vec<(u32, Cell, u64, Option<Cell>)>,
+        queue: Vec<u64>,
+    }
+
+    /// A policy that notes every request it is given and decides as `inner` does.
+    struct Recording<P> {
+        inner: P,
+        seen: std::sync::Mutex<Vec<Seen>>,
+    }
+
+    impl<P: Policy> Policy for Recording<P> {
+        fn name(&self) -> &str {
+            "recording"
+        }
+
+        fn choose(
+            &self,
+            request: &dcmrta_alloc::AllocationRequest<'_>,
+            rng: &mut dyn rand::RngCore,
+        ) -> Result<dcmrta_alloc::Choice, dcmrta_alloc::PolicyError> {
+            let robots = request
+                .robots
+                .iter()
+                .map(|r| (r.id, r.position, r.remaining_time.to_bits(), r.destination))
+                .collect();
+            let queue = request.queue.iter().map(|t| t.id).collect();
+            let seen = Seen {
+                time: request.time.to_bits(),
+                free_robot: request.free_robot,
+                robots,
+                queue,
+            };
+            self.seen.lock().unwrap().push(seen);
+            self.inner.choose(request, rng)
+        }
+    }
+
+    /// What one run with given delays showed its policy, and for each decision its time,
+    /// planned time `k + l` and drawn delay.
+    struct Recorded {
+        seen: Vec<Seen>,
+        decisions: Vec<(f64, f64, f64)>,
+    }
+
+    /// A 20-robot run of 150 tasks on an open 64×64 grid under lookahead (which reads the
+    /// remaining times), the remaining times `told`, the delays `exp:0.3` of a stream of
+    /// seed `seed` up to decision `j` and of seed `seed + 1000` from decision `j` on.
+    fn recorded(told: Told, seed: u64, j: usize, switch: bool) -> Recorded {
+        let layout = open(64, 64);
+        let tasks = generate_tasks(&layout, TaskMode::Gaussian, 150, seed).unwrap();
+        let config = SimConfig { robots: 20, seed, ..SimConfig::default() };
+        let model = NoiseModel::Exponential { factor: 0.3 };
+        let (mut before, mut after) =
+            (stream(seed, Stream::Noise), stream(seed + 1000, Stream::Noise));
+        let mut draws = Vec::new();
+        let mut delay = |planned: f64| {
+            let d = if switch && draws.len() >= j {
+                model.delay(planned, &mut after)
+            } else {
+                model.delay(planned, &mut before)
+            };
+            draws.push(d);
+            d
+        };
+        let policy =
+            Recording { inner: dcmrta_alloc::Lookahead::default(), seen: Default::default() };
+        let mut planned = Vec::new();
+        let mut obs = |d: &DecisionRecord| {
+            let l = d.queue.iter().find(|q| q.id == d.chosen).unwrap().l;
+            planned.push((d.time, d.ttd + l));
+        };
+        run_events(&layout, &Direct, &policy, &tasks, &config, &mut delay, told, Some(&mut obs))
+            .unwrap();
+        let decisions = planned.iter().zip(&draws).map(|(&(t, p), &d)| (t, p, d)).collect();
+        Recorded { seen: policy.seen.into_inner().unwrap(), decisions }
+    }
+
+    /// The requests of two runs whose delays agree before decision `j` and differ from it on,
+    /// up to the first event the differing delays could have caused, each run's own prefix:
+    /// the earliest time at which a robot given its task at decision `j` or later (while the
+    /// runs still agree) becomes free in either run.
+    fn prefixes(a: &Recorded, b: &Recorded, j: usize) -> (Vec<Seen>, Vec<Seen>, usize) {
+        let mut horizon = f64::INFINITY;
+        for (&(t, p, da), &(_, _, db)) in a.decisions.iter().zip(&b.decisions).skip(j) {
+            if t >= horizon {
+                break;
+            }
+            horizon = horizon.min(t + p + da.min(db));
+        }
+        let before = |r: &Recorded| -> Vec<Seen> {
+            r.seen.iter().take_while(|s| f64::from_bits(s.time) < horizon).cloned().collect()
+        };
+        let (pa, pb) = (before(a), before(b));
+        let after_j = pa.len().saturating_sub(j + 1);
+        (pa, pb, after_j)
+    }
+
+    /// With planned remaining times, changing the delays from decision `j` on changes nothing
+    /// a policy is shown before the first robot those delays make late (or early) is free:
+    /// every request up to then is bit-identical, including the decisions made while the
+    /// changed tasks are under way (at least five of them, so the check is not empty).
+    #[test]
+    fn future_delays_do_not_reach_policies() {
+        for (seed, j) in [(11, 0), (12, 30), (13, 90)] {
+            let a = recorded(Told::Planned, seed, j, false);
+            let b = recorded(Told::Planned, seed, j, true);
+            assert_eq!(a.decisions[..j], b.decisions[..j], "seed {seed}: same draws before {j}");
+            assert_ne!(a.decisions[j].2, b.decisions[j].2, "seed {seed}: the draws differ at {j}");
+            let (pa, pb, after_j) = prefixes(&a, &b, j);
+            assert!(after_j >= 5, "seed {seed}, j {j}: only {after_j} requests after decision j");
+            assert_eq!(pa, pb, "seed {seed}, j {j}");
+        }
+    }
+
+    /// The check above is sensitive: the same runs with the realised remaining times (the
+    /// delay counted before it happens) show the policy different requests before that event,
+    /// because the robot given task `j` reports a remaining time that contains its delay.
+    #[test]
+    fn realised_remaining_times_would_leak() {
+        for (seed, j) in [(11, 0), (12, 30), (13, 90)] {
+            let a = recorded(Told::Realised, seed, j, false);
+            let b = recorded(Told::Realised, seed, j, true);
+            let (pa, pb, after_j) = prefixes(&a, &b, j);
+            assert!(after_j >= 1, "seed {seed}, j {j}: no request after decision j");
+            assert_eq!(pa[..=j], pb[..=j], "seed {seed}: the requests before the draw agree");
+            assert_ne!(pa, pb, "seed {seed}, j {j}: a leaking loop must be caught");
+        }
+    }
+
+    /// `simulate` draws `config.noise` from the run's noise stream: `paper` and `exp:0.3`
+    /// change the makespan, not MPDM's decisions (it reads no remaining time), and a seed
+    /// gives the same run twice.
+    #[test]
+    fn noise_models_delay_tasks() {
+        let layout = open(64, 64);
+        let tasks = generate_tasks(&layout, TaskMode::Gaussian, 200, 5).unwrap();
+        let run = |noise: NoiseModel| {
+            let config = SimConfig { robots: 20, seed: 5, noise, ..SimConfig::default() };
+            simulate(&layout, &Direct, &Mpdm, &tasks, &config, None).unwrap()
+        };
+        let none = run(NoiseModel::None);
+        let paper = run(NoiseModel::Paper);
+        let exp = run(NoiseModel::Exponential { factor: 0.3 });
+        assert!(none.makespan < paper.makespan && paper.makespan < exp.makespan);
+        assert_eq!(exp, run(NoiseModel::Exponential { factor: 0.3 }));
+        assert_eq!(none.decisions, exp.decisions);
     }
 
     /// The same seed gives the same tasks and starts for every policy, so policies are compared

@@ -11,7 +11,7 @@ use clap::Parser;
 use dcmrta_alloc::{Mpdm, Policy, Rbts};
 use dcmrta_nav::{Connectivity, Direct, DistanceOracle, GridNav};
 use dcmrta_policy::{Card, Network, NetworkPolicy, golden};
-use dcmrta_sim::{SimConfig, TaskMode, generate_tasks, simulate};
+use dcmrta_sim::{NoiseModel, SimConfig, TaskMode, generate_tasks, simulate};
 use dcmrta_train::train::run_parallel;
 use dcmrta_train::{Checkpoint, Setting, TrainConfig, Trainer};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -158,8 +158,13 @@ fn validate(
         let st = &settings[s];
         let tasks = generate_tasks(&st.layout, TaskMode::Gaussian, args.tasks, seed)
             .map_err(|e| e.to_string())?;
-        let config =
-            SimConfig { robots: st.robots, queue: args.queue, seed, noise: false, starts: None };
+        let config = SimConfig {
+            robots: st.robots,
+            queue: args.queue,
+            seed,
+            noise: NoiseModel::None,
+            starts: None,
+        };
         simulate(&st.layout, st.nav.as_ref(), policy, &tasks, &config, None)
             .map(|r| r.ttd)
             .map_err(|e| e.to_string())

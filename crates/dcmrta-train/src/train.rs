@@ -24,7 +24,7 @@ use dcmrta_layout::Layout;
 use dcmrta_nav::DistanceOracle;
 use dcmrta_policy::features::{FREE_FEATURES, ROBOT_FEATURES, TASK_FEATURES};
 use dcmrta_policy::{Dense, Init, Network};
-use dcmrta_sim::{SimConfig, SimError, TaskMode, generate_tasks};
+use dcmrta_sim::{NoiseModel, SimConfig, SimError, TaskMode, generate_tasks};
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
@@ -276,7 +276,7 @@ impl Trainer {
                 robots: setting.robots,
                 queue: self.config.queue,
                 seed,
-                noise: false,
+                noise: NoiseModel::None,
                 starts: None,
             };
             episode(&setting.layout, setting.nav.as_ref(), &net, &tasks, &config)
@@ -497,7 +497,13 @@ mod tests {
                 .map(|i| {
                     let seed = 5_000_000 + i;
                     let tasks = generate_tasks(&s.layout, TaskMode::Gaussian, 40, seed).unwrap();
-                    let cfg = SimConfig { robots: 4, queue: 5, seed, noise: false, starts: None };
+                    let cfg = SimConfig {
+                        robots: 4,
+                        queue: 5,
+                        seed,
+                        noise: NoiseModel::None,
+                        starts: None,
+                    };
                     simulate(&s.layout, s.nav.as_ref(), &policy, &tasks, &cfg, None).unwrap().ttd
                 })
                 .sum()

@@ -15,8 +15,9 @@
 //! at top speed (slowing to stop on its goal); ORCA (or nothing) turns preferred velocities
 //! into velocities; positions advance; collisions are counted; robots within the goal
 //! tolerance of their pickup start carrying (their TTD is the time since assignment), robots at
-//! their drop become free and are given a task at once, in id order, by the same dispatcher as
-//! the event-driven simulator. Policies see A* distances from the cell each robot is in.
+//! their drop become free (after standing there for the task's delay, if the run's noise model
+//! draws one) and are given a task at once, in id order, by the same dispatcher as the
+//! event-driven simulator. Policies see A* distances from the cell each robot is in.
 //!
 //! A robot whose remaining A* distance has not shrunk by half a cell for `stuck_after` seconds
 //! counts as stuck: it re-plans from where it is and wanders off its path in a seeded random
@@ -192,6 +193,28 @@ mod tests {
         assert!(!m.incomplete, "{m:?}");
         assert_eq!(m.completed, 500);
         assert!(r.makespan < 1000.0, "{}", r.makespan);
+    }
+
+    /// The continuous modes apply the noise model as a wait at the drop: with `exp:0.3` every
+    /// task is still delivered, later, and the same seed gives the same run; `none` draws
+    /// nothing, so the robots wander as they would without a model.
+    #[test]
+    fn noise_models_delay_continuous_runs() {
+        let layout = builtin("gen:24x24").unwrap();
+        let tasks = generate_tasks(&layout, TaskMode::Regions, 40, 3).unwrap();
+        let nav = GridNav::new(Arc::new(layout.clone()), Connectivity::Four);
+        let go = |noise: crate::NoiseModel| {
+            let config = SimConfig { robots: 8, queue: 10, seed: 3, noise, starts: None };
+            let motion = MotionConfig::new(MotionMode::Orca);
+            simulate_motion(&layout, &nav, &Mpdm, &tasks, &config, &motion, None).unwrap()
+        };
+        let none = go(crate::NoiseModel::None);
+        let exp = go(crate::NoiseModel::Exponential { factor: 0.3 });
+        assert_eq!(none, run(&layout, MotionMode::Orca, 8, &tasks, 3));
+        let m = exp.motion.as_ref().unwrap();
+        assert!(!m.incomplete && m.completed == 40, "{m:?}");
+        assert!(exp.makespan > none.makespan, "{} vs {}", exp.makespan, none.makespan);
+        assert_eq!(exp, go(crate::NoiseModel::Exponential { factor: 0.3 }));
     }
 
     #[test]

@@ -39,6 +39,11 @@ pub(super) struct Mover {
     pub entered: f64,
     /// Its task's length, pickup to drop.
     pub l: f64,
+    /// How much longer than planned its task takes (the run's noise model), spent standing at
+    /// the drop once there.
+    pub delay: f64,
+    /// Once at its drop, when it is done there.
+    pub dwell_until: Option<f64>,
     /// Its progress towards the current goal (A* distance), and its wandering once stuck.
     pub progress: Progress,
 }
@@ -56,6 +61,8 @@ impl Mover {
             assigned_at: 0.0,
             entered: 0.0,
             l: 0.0,
+            delay: 0.0,
+            dwell_until: None,
             progress: Progress::new(),
         }
     }

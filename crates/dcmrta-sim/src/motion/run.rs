@@ -12,6 +12,7 @@ use super::paths::{Site, cell_of};
 use super::{step, stuck};
 use crate::config::{SimConfig, SimError, prepare};
 use crate::dispatch::{Assignment, Dispatcher, initial_states};
+use crate::noise::NoiseModel;
 use crate::report::{MotionStats, Totals};
 use crate::rng::{Stream, stream};
 use crate::trace::{Frame, Observer, RobotFrame, RobotPhase};
@@ -36,7 +37,9 @@ pub(super) struct Run<'a> {
     free: Vec<usize>,
     /// The visible queue and the policy.
     dispatcher: Dispatcher<'a>,
-    /// Draws the directions stuck robots wander in.
+    /// How much longer than planned tasks take.
+    noise: NoiseModel,
+    /// The run's noise stream: the directions stuck robots wander in and the tasks' delays.
     wander_rng: ChaCha8Rng,
     /// Overlaps and wall contacts carried from step to step.
     collisions: Collisions,
@@ -83,6 +86,7 @@ impl<'a> Run<'a> {
             states: initial_states(&starts),
             free: (0..starts.len()).collect(),
             dispatcher,
+            noise: config.noise,
             wander_rng: stream(config.seed, Stream::Noise),
             collisions: Collisions::new(starts.len(), frame_every.is_some()),
             stats: MotionStats::new(site.motion),
@@ -138,9 +142,12 @@ impl<'a> Run<'a> {
                 break;
             }
             refresh_states(&mut self.states, &self.movers, self.site.nav);
-            let Assignment { task, l, entered, k: _ } =
+            let Assignment { task, l, entered, k } =
                 self.dispatcher.assign(self.now, i, &self.states, observer)?;
             let m = &mut self.movers[i];
+            // Drawn now, in hand-out order, for determinism; policies never see it (see
+            // `refresh_states`), only its effect once the robot is late.
+            m.delay = self.noise.delay(k + l, &mut self.wander_rng);
             m.set_course(self.site.course(m.cell, task.origin)?, self.now);
             m.phase = Phase::ToPickup;
             m.task = Some(task);
@@ -204,7 +211,18 @@ impl<'a> Run<'a> {
         let (site, now) = (self.site, self.now);
         for (i, m) in self.movers.iter_mut().enumerate() {
             let (Some(task), Some(goal)) = (m.task, m.goal()) else { continue };
-            if !stuck::arrived(m, goal, now, site.motion) {
+            if let Some(until) = m.dwell_until {
+                // At the drop, spending the task's delay: done once it has passed.
+                if now < until {
+                    continue;
+                }
+                self.stats.completed += 1;
+                self.makespan = now;
+                m.phase = Phase::Idle;
+                m.task = None;
+                m.dwell_until = None;
+                self.free.push(i);
+            } else if !stuck::arrived(m, goal, now, site.motion) {
                 if stuck::track_progress(m, goal, now, site, &mut self.wander_rng)? {
                     self.stats.stuck_events += 1;
                 }
@@ -213,6 +231,9 @@ impl<'a> Run<'a> {
                 self.waits.push(now - m.entered);
                 m.phase = Phase::ToDrop;
                 m.set_course(site.course(task.origin, task.destination)?, now);
+            } else if m.delay > 0.0 {
+                // At the drop later than planned: the task's delay is spent standing here.
+                m.dwell_until = Some(now + m.delay);
             } else {
                 self.stats.completed += 1;
                 self.makespan = now;
@@ -226,7 +247,9 @@ impl<'a> Run<'a> {
 }
 
 /// Updates what policies see: each robot's cell, remaining time (A* distance to its goal, plus
-/// the task length while driving to the pickup) and destination.
+/// the task length while driving to the pickup) and destination. The remaining time is the
+/// plan's estimate from where the robot is: a task's delay is not in it (a robot spending its
+/// delay at the drop is 0 s from done).
 fn refresh_states(states: &mut [RobotState], movers: &[Mover], nav: &dyn DistanceOracle) {
     for (s, m) in states.iter_mut().zip(movers) {
         s.position = m.cell;
