@@ -16,7 +16,8 @@ pub enum Stream {
     Starts = 2,
     /// The policy's own randomness (the random baseline, sampling policies).
     Policy = 3,
-    /// Execution-time noise.
+    /// Execution-time noise: the tasks' delays ([`crate::NoiseModel`]) and, in the continuous
+    /// modes, the directions stuck robots wander in.
     Noise = 4,
 }
 
