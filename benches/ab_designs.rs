@@ -15,10 +15,11 @@
 //!   whose per-decision comparison is biased by interference: how often it points the wrong
 //!   way, and that its report carries the warning.
 //!
-//!   cargo bench --bench ab_designs [-- [--aa N] [--ab N] [--hours H,H,..] [--window S]
-//!                                      [--burn-in S] [--seed-offset K] [--csv FILE]
-//!                                      [--curve FILE]]
-//!   (default: --aa 200 --ab 100 --hours 2,4,8,16 --window 600 --burn-in 120)
+//! ```text
+//! cargo bench --bench ab_designs [-- [--aa N] [--ab N] [--hours H,H,..] [--window S]
+//!     [--burn-in S] [--seed-offset K] [--csv FILE] [--curve FILE]]
+//! (default: --aa 200 --ab 100 --hours 2,4,8,16 --window 600 --burn-in 120)
+//! ```
 //!
 //! Seeds: truth runs use K+7001.., A/A K+8001.., A/B K+9001.., the negative control K+9501..
 //! (K = `--seed-offset`, default 0); none is an evaluation seed of the paper's tables or a
@@ -342,7 +343,7 @@ fn main() {
 fn curve_csv(curves: &[(String, Vec<(f64, f64)>)], aa: &[(f64, f64)]) -> String {
     let mut text = String::from("simulated_hours");
     for (label, _) in curves {
-        text += &format!(",agrees_{}", label.replace(' ', "_").replace('/', "_"));
+        text += &format!(",agrees_{}", label.replace([' ', '/'], "_"));
     }
     text += ",aa_false_positive_rate\n";
     for (i, (hours, rate)) in aa.iter().enumerate() {

@@ -18,6 +18,11 @@
 #                                must reach it
 #   DCMRTA_BIN=PATH              run this binary instead (e.g. another commit's build, to
 #                                compare; with DCMRTA_LOG_MODE= empty no --log-mode is passed)
+#   DCMRTA_CEILING=ROUNDS        also start the ceiling (benches/ceiling.rs: minimal axum +
+#                                serde_json, the same typed body, a straight-line argmin) and
+#                                run wrk against it and the service alternately, ROUNDS times
+#                                each, DURATION seconds per run; prints every run, the medians
+#                                and the ratio service / ceiling
 #
 # Answered decisions are the service's own count of 200 answers on /v1/allocate (the warm-up
 # request included); logged ones are the table's rows less the preseeded ones. The script fails
@@ -113,7 +118,42 @@ done = function(summary, latency, requests)
 end
 LUA
 echo "$bin, log mode ${mode:-default}, $connections connections, ${duration} s, policy $policy, $fleet robots"
-wrk -t1 -c"$connections" -d"${duration}s" --latency -s "$work/post.lua" "$url/v1/allocate" | tail -1
+rounds="${DCMRTA_CEILING:-0}"
+if [ "$rounds" -gt 0 ]; then
+  ceiling_bin="$(cargo bench --quiet --bench ceiling --no-run --message-format=json 2> /dev/null \
+    | python3 -c 'import json,sys; print([m["executable"] for m in map(json.loads, sys.stdin) if m.get("executable")][-1])')"
+  "$ceiling_bin" 127.0.0.1:0 > "$work/ceiling.out" 2> "$work/ceiling.err" &
+  ceiling=$!
+  trap 'kill "$server" "$ceiling" 2> /dev/null || true; rm -rf "$work"' EXIT
+  for _ in $(seq 100); do grep -q "listening on" "$work/ceiling.out" 2> /dev/null && break; sleep 0.1; done
+  ceiling_url="$(sed -n 's/.*listening on \(http:\/\/[^ ]*\).*/\1/p' "$work/ceiling.out" | head -1)"
+  curl -sS "$ceiling_url/v1/allocate" -H 'content-type: application/json' -d "$body" | grep -q task_id \
+    || { echo "the ceiling did not answer" >&2; exit 1; }
+  : > "$work/runs.txt"
+  for round in $(seq "$rounds"); do
+    for who in ceiling service; do
+      target="$url"; [ "$who" = service ] || target="$ceiling_url"
+      line="$(wrk -t1 -c"$connections" -d"${duration}s" --latency -s "$work/post.lua" "$target/v1/allocate" | tail -1)"
+      echo "round $round $who: $line"
+      echo "$who $line" >> "$work/runs.txt"
+    done
+  done
+  python3 - "$work/runs.txt" <<'PY'
+import re, statistics, sys
+runs = {"ceiling": [], "service": []}
+for line in open(sys.argv[1]):
+    who = line.split()[0]
+    m = re.search(r"([\d.]+) req/s, p50 ([\d.]+) ms, p99 ([\d.]+) ms", line)
+    runs[who].append(tuple(float(x) for x in m.groups()))
+med = {w: [statistics.median(r[i] for r in v) for i in range(3)] for w, v in runs.items()}
+for w in ("ceiling", "service"):
+    print(f"median {w}: {med[w][0]:.0f} req/s, p50 {med[w][1]:.2f} ms, p99 {med[w][2]:.2f} ms")
+print(f"service / ceiling: {med['service'][0] / med['ceiling'][0]:.2f} of the req/s")
+PY
+  kill "$ceiling" 2> /dev/null || true
+else
+  wrk -t1 -c"$connections" -d"${duration}s" --latency -s "$work/post.lua" "$url/v1/allocate" | tail -1
+fi
 # Answers by status and the decision log's counters, from the service's own metrics.
 curl -sS "$url/metrics" > "$work/metrics.txt"
 grep -E '^dcmrta_(http_requests_total\{route="/v1/allocate"|decision_log_(refused|dropped|lost)_total)' "$work/metrics.txt"

@@ -7,7 +7,8 @@
 //!
 //!   cargo bench --bench ws_roundtrip [-- POLICY [ROUND_TRIPS]]      (default: mpdm 20000)
 //!
-//! With `DCMRTA_WS_URL=ws://HOST:PORT/v1/ws` it measures that running service instead.
+//! With `DCMRTA_WS_URL=ws://HOST:PORT/v1/ws` it measures that running service instead; with
+//! `DCMRTA_WS_ECHO=1` as well, any text answer counts (the ceiling's echo, benches/ceiling.rs).
 //!
 //! A bench binary rather than criterion: the quantity is a latency distribution over a live
 //! connection to another process, which criterion's sampling does not model.
@@ -69,6 +70,12 @@ fn message_tail(policy: &str, fleet: u32) -> String {
 type Socket =
     tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
 
+/// Whether an answer is what the server should give: a decision, or with `DCMRTA_WS_ECHO=1`
+/// (the ceiling's echo) any text.
+fn is_answer(text: &str) -> bool {
+    text.contains("\"type\":\"decision\"") || std::env::var_os("DCMRTA_WS_ECHO").is_some()
+}
+
 /// Sends `text` and waits for its answer, which must be a decision.
 async fn round_trip(socket: &mut Socket, text: String) -> Duration {
     let started = Instant::now();
@@ -76,7 +83,7 @@ async fn round_trip(socket: &mut Socket, text: String) -> Duration {
     loop {
         match socket.next().await.unwrap().unwrap() {
             Message::Text(t) => {
-                assert!(t.contains("\"type\":\"decision\""), "not a decision: {t}");
+                assert!(is_answer(&t), "not a decision: {t}");
                 return started.elapsed();
             }
             Message::Ping(_) | Message::Pong(_) => {}
@@ -157,7 +164,7 @@ fn main() {
         }
         while answered < sent {
             let Message::Text(t) = stream.next().await.unwrap().unwrap() else { continue };
-            assert!(t.contains("\"type\":\"decision\""), "not a decision: {t}");
+            assert!(is_answer(&t), "not a decision: {t}");
             answered += 1;
             if Instant::now() < deadline {
                 seq += 1;
