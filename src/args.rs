@@ -60,7 +60,8 @@ pub struct AbArgs {
     #[arg(long)]
     pub experiment: String,
     /// The fleet id sent with every request (needed by experiments whose unit is `fleet`:
-    /// the whole run then goes to one arm).
+    /// the whole run then goes to one arm; a switchback gives every fleet its own order of
+    /// arms and its own clock, so a second run of one switchback needs another fleet id).
     #[arg(long)]
     pub fleet: Option<String>,
     /// Built-in layout name or a layout file, as for `sim`.
