@@ -52,20 +52,25 @@ pub fn run(args: &FleetArgs) -> Result<(), CliError> {
     let topics = format!("{}/v2/{}/+/…", args.mqtt.interface, args.mqtt.manufacturer);
     let map = frame.map_id().to_owned();
     runtime
-        .block_on(dcmrta_fleet::run(
-            config,
-            layout,
-            nav,
-            frame,
-            policy,
-            move |address| {
-                // Tests and scripts wait for this line (and read the port from it).
-                println!(
-                    "dcmrta fleet listening on http://{address} (policy {policy_name}, map {map}, broker {mqtt}, topics {topics})"
-                );
-            },
-            stop_signal(),
-        ))
+        .block_on(async {
+            // Registered inside the runtime and before the port is announced.
+            let signal = stop_signal();
+            dcmrta_fleet::run(
+                config,
+                layout,
+                nav,
+                frame,
+                policy,
+                move |address| {
+                    // Tests and scripts wait for this line (and read the port from it).
+                    println!(
+                        "dcmrta fleet listening on http://{address} (policy {policy_name}, map {map}, broker {mqtt}, topics {topics})"
+                    );
+                },
+                signal,
+            )
+            .await
+        })
         .map_err(|e| match e {
             FleetError::Database(e) => {
                 CliError::Usage(format!("database {}: {e}", redact(&args.database_url)))

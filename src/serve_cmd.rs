@@ -91,12 +91,14 @@ async fn serve(args: &ServeArgs, shipped: Shipped) -> Result<(), CliError> {
     let address = listener
         .local_addr()
         .map_err(|e| CliError::Usage(format!("cannot listen on {}: {e}", args.listen)))?;
+    // Registered before the port is announced: a SIGTERM from then on stops gracefully.
+    let signal = stop_signal();
     // Tests and scripts read this line to find a port chosen with `:0`.
     println!("dcmrta serve: listening on http://{address}");
     let stop = {
         let drain = Arc::clone(&drain);
         async move {
-            stop_signal().await;
+            signal.await;
             tracing::info!(
                 websocket_sessions = drain.open(),
                 "stopping: finishing requests and WebSocket sessions"
@@ -140,25 +142,37 @@ pub(crate) fn init_logging(format: &str) {
     };
 }
 
-/// Resolves on SIGTERM or Ctrl-C.
-pub(crate) async fn stop_signal() {
-    let ctrl_c = async {
-        let _ = tokio::signal::ctrl_c().await;
-    };
+/// A future that resolves on SIGTERM or Ctrl-C (SIGINT). The handlers are registered when
+/// this is called, not when the future is first polled, so a signal that arrives while the
+/// caller is still starting (after it announced its port, before it waits) is kept rather than
+/// killing the process by the default action. Call it inside the runtime, before announcing.
+pub(crate) fn stop_signal() -> impl std::future::Future<Output = ()> + Send + 'static {
     #[cfg(unix)]
-    let term = async {
-        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(mut s) => {
-                s.recv().await;
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        let mut term = signal(SignalKind::terminate()).ok();
+        let mut interrupt = signal(SignalKind::interrupt()).ok();
+        async move {
+            tokio::select! {
+                () = received(term.as_mut()) => {}
+                () = received(interrupt.as_mut()) => {}
             }
-            Err(_) => std::future::pending::<()>().await,
         }
-    };
+    }
     #[cfg(not(unix))]
-    let term = std::future::pending::<()>();
-    tokio::select! {
-        () = ctrl_c => {}
-        () = term => {}
+    async {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}
+
+/// Resolves when `signal` is received; never without a handler.
+#[cfg(unix)]
+async fn received(signal: Option<&mut tokio::signal::unix::Signal>) {
+    match signal {
+        Some(s) => {
+            s.recv().await;
+        }
+        None => std::future::pending::<()>().await,
     }
 }
 

@@ -202,3 +202,18 @@ fn sigterm_drains_open_websockets() {
     decided.sort();
     assert_eq!(logged, decided);
 }
+
+/// A SIGTERM that arrives as soon as the port is announced stops the service gracefully (exit
+/// 0): the handler is registered before the announcement, not when the server first waits for
+/// it, where such a signal killed the process by the default action. That window is short, so
+/// this catches a regression only now and then (a loaded CI machine met it once); ten rounds
+/// widen the net.
+#[test]
+fn sigterm_right_after_the_port_is_announced_stops_gracefully() {
+    let dir = temp_dir("early-sigterm");
+    for round in 0..10 {
+        let server = Server::start(&sqlite_url(&dir), &[]);
+        let status = server.stop();
+        assert!(status.success(), "round {round}: {status:?}");
+    }
+}
