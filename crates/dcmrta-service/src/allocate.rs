@@ -309,22 +309,18 @@ impl Scene {
             uuid::Uuid::new_v7(uuid::Timestamp::now(uuid::timestamp::context::NoContext))
                 .to_string();
         let robot = self.robots[free];
-        let fleet = self.fleet.as_deref().unwrap_or_default();
-        let mut window = None;
-        let mut analysed = true;
-        let arm = self.experiment.as_ref().map(|e| match e.unit {
-            Unit::Switchback => {
-                // Checked present at parsing.
-                let (arm, w, counted) =
-                    super::experiments::switchback_for(e, fleet, self.time_s.unwrap_or(0.0));
-                window = Some(w);
-                analysed = counted;
-                arm
-            }
-            Unit::Robot => super::experiments::arm_for(e, &robot.id.to_string()),
-            Unit::Fleet => super::experiments::arm_for(e, fleet),
-            Unit::Request => super::experiments::arm_for(e, &decision_id),
+        // A switchback's `time_s` was checked present at parsing.
+        let route = self.experiment.as_ref().map(|e| {
+            let fleet = self.fleet.as_deref().unwrap_or_default();
+            dcmrta_stats::assign::route(
+                e,
+                fleet,
+                robot.id,
+                &decision_id,
+                self.time_s.unwrap_or(0.0),
+            )
         });
+        let arm = route.map(|r| r.arm);
         let resolved = &self.policies[arm.unwrap_or(0)];
         let policy = resolved.policy.as_ref();
         let oracle = self.entry.oracle();
@@ -392,8 +388,8 @@ impl Scene {
             arm: decision.arm.clone(),
             fleet: self.fleet.clone(),
             time_s: self.time_s,
-            window_index: window,
-            analysed,
+            window_index: route.and_then(|r| r.window),
+            analysed: route.is_none_or(|r| r.analysed),
         };
         state.metrics.decision(&decision.policy, start.elapsed());
         Ok((decision, row))

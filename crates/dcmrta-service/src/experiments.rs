@@ -12,7 +12,8 @@
 //! - `robot`: the hash of the free robot's id (in decimal);
 //! - `request`: the hash of the decision id (a fresh UUID), every decision drawn on its own.
 //!
-//! The arm depends on nothing but the request and the experiment, so every replica routes a
+//! The rule is [`dcmrta_stats::assign::route`]: the arm depends on nothing but the request and
+//! the experiment, so every replica routes a
 //! unit to the same arm without sharing memory. `robot` and `request` let arms that share a
 //! fleet interfere (each arm's decisions change what the other's robots can take next), so
 //! creating one needs `allow_interference`, and its report carries a warning.
@@ -32,9 +33,9 @@ use super::cache::{Cached, Expiring, stale_or_unavailable};
 use super::db::now_ms;
 use super::db::{Db, StoredExperiment};
 use super::problem::{ApiError, ProblemKind};
-use dcmrta_stats::assign::{MAX_SWITCHBACK_BLOCK, switchback_arm, window_of};
+use dcmrta_stats::assign::MAX_SWITCHBACK_BLOCK;
+pub use dcmrta_stats::assign::MAX_WINDOW_S;
 use dcmrta_stats::report::DEFAULT_PLANNED_UNITS;
-use dcmrta_stats::{arm_index, unit_hash};
 
 /// Most arms of one experiment.
 pub const MAX_ARMS: usize = 16;
@@ -42,8 +43,6 @@ pub const MAX_ARMS: usize = 16;
 pub const MAX_WEIGHT: u32 = 1_000_000;
 /// Default minimum number of outcomes per arm before a report calls a winner.
 pub const DEFAULT_MIN_OUTCOMES: u64 = 30;
-/// Longest switchback window, in seconds (a week).
-pub const MAX_WINDOW_S: f64 = 604_800.0;
 /// Most units per arm of a fixed horizon.
 pub const MAX_PLANNED_UNITS: u64 = 1_000_000;
 
@@ -97,20 +96,6 @@ pub fn check_running(e: &Experiment) -> Result<(), ApiError> {
             ),
         )),
     }
-}
-
-/// The index of the arm of `e` that `unit` is assigned to ([`dcmrta_stats::assign`]).
-pub fn arm_for(e: &Experiment, unit: &str) -> usize {
-    arm_index(e.arms.iter().map(|a| a.weight), unit_hash(&e.name, unit))
-}
-
-/// The arm of a switchback experiment `e` for `fleet` at `time_s`, the window and whether the
-/// decision is analysed (past the window's burn-in).
-pub fn switchback_for(e: &Experiment, fleet: &str, time_s: f64) -> (usize, i64, bool) {
-    let (window, analysed) =
-        window_of(time_s, e.window_s.unwrap_or(MAX_WINDOW_S), e.burn_in_s.unwrap_or(0.0));
-    let weights: Vec<u32> = e.arms.iter().map(|a| a.weight).collect();
-    (switchback_arm(&e.name, fleet, window, &weights), window, analysed)
 }
 
 fn invalid_design(detail: String) -> ApiError {

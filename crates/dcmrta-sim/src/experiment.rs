@@ -8,60 +8,22 @@
 use std::sync::Mutex;
 
 use dcmrta_alloc::{AllocationRequest, Choice, Policy, PolicyError};
-use dcmrta_api::{Experiment, Unit};
-use dcmrta_stats::assign::{switchback_arm, window_of};
+use dcmrta_api::Experiment;
+use dcmrta_stats::assign::{Route, route};
 use dcmrta_stats::report::{LoggedDecision, ReportInput, build_report};
-use dcmrta_stats::{arm_index, unit_hash};
 use rand::RngCore;
 
 use crate::config::SimError;
 use crate::report::{DecisionRecord, Report};
 use crate::trace::Observer;
 
-/// Where one decision was routed.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Routed {
-    arm: usize,
-    window: Option<i64>,
-    analysed: bool,
-}
-
-/// A policy that hands every decision to one arm's policy, chosen as the service chooses.
+/// A policy that hands every decision to one arm's policy, routed by the service's rule
+/// ([`route`]).
 struct Router<'a> {
     experiment: &'a Experiment,
     arms: &'a [&'a dyn Policy],
     fleet: &'a str,
-    weights: Vec<u32>,
-    routed: Mutex<Vec<Routed>>,
-}
-
-impl Router<'_> {
-    fn route(&self, request: &AllocationRequest<'_>, decision: usize) -> Routed {
-        let e = self.experiment;
-        let hashed = |unit: &str| arm_index(self.weights.iter().copied(), unit_hash(&e.name, unit));
-        match e.unit {
-            Unit::Switchback => {
-                let (window, analysed) = window_of(
-                    request.time,
-                    e.window_s.unwrap_or(f64::INFINITY),
-                    e.burn_in_s.unwrap_or(0.0),
-                );
-                let arm = switchback_arm(&e.name, self.fleet, window, &self.weights);
-                Routed { arm, window: Some(window), analysed }
-            }
-            Unit::Fleet => Routed { arm: hashed(self.fleet), window: None, analysed: true },
-            Unit::Robot => {
-                let id = request.robots.get(request.free_robot).map_or(0, |r| r.id);
-                Routed { arm: hashed(&id.to_string()), window: None, analysed: true }
-            }
-            // The service hashes a fresh decision UUID; a counter draws just as independently.
-            Unit::Request => Routed {
-                arm: hashed(&format!("decision-{decision}")),
-                window: None,
-                analysed: true,
-            },
-        }
-    }
+    routed: Mutex<Vec<Route>>,
 }
 
 impl Policy for Router<'_> {
@@ -75,7 +37,10 @@ impl Policy for Router<'_> {
         rng: &mut dyn RngCore,
     ) -> Result<Choice, PolicyError> {
         let mut routed = self.routed.lock().unwrap_or_else(|p| p.into_inner());
-        let r = self.route(request, routed.len());
+        let robot = request.robots.get(request.free_robot).map_or(0, |r| r.id);
+        // The service hashes a fresh decision UUID; a counter draws just as independently.
+        let decision = format!("decision-{}", routed.len());
+        let r = route(self.experiment, self.fleet, robot, &decision, request.time);
         routed.push(r);
         drop(routed);
         self.arms[r.arm].choose(request, rng)
@@ -131,13 +96,7 @@ where
             experiment.name
         )));
     }
-    let router = Router {
-        experiment,
-        arms,
-        fleet,
-        weights: experiment.arms.iter().map(|a| a.weight).collect(),
-        routed: Mutex::new(Vec::new()),
-    };
+    let router = Router { experiment, arms, fleet, routed: Mutex::new(Vec::new()) };
     let mut delays = Delays::default();
     let run = simulate(&router, &mut delays)?;
     let routed = router.routed.into_inner().unwrap_or_else(|p| p.into_inner());
@@ -162,9 +121,10 @@ mod tests {
     use std::sync::Arc;
 
     use dcmrta_alloc::Mpdm;
-    use dcmrta_api::Arm;
+    use dcmrta_api::{Arm, Unit};
     use dcmrta_layout::builtin;
     use dcmrta_nav::{Connectivity, GridNav};
+    use dcmrta_stats::assign::{switchback_arm, window_of};
 
     use super::*;
     use crate::{SimConfig, TaskMode, generate_tasks, simulate};

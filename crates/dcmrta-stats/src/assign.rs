@@ -1,5 +1,9 @@
 //! The assignment of A/B experiment units to arms: a hash of the experiment name and the
-//! unit id, so every replica routes a unit to the same arm without sharing memory.
+//! unit id, or the switchback window of the fleet's clock, so every replica routes a unit to
+//! the same arm without sharing memory. [`route`] is the rule the service applies to every
+//! request and `dcmrta_sim::experiment` to every simulated decision.
+
+use dcmrta_api::{Experiment, Unit};
 
 /// The assignment hash: 64-bit FNV-1a over the UTF-8 bytes of `experiment`, one 0 byte and
 /// `unit`, followed by the SplitMix64 finalizer (FNV-1a alone mixes its low bits poorly for
@@ -44,6 +48,47 @@ where
         last = i;
     }
     last
+}
+
+/// Longest switchback window, in seconds (a week).
+pub const MAX_WINDOW_S: f64 = 604_800.0;
+
+/// Where one decision of an experiment goes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Route {
+    /// Index of the arm, in the experiment's order.
+    pub arm: usize,
+    /// The switchback window of the decision.
+    pub window: Option<i64>,
+    /// Whether the analysis counts it (not in a switchback window's burn-in).
+    pub analysed: bool,
+}
+
+/// The arm of experiment `e` for one decision: by the switchback window of `time_s` (the
+/// fleet's clock) for `fleet`, or by [`unit_hash`] of the fleet id, the free robot's id (in
+/// decimal) or the decision's id.
+pub fn route(e: &Experiment, fleet: &str, robot: u32, decision: &str, time_s: f64) -> Route {
+    let hashed = |unit: &str| Route {
+        arm: arm_index(e.arms.iter().map(|a| a.weight), unit_hash(&e.name, unit)),
+        window: None,
+        analysed: true,
+    };
+    match e.unit {
+        Unit::Switchback => {
+            // A stored switchback always has its window (checked at creation).
+            let length = e.window_s.unwrap_or(MAX_WINDOW_S);
+            let (window, analysed) = window_of(time_s, length, e.burn_in_s.unwrap_or(0.0));
+            let weights: Vec<u32> = e.arms.iter().map(|a| a.weight).collect();
+            Route {
+                arm: switchback_arm(&e.name, fleet, window, &weights),
+                window: Some(window),
+                analysed,
+            }
+        }
+        Unit::Fleet => hashed(fleet),
+        Unit::Robot => hashed(&robot.to_string()),
+        Unit::Request => hashed(decision),
+    }
 }
 
 /// Largest total weight of a switchback experiment's arms: one block of windows holds every

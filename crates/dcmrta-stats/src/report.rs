@@ -169,12 +169,6 @@ fn fmt_p(p: f64) -> String {
     if p < 0.001 { "p < 0.001".to_owned() } else { format!("p = {p:.3}") }
 }
 
-fn sample(values: &[f64]) -> Sample {
-    let n = values.len();
-    let mean = if n == 0 { 0.0 } else { values.iter().sum::<f64>() / n as f64 };
-    Sample::from_moments(n as u64, mean, values.iter().map(|v| (v - mean).powi(2)).sum())
-}
-
 /// One arm's analysed units: their mean TTDs and throughputs.
 #[derive(Default)]
 struct ArmUnits {
@@ -211,7 +205,7 @@ fn analysed_units(e: &Experiment, input: &ReportInput, planned: u64) -> Vec<ArmU
         arm.ttd.push(u.mean_ttd.unwrap_or(0.0));
         let span = match e.unit {
             Unit::Switchback => analysed_s,
-            _ => u.first_s.zip(u.last_s).map(|(a, b)| b - a).filter(|s| *s > 0.0),
+            _ => u.first_s.zip(u.last_s).map(|(a, b)| b - a),
         };
         if let Some(span) = span.filter(|s| *s > 0.0) {
             arm.throughput.push(u.decisions as f64 * 3600.0 / span);
@@ -307,9 +301,9 @@ pub fn build_report(e: &Experiment, input: &ReportInput) -> Report {
     let ttd: Vec<Sample> = if per_decision {
         moments.iter().map(|m| m.unwrap_or(Sample { n: 0, mean: 0.0, var: 0.0 })).collect()
     } else {
-        units.iter().map(|u| sample(&u.ttd)).collect()
+        units.iter().map(|u| Sample::of(&u.ttd)).collect()
     };
-    let throughput: Vec<Sample> = units.iter().map(|u| sample(&u.throughput)).collect();
+    let throughput: Vec<Sample> = units.iter().map(|u| Sample::of(&u.throughput)).collect();
     let arms: Vec<ArmReport> = e
         .arms
         .iter()
@@ -593,7 +587,7 @@ mod tests {
         assert_eq!(r.arms[0].unit_mean_ttd, Some(10.75));
         let c = &r.comparisons[0];
         assert!((c.difference + 2.0).abs() < 1e-12, "{c:?}");
-        let w = welch(&sample(&ttd0[..4]), &sample(&ttd1)).unwrap();
+        let w = welch(&Sample::of(&ttd0[..4]), &Sample::of(&ttd1)).unwrap();
         assert_eq!((c.df, c.p_value), (w.df, w.p_value));
         assert!(c.df < 7.0, "df from 8 windows, not from 500 decisions: {c:?}");
         // 50..=53 decisions over 500 analysed seconds: 370.8 per hour on average; 63 for p1.

@@ -20,6 +20,13 @@ impl Sample {
         Sample { n, mean, var }
     }
 
+    /// The sample of `values` (mean 0 when empty).
+    pub fn of(values: &[f64]) -> Sample {
+        let n = values.len();
+        let mean = if n == 0 { 0.0 } else { values.iter().sum::<f64>() / n as f64 };
+        Sample::from_moments(n as u64, mean, values.iter().map(|v| (v - mean).powi(2)).sum())
+    }
+
     /// Half-width of the 95% confidence interval of the mean; `None` below 2 values.
     pub fn ci95_half_width(&self) -> Option<f64> {
         (self.n >= 2)
@@ -83,15 +90,11 @@ mod tests {
             28.2, 26.6, 20.1, 23.3, 25.2, 22.1, 17.7, 27.6, 20.6, 13.7, 23.2, 17.5, 20.6, 18.0,
             23.9, 21.6, 24.3, 20.4, 24.0, 13.2,
         ];
-        let sample = |v: &[f64]| {
-            let mean = v.iter().sum::<f64>() / v.len() as f64;
-            Sample::from_moments(v.len() as u64, mean, v.iter().map(|x| (x - mean).powi(2)).sum())
-        };
-        let w = welch(&sample(&b), &sample(&a)).unwrap();
+        let w = welch(&Sample::of(&b), &Sample::of(&a)).unwrap();
         close(w.t, -2.219_240_916, 1e-8);
         close(w.df, 24.496_223_124, 1e-7);
         close(w.p_value, 0.035_972_271, 1e-8);
-        assert!(welch(&Sample::from_moments(1, 1.0, 0.0), &sample(&a)).is_none());
+        assert!(welch(&Sample::from_moments(1, 1.0, 0.0), &Sample::of(&a)).is_none());
         assert!(
             welch(&Sample::from_moments(5, 1.0, 0.0), &Sample::from_moments(5, 1.0, 0.0)).is_none()
         );
