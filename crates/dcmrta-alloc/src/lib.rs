@@ -9,6 +9,7 @@
 //! Policies hold no per-run state (`&self`), so one instance can serve many simulations or
 //! requests at once; randomness comes from the caller's generator, which keeps runs seeded.
 
+mod assignment;
 mod baselines;
 mod lookahead;
 

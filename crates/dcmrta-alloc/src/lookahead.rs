@@ -1,9 +1,8 @@
 //! `lookahead`: a min-cost assignment over the robots that are free now or soon.
 
-use pathfinding::kuhn_munkres::kuhn_munkres_min;
-use pathfinding::matrix::Matrix;
 use rand::RngCore;
 
+use crate::assignment::Assignment;
 use crate::{AllocationRequest, Choice, Policy, PolicyError, argmax};
 
 /// Cost of a pairing the metric cannot connect: far above any real arrival time, small enough
@@ -26,6 +25,9 @@ const UNREACHABLE: i64 = 1 << 40;
 ///   what TTD counts; the times make the scores read as arrival times.
 /// - Score of task *t*: minus the optimal total cost when the free robot is fixed to *t*; the
 ///   largest score wins (ties: the oldest task), which is the optimal matching's choice.
+/// - The others are matched once over all tasks ([`Assignment`]); with the free robot on a
+///   task they leave unused their optimum stands, and for each task they use one augmenting
+///   path re-optimises them without it: exact optima, as one solve per task would give.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Lookahead {
     /// Only robots free within this many seconds are matched besides the free one; `None`
@@ -50,12 +52,13 @@ impl Policy for Lookahead {
         "lookahead"
     }
 
-    /// One Kuhn–Munkres solve per task, each `O(r² c)` for `r` matched others and
-    /// `c = tasks − 1` columns, plus the cost rows.
+    /// One Hungarian solve of the `r` matched others over the `n` tasks (`r` augmentations of
+    /// `r·n` steps), at most `r` re-optimisations without one task (one augmentation each),
+    /// and the cost matrix.
     fn cost(&self, robots: usize, tasks: usize) -> u64 {
         let r = self.matched_others(robots, tasks) as u64;
         let n = tasks as u64;
-        let solves = n.saturating_mul(r.saturating_mul(r)).saturating_mul(n.saturating_sub(1));
+        let solves = r.saturating_mul(r.saturating_add(1)).saturating_mul(n).saturating_mul(2);
         solves.saturating_add((r + 1).saturating_mul(n)).saturating_add(robots as u64)
     }
 
@@ -67,7 +70,7 @@ impl Policy for Lookahead {
         self.choose_until(request, rng, &|| false)
     }
 
-    /// Checks `stop` before each of its matchings.
+    /// Checks `stop` before each row of the matching and each re-optimisation.
     fn choose_until(
         &self,
         request: &AllocationRequest<'_>,
@@ -83,36 +86,48 @@ impl Policy for Lookahead {
             .filter(|&i| i != request.free_robot)
             .filter(|&i| self.horizon.is_none_or(|h| request.robots[i].remaining_time <= h))
             .collect();
-        others.sort_by(|&a, &b| {
+        // The `keep` soonest (ties by index, a total order): selected in linear time, then
+        // sorted.
+        let soonest = |&a: &usize, &b: &usize| {
             request.robots[a]
                 .remaining_time
                 .total_cmp(&request.robots[b].remaining_time)
                 .then(a.cmp(&b))
-        });
-        others.truncate(self.others.map_or(n - 1, |cap| cap.min(n - 1)));
+        };
+        let keep = self.others.map_or(n - 1, |cap| cap.min(n - 1));
+        if keep < others.len() {
+            if keep > 0 {
+                others.select_nth_unstable_by(keep - 1, soonest);
+            }
+            others.truncate(keep);
+        }
+        others.sort_unstable_by(soonest);
 
         let ms = |seconds: f64| (seconds * 1000.0).round() as i64;
-        let row = |robot: usize| -> Vec<i64> {
-            let r = &request.robots[robot];
-            let from = r.destination.unwrap_or(r.position);
-            request
-                .queue
-                .iter()
-                .map(|t| {
-                    request
-                        .nav
-                        .distance(from, t.origin)
-                        .map_or(UNREACHABLE, |d| ms(r.remaining_time.max(0.0) + d))
-                })
-                .collect()
-        };
-        let free_row = row(request.free_robot);
+        // The cost matrix, one column (task) at a time: one distance-field lookup per task.
+        // Row 0 is the free robot, rows 1..=r the others; row-major in `costs`.
+        let rows: Vec<usize> = std::iter::once(request.free_robot).chain(others).collect();
+        let froms: Vec<_> = rows
+            .iter()
+            .map(|&i| request.robots[i].destination.unwrap_or(request.robots[i].position))
+            .collect();
+        let mut costs = vec![0i64; rows.len() * n];
+        let mut d = Vec::with_capacity(rows.len());
+        for (t, task) in request.queue.iter().enumerate() {
+            request.nav.distances_to(task.origin, &froms, &mut d);
+            for (r, (&robot, dist)) in rows.iter().zip(&d).enumerate() {
+                let wait = request.robots[robot].remaining_time.max(0.0);
+                costs[r * n + t] = dist.map_or(UNREACHABLE, |dist| ms(wait + dist));
+            }
+        }
+        let (free_row, other_rows) = costs.split_at(n);
         if free_row.iter().all(|&c| c >= UNREACHABLE) {
             return Err(PolicyError::NoReachableTask { from: free.position });
         }
-        let other_rows: Vec<Vec<i64>> = others.iter().map(|&i| row(i)).collect();
-
-        // For each task the free robot could take, the best the others can do with the rest.
+        // The others' best matching over every task, then, for each task the free robot could
+        // take, the best they can do without it.
+        let rest =
+            Assignment::solve(other_rows, rows.len() - 1, n, stop).ok_or(PolicyError::Stopped)?;
         let scores: Vec<f64> = (0..n)
             .map(|t| {
                 if free_row[t] >= UNREACHABLE {
@@ -121,19 +136,7 @@ impl Policy for Lookahead {
                 if stop() {
                     return Err(PolicyError::Stopped);
                 }
-                let rest = if other_rows.is_empty() {
-                    0
-                } else {
-                    let columns: Vec<usize> = (0..n).filter(|&c| c != t).collect();
-                    let weights = Matrix::from_rows(
-                        other_rows
-                            .iter()
-                            .map(|r| columns.iter().map(|&c| r[c]).collect::<Vec<_>>()),
-                    )
-                    .expect("rows have equal length");
-                    kuhn_munkres_min(&weights).0
-                };
-                Ok(-((free_row[t] + rest) as f64) / 1000.0)
+                Ok(-((free_row[t] + rest.total_without(t)) as f64) / 1000.0)
             })
             .collect::<Result<_, _>>()?;
         let index = argmax(&scores).expect("the free robot reaches at least one task");
@@ -228,16 +231,15 @@ mod tests {
         assert_eq!(stopped, Err(PolicyError::Stopped));
     }
 
-    /// The cost grows with the matching: quartic without a cap, quadratic in the queue with
-    /// one.
+    /// The cost grows with the matching: cubic without a cap, linear in the queue with one.
     #[test]
     fn cost_follows_the_matching_size() {
         let free = Lookahead::default();
         assert_eq!(free.matched_others(1000, 1000), 999);
-        assert!(free.cost(1000, 1000) > 990_000_000_000);
+        assert!(free.cost(1000, 1000) > 1_990_000_000);
         let capped = Lookahead { horizon: None, others: Some(9) };
         assert_eq!(capped.matched_others(1000, 1000), 9);
-        assert_eq!(capped.cost(1000, 1000), 1000 * 81 * 999 + 10 * 1000 + 1000);
+        assert_eq!(capped.cost(1000, 1000), 2 * 9 * 10 * 1000 + 10 * 1000 + 1000);
         assert_eq!(free.matched_others(1, 5), 0);
         assert_eq!(free.cost(1, 1), 1 + 1);
     }

@@ -41,6 +41,21 @@ impl Connectivity {
         }
     }
 
+    /// A distance no path from `a` to `b` is shorter than: Manhattan for [`Connectivity::Four`],
+    /// octile for [`Connectivity::Eight`], the latter shrunk by 1e-6 of itself to stay below
+    /// the `f32` values a distance field stores (relative error ≤ 2⁻²⁴).
+    pub(crate) fn lower_bound(self, a: Cell, b: Cell) -> f64 {
+        let dx = f64::from(a.x.abs_diff(b.x));
+        let dy = f64::from(a.y.abs_diff(b.y));
+        match self {
+            Connectivity::Four => dx + dy,
+            Connectivity::Eight => {
+                let (lo, hi) = (dx.min(dy), dx.max(dy));
+                (hi - lo + std::f64::consts::SQRT_2 * lo) * (1.0 - 1e-6)
+            }
+        }
+    }
+
     /// The [`crate::DistanceOracle::metric_name`] of a grid oracle with this connectivity.
     pub fn metric_name(self) -> &'static str {
         match self {

@@ -177,6 +177,29 @@ impl DistanceOracle for GridNav {
         }
     }
 
+    /// One field for all starts, read in time order: a start is skipped when its time plus
+    /// a lower bound of its distance (Manhattan on the 4-connected grid, octile on the
+    /// 8-connected one, shrunk by 1e-6 for the field's `f32` rounding) cannot beat the best
+    /// arrival so far, and the scan ends when the time alone cannot. Skipped starts arrive no
+    /// earlier than the best, so the minimum is the same number.
+    fn earliest_arrival(&self, to: Cell, starts: &[(f64, Cell)]) -> Option<f64> {
+        debug_assert!(starts.is_sorted_by(|a, b| a.0 <= b.0), "starts are not sorted by time");
+        let field = self.field(to)?;
+        let mut best = f64::INFINITY;
+        for &(t, from) in starts {
+            if t >= best {
+                break;
+            }
+            if t + self.conn.lower_bound(from, to) >= best {
+                continue;
+            }
+            if let Some(d) = field.get(from) {
+                best = best.min(t + d);
+            }
+        }
+        best.is_finite().then_some(best)
+    }
+
     fn path(&self, from: Cell, to: Cell) -> Option<Vec<Cell>> {
         self.field(to)?.path_from(from)
     }
@@ -382,6 +405,36 @@ mod tests {
                     // The graph is undirected: the field of `from` gives the same distance.
                     let back = nav.distance(to, from).unwrap();
                     prop_assert!((back - d).abs() < 1e-4);
+                }
+            }
+        }
+
+        /// The pruned earliest arrival is the plain minimum over every start, to the bit, and
+        /// the lower bound it prunes with never exceeds a distance.
+        #[test]
+        fn earliest_arrival_is_the_plain_minimum(
+            (layout, pairs) in random_case(),
+            times in proptest::collection::vec(0u32..40, 1..12),
+        ) {
+            let layout = Arc::new(layout);
+            for conn in CONNS {
+                let nav = GridNav::new(Arc::clone(&layout), conn);
+                let to = pairs[0].1;
+                let mut starts: Vec<(f64, Cell)> = pairs
+                    .iter()
+                    .zip(times.iter().cycle())
+                    .map(|(&(from, _), &t)| (f64::from(t) * 0.75, from))
+                    .collect();
+                starts.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let plain = starts
+                    .iter()
+                    .filter_map(|&(t, from)| nav.distance(from, to).map(|d| t + d))
+                    .fold(None, |best: Option<f64>, a| Some(best.map_or(a, |b| b.min(a))));
+                prop_assert_eq!(nav.earliest_arrival(to, &starts), plain);
+                for &(from, to) in &pairs {
+                    if let Some(d) = nav.distance(from, to) {
+                        prop_assert!(conn.lower_bound(from, to) <= d, "{:?} {}→{}", conn, from, to);
+                    }
                 }
             }
         }

@@ -36,6 +36,25 @@ pub trait DistanceOracle: Send + Sync {
         out.extend(froms.iter().map(|&f| self.distance(f, to)));
     }
 
+    /// The earliest arrival at `to` of robots that set off from `starts`, each a (start time,
+    /// cell): the least `time + distance(cell, to)`, or `None` if no start reaches `to`.
+    /// `starts` must be sorted by time, ascending, which lets an oracle stop once the times
+    /// alone reach the best arrival found; each distance is the one [`distance`] answers, so
+    /// the result is the same number as the plain minimum over all starts.
+    ///
+    /// [`distance`]: DistanceOracle::distance
+    fn earliest_arrival(&self, to: Cell, starts: &[(f64, Cell)]) -> Option<f64> {
+        debug_assert!(starts.is_sorted_by(|a, b| a.0 <= b.0), "starts are not sorted by time");
+        let cells: Vec<Cell> = starts.iter().map(|&(_, c)| c).collect();
+        let mut d = Vec::with_capacity(cells.len());
+        self.distances_to(to, &cells, &mut d);
+        starts
+            .iter()
+            .zip(&d)
+            .filter_map(|(&(t, _), d)| d.map(|d| t + d))
+            .fold(None, |best: Option<f64>, a| Some(best.map_or(a, |b| b.min(a))))
+    }
+
     /// A shortest path from `from` to `to`, both ends included, or `None` if unreachable.
     fn path(&self, from: Cell, to: Cell) -> Option<Vec<Cell>>;
 

@@ -1,6 +1,7 @@
 //! Decision latency of the learned policy: one `Policy::choose` (encode the request, run the
-//! network, pick the task), for the tract-run [`OnnxPolicy`] and the plain-Rust
-//! [`NetworkPolicy`], at hidden widths 32 and 64.
+//! network, pick the task) of an [`OnnxPolicy`] (which runs dcmrta's exports natively), beside
+//! the same decision with the network run by tract (`choose_tract`, the anchor), and the
+//! plain-Rust [`NetworkPolicy`], at hidden widths 32 and 64.
 //!
 //! - N = 10 tasks, M = 100 robots on layout A with A* (target: median ≤ 30 µs);
 //! - N = 64 tasks, M = 1000 robots on C-256 with A* (target: median ≤ 300 µs).
@@ -19,7 +20,10 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use dcmrta_alloc::{AllocationRequest, Policy, RobotState, Task};
 use dcmrta_layout::{Layout, builtin};
 use dcmrta_nav::{Connectivity, GridNav};
-use dcmrta_policy::{Init, Network, NetworkPolicy, OnnxPolicy, encode, export};
+use dcmrta_policy::net::masked_softmax;
+use dcmrta_policy::{
+    Init, Network, NetworkPolicy, OnnxPolicy, choice_from_probabilities, encode, export,
+};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
@@ -74,8 +78,20 @@ fn decisions(c: &mut Criterion) {
                 OnnxPolicy::from_bytes("onnx", &export(&net, None).expect("export")).expect("load");
             let plain = NetworkPolicy::new("plain", net);
             let mut rng = ChaCha8Rng::seed_from_u64(1);
+            assert_eq!(onnx.runtime(), "native");
             group.bench_function(format!("tract_run/{size}_H{hidden}"), |b| {
+                b.iter(|| black_box(onnx.tract_logits(black_box(&inputs)).expect("run")))
+            });
+            group.bench_function(format!("native_run/{size}_H{hidden}"), |b| {
                 b.iter(|| black_box(onnx.logits(black_box(&inputs)).expect("run")))
+            });
+            group.bench_function(format!("choose_tract/{size}_H{hidden}"), |b| {
+                b.iter(|| {
+                    let inputs = encode(black_box(&request)).expect("encode");
+                    let logits = onnx.tract_logits(&inputs).expect("run");
+                    let p = masked_softmax(&logits, &inputs.reachable);
+                    black_box(choice_from_probabilities(&p, &inputs.reachable).expect("choice"))
+                })
             });
             group.bench_function(format!("plain_forward/{size}_H{hidden}"), |b| {
                 b.iter(|| black_box(plain.network().logits(black_box(&inputs))))

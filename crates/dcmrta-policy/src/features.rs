@@ -6,7 +6,9 @@
 //! - per task, [`TASK_FEATURES`] = 7 values: origin x, y; destination x, y (cell centres);
 //!   `k`, the navigation distance from the free robot to the origin; `l`, the task length
 //!   (origin to destination); and `c`, the earliest time any *other* robot could reach the
-//!   origin (its remaining time plus its navigation distance from where it becomes free).
+//!   origin (its remaining time plus its navigation distance from where it becomes free;
+//!   [`dcmrta_nav::DistanceOracle::earliest_arrival`], which skips robots that cannot beat
+//!   the best found without changing the minimum).
 //!   The first six are the paper's (§IV-B); `c` is ours: it lets the network see what the
 //!   regret-based baseline sees (the fleet's alternative to the free robot), which the paper's
 //!   features only give through robot positions and straight lines. Last, `a` (also ours), the
@@ -107,10 +109,13 @@ pub fn encode_until(
     let free = *request.free()?;
     let s = scale(request.extent);
     let unreachable = 2.0 * s;
-    let others: Vec<usize> =
-        (0..request.robots.len()).filter(|&i| i != request.free_robot).collect();
-    let other_cells: Vec<Cell> = others.iter().map(|&i| request.robots[i].position).collect();
-    let mut d = Vec::with_capacity(others.len());
+    // The other robots as (time they can start, where), soonest first: what `c` minimises
+    // over, in the order that lets the oracle stop early.
+    let mut others: Vec<(f64, Cell)> = (0..request.robots.len())
+        .filter(|&i| i != request.free_robot)
+        .map(|i| (request.robots[i].remaining_time.max(0.0), request.robots[i].position))
+        .collect();
+    others.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
 
     // The look-ahead is deterministic and ignores the generator it is handed.
     let ahead = Lookahead { horizon: None, others: Some(LOOKAHEAD_OTHERS) }
@@ -121,14 +126,7 @@ pub fn encode_until(
     let mut reachable = Vec::with_capacity(request.queue.len());
     for (task, &score) in request.queue.iter().zip(&ahead) {
         let k = request.nav.distance(free.position, task.origin);
-        request.nav.distances_to(task.origin, &other_cells, &mut d);
-        let c = others
-            .iter()
-            .zip(&d)
-            .filter_map(|(&j, dist)| {
-                dist.map(|dist| request.robots[j].remaining_time.max(0.0) + dist)
-            })
-            .fold(f64::INFINITY, f64::min);
+        let c = request.nav.earliest_arrival(task.origin, &others).unwrap_or(f64::INFINITY);
         let l = request.nav.distance(task.destination, task.origin).unwrap_or(unreachable);
         let (ox, oy) = centre(task.origin);
         let (dx, dy) = centre(task.destination);

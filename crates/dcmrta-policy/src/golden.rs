@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::features::{FREE_FEATURES, Inputs, ROBOT_FEATURES, TASK_FEATURES};
 use crate::model::{ModelError, OnnxPolicy};
-use crate::net::Network;
+use crate::net::{Network, masked_softmax};
 
 /// How far a runtime may drift from the reference forward on a golden case.
 pub const GOLDEN_TOLERANCE: f32 = 1e-5;
@@ -164,7 +164,8 @@ pub fn golden(net: &Network, seed: u64) -> Golden {
 }
 
 /// Runs `policy` on every case of `golden_json` and returns the largest absolute difference
-/// from the recorded logits and probabilities (compare with [`GOLDEN_TOLERANCE`]).
+/// from the recorded logits and probabilities (compare with [`GOLDEN_TOLERANCE`]), over both
+/// tract's run and the policy's own runtime ([`OnnxPolicy::runtime`]) when that is another.
 pub fn check_golden(policy: &OnnxPolicy, golden_json: &str) -> Result<f32, ModelError> {
     let golden = Golden::from_json(golden_json)?;
     if let Some(h) = policy.hidden()
@@ -178,14 +179,21 @@ pub fn check_golden(policy: &OnnxPolicy, golden_json: &str) -> Result<f32, Model
     let mut worst = 0.0f32;
     for case in &golden.cases {
         let inputs = case.inputs();
-        let logits = policy.logits(&inputs)?;
-        let probabilities = policy.probabilities(&inputs)?;
-        let pairs =
-            logits.iter().zip(&case.logits).chain(probabilities.iter().zip(&case.probabilities));
-        for (a, b) in pairs {
-            let d = (a - b).abs();
-            // NaN compares false: make it the worst difference rather than hiding it.
-            worst = if d.is_nan() { f32::INFINITY } else { worst.max(d) };
+        let mut runs = vec![policy.tract_logits(&inputs)?];
+        if policy.runtime() != "tract" {
+            runs.push(policy.logits(&inputs)?);
+        }
+        for logits in runs {
+            let probabilities = masked_softmax(&logits, &inputs.reachable);
+            let pairs = logits
+                .iter()
+                .zip(&case.logits)
+                .chain(probabilities.iter().zip(&case.probabilities));
+            for (a, b) in pairs {
+                let d = (a - b).abs();
+                // NaN compares false: make it the worst difference rather than hiding it.
+                worst = if d.is_nan() { f32::INFINITY } else { worst.max(d) };
+            }
         }
     }
     Ok(worst)

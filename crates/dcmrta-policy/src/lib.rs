@@ -9,7 +9,8 @@
 //! - [`onnx`]: export of a network to ONNX bytes (opset 13, symbolic `N` and `M`), written
 //!   through tract-onnx's protobuf types.
 //! - [`model`]: [`OnnxPolicy`], the same greedy policy over an ONNX model that tract loads,
-//!   validates and optimises once; [`ModelError`].
+//!   validates and optimises once; a model that is exactly dcmrta's export
+//!   ([`onnx::network_of`]) then runs in the plain forward, any other in tract; [`ModelError`].
 //! - [`card`]: the [`Card`] of a shipped policy (how it was trained, how it scores).
 //! - [`golden`]: golden input/output pairs of a shipped policy and [`check_golden`].
 //! - [`shipped`](mod@shipped): the shipped policies' models and cards, compiled in.

@@ -30,7 +30,7 @@ use tract_onnx::prelude::{
 
 use crate::card::Card;
 use crate::features::{FREE_FEATURES, Inputs, ROBOT_FEATURES, TASK_FEATURES};
-use crate::net::masked_softmax;
+use crate::net::{Network, masked_softmax};
 use crate::onnx::{
     FORMAT_VERSION, INPUT_FREE, INPUT_ROBOTS, INPUT_TASKS, META_CARD, META_FORMAT, META_HIDDEN,
     OUTPUT_LOGITS,
@@ -113,6 +113,11 @@ pub struct OnnxPolicy {
     hidden: Option<usize>,
     card: Option<Card>,
     metadata: BTreeMap<String, String>,
+    /// The network, when the model is exactly dcmrta's export of one
+    /// ([`crate::onnx::network_of`]): decisions then run its plain-Rust forward, which computes
+    /// the same graph without tract's per-node overhead (tract still loads and probes the
+    /// model, and [`OnnxPolicy::tract_logits`] runs it).
+    native: Option<Arc<Network>>,
     /// Idle run states of the plan, reused across decisions: spawning a state per run
     /// allocates per node. A state holds no result between runs (tract resets it at the end
     /// of each), so reuse cannot change a decision; it is a cache, not per-run state.
@@ -143,6 +148,7 @@ impl OnnxPolicy {
             hidden,
             card,
             metadata,
+            native: crate::onnx::network_of(&proto).map(Arc::new),
             states: Arc::default(),
         };
         policy.probe()?;
@@ -174,8 +180,35 @@ impl OnnxPolicy {
         &self.metadata
     }
 
-    /// The logit of every task, from the model.
+    /// What runs this policy's decisions: `native` for a model that is dcmrta's export of a
+    /// network (its plain-Rust forward), `tract` for any other.
+    pub fn runtime(&self) -> &'static str {
+        if self.native.is_some() { "native" } else { "tract" }
+    }
+
+    /// The logit of every task, from the model, by [`OnnxPolicy::runtime`].
     pub fn logits(&self, inputs: &Inputs) -> Result<Vec<f32>, ModelError> {
+        match &self.native {
+            Some(net) => {
+                // What tract's shape check would refuse, refused before the forward indexes.
+                if inputs.tasks.len() != inputs.n() * TASK_FEATURES
+                    || !inputs.robots.len().is_multiple_of(ROBOT_FEATURES)
+                {
+                    return Err(ModelError::Inference(format!(
+                        "{} task values for {} tasks and {} robot values do not fit [N, {TASK_FEATURES}] and [M, {ROBOT_FEATURES}]",
+                        inputs.tasks.len(),
+                        inputs.n(),
+                        inputs.robots.len()
+                    )));
+                }
+                Ok(net.logits(inputs))
+            }
+            None => self.tract_logits(inputs),
+        }
+    }
+
+    /// The logit of every task, run by tract whatever the runtime.
+    pub fn tract_logits(&self, inputs: &Inputs) -> Result<Vec<f32>, ModelError> {
         let (n, m) = (inputs.n(), inputs.m());
         let fail = |e: tract_onnx::prelude::TractError| ModelError::Inference(format!("{e:#}"));
         let mut values: TVec<TValue> = tvec![];
@@ -218,7 +251,7 @@ impl OnnxPolicy {
         Ok(masked_softmax(&self.logits(inputs)?, &inputs.reachable))
     }
 
-    /// Runs a 1-task, 1-robot input: the model must answer one finite logit.
+    /// Runs a 1-task, 1-robot input through tract: the model must answer one finite logit.
     fn probe(&self) -> Result<(), ModelError> {
         let inputs = Inputs {
             tasks: vec![0.5; TASK_FEATURES],
@@ -226,7 +259,7 @@ impl OnnxPolicy {
             free: [0.5, 0.5, 0.0],
             reachable: vec![true],
         };
-        let logits = catch_unwind(AssertUnwindSafe(|| self.logits(&inputs)))
+        let logits = catch_unwind(AssertUnwindSafe(|| self.tract_logits(&inputs)))
             .unwrap_or_else(|panic| Err(ModelError::Inference(panic_message(&panic))))
             .map_err(|e| ModelError::Probe(e.to_string()))?;
         if !logits[0].is_finite() {

@@ -25,8 +25,14 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
 use serde::{Deserialize, Serialize};
+use wide::f32x8;
 
 use crate::features::{FREE_FEATURES, Inputs, ROBOT_FEATURES, TASK_FEATURES};
+
+/// Rows of a block in [`Dense::apply`].
+const ROWS: usize = 4;
+/// Outputs of a block in [`Dense::apply`].
+const LANES: usize = 8;
 
 /// A fully connected layer `y = x·W + b`, `W` stored row-major as `[inputs, outputs]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -57,22 +63,68 @@ impl Dense {
     }
 
     /// `x·W + b` for the `rows` rows of `x` (`[rows, inputs]`), into `out` (`[rows, outputs]`).
+    ///
+    /// Written for speed with `wide`'s 8-wide vectors (safe SIMD; SSE or AVX as the build
+    /// targets), a multiply then an add (no fused rounding). A layer of one output (the
+    /// attention queries, the output and skip layers) is one dot product per row, summed in
+    /// eight lanes. Any other layer is blocked by [`ROWS`] rows × [`LANES`] outputs with the
+    /// accumulators in registers, each output summed `b_j + x_0·w_0j + x_1·w_1j + …` in that
+    /// order. Results are deterministic: they depend only on the layer and `x`.
     pub fn apply(&self, x: &[f32], rows: usize, out: &mut Vec<f32>) {
+        let (ni, no) = (self.inputs, self.outputs);
         out.clear();
-        out.resize(rows * self.outputs, 0.0);
-        for r in 0..rows {
-            let row = &x[r * self.inputs..(r + 1) * self.inputs];
-            let y = &mut out[r * self.outputs..(r + 1) * self.outputs];
-            if !self.bias.is_empty() {
-                y.copy_from_slice(&self.bias);
+        out.resize(rows * no, 0.0);
+        if no == 1 && ni > 0 {
+            let b = self.bias.first().copied().unwrap_or(0.0);
+            for (y, row) in out.iter_mut().zip(x.chunks_exact(ni)) {
+                *y = b + dot(row, &self.weight);
             }
-            for (i, &xi) in row.iter().enumerate() {
-                if xi == 0.0 {
-                    continue;
+            return;
+        }
+        for r0 in (0..rows).step_by(ROWS) {
+            let nr = ROWS.min(rows - r0);
+            let row = |r: usize| &x[(r0 + r) * ni..][..ni];
+            for j0 in (0..no).step_by(LANES) {
+                let nl = LANES.min(no - j0);
+                let mut acc = [[0f32; LANES]; ROWS];
+                if !self.bias.is_empty() {
+                    for a in &mut acc[..nr] {
+                        a[..nl].copy_from_slice(&self.bias[j0..j0 + nl]);
+                    }
                 }
-                let w = &self.weight[i * self.outputs..(i + 1) * self.outputs];
-                for (yj, &wj) in y.iter_mut().zip(w) {
-                    *yj += xi * wj;
+                if nl == LANES {
+                    let lanes = |w: &[f32]| {
+                        f32x8::new(w[j0..j0 + LANES].try_into().expect("LANES weights"))
+                    };
+                    let mut v = acc.map(f32x8::new);
+                    if nr == ROWS {
+                        let (x0, x1, x2, x3) = (row(0), row(1), row(2), row(3));
+                        for (i, w) in self.weight.chunks_exact(no).enumerate() {
+                            let w = lanes(w);
+                            v[0] += f32x8::splat(x0[i]) * w;
+                            v[1] += f32x8::splat(x1[i]) * w;
+                            v[2] += f32x8::splat(x2[i]) * w;
+                            v[3] += f32x8::splat(x3[i]) * w;
+                        }
+                    } else {
+                        for (r, vr) in v[..nr].iter_mut().enumerate() {
+                            for (&xi, w) in row(r).iter().zip(self.weight.chunks_exact(no)) {
+                                *vr += f32x8::splat(xi) * lanes(w);
+                            }
+                        }
+                    }
+                    acc = v.map(|v| v.to_array());
+                } else {
+                    for (r, a) in acc[..nr].iter_mut().enumerate() {
+                        for (&xi, w) in row(r).iter().zip(self.weight.chunks_exact(no)) {
+                            for (al, wl) in a[..nl].iter_mut().zip(&w[j0..j0 + nl]) {
+                                *al += xi * wl;
+                            }
+                        }
+                    }
+                }
+                for (r, a) in acc[..nr].iter().enumerate() {
+                    out[(r0 + r) * no + j0..][..nl].copy_from_slice(&a[..nl]);
                 }
             }
         }
@@ -299,6 +351,18 @@ impl Network {
     pub fn probabilities(&self, inputs: &Inputs) -> Vec<f32> {
         masked_softmax(&self.logits(inputs), &inputs.reachable)
     }
+}
+
+/// `Σ a_i·b_i`, in eight lane sums added at the end.
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let mut lanes = f32x8::ZERO;
+    let (ac, bc) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
+    let tail: f32 = ac.remainder().iter().zip(bc.remainder()).map(|(x, y)| x * y).sum();
+    for (x, y) in ac.zip(bc) {
+        let x = f32x8::new(x.try_into().expect("LANES values"));
+        lanes += x * f32x8::new(y.try_into().expect("LANES values"));
+    }
+    lanes.to_array().iter().sum::<f32>() + tail
 }
 
 fn relu(x: &mut [f32]) {

@@ -85,6 +85,48 @@ pub fn export(net: &Network, card: Option<&Card>) -> Result<Vec<u8>, ModelError>
     Ok(model_proto(net, card).encode_to_vec())
 }
 
+/// The network whose export `proto`'s graph is, if it is one: the layers are read back from
+/// the initializers named after them, and the graph must equal, node for node and value for
+/// value, the graph [`export`] writes for those layers. Any other graph (another exporter's,
+/// weights stored as raw bytes, an extra node) gives `None`.
+///
+/// A policy uses this to run a model it recognises with [`Network::logits`] (the same
+/// computation, without an interpreter's per-node overhead) and leaves every other model to
+/// tract.
+pub fn network_of(proto: &ModelProto) -> Option<Network> {
+    let graph = proto.graph.as_ref()?;
+    let layer = |name: &str, bias: bool| -> Option<Dense> {
+        let find = |key: String| graph.initializer.iter().find(|t| t.name == key);
+        let w = find(format!("{name}.weight"))?;
+        let [inputs, outputs] = w.dims[..] else { return None };
+        let (inputs, outputs) = (usize::try_from(inputs).ok()?, usize::try_from(outputs).ok()?);
+        let bias = if bias { find(format!("{name}.bias"))?.float_data.clone() } else { Vec::new() };
+        Some(Dense { inputs, outputs, weight: w.float_data.clone(), bias })
+    };
+    let hidden = layer("task2", true)?.inputs;
+    let net = Network {
+        hidden,
+        task1: layer("task1", true)?,
+        task2: layer("task2", true)?,
+        robot1: layer("robot1", true)?,
+        robot2: layer("robot2", true)?,
+        task_query: layer("task_query", false)?,
+        robot_query: layer("robot_query", false)?,
+        free: layer("free", true)?,
+        context: layer("context", true)?,
+        score: layer("score", true)?,
+        out: layer("out", true)?,
+        skip: layer("skip", false)?,
+    };
+    net.validate().ok()?;
+    let ours = model_proto(&net, None).graph?;
+    (ours.node == graph.node
+        && ours.initializer == graph.initializer
+        && ours.input == graph.input
+        && ours.output == graph.output)
+        .then_some(net)
+}
+
 /// The ONNX model of `net` (which must be valid).
 fn model_proto(net: &Network, card: Option<&Card>) -> ModelProto {
     let mut g = GraphBuilder::default();

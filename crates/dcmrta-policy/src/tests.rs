@@ -9,18 +9,18 @@ use prost::Message;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
-use tract_onnx::pb::ModelProto;
 use tract_onnx::pb::tensor_proto::DataType;
 use tract_onnx::pb::tensor_shape_proto::dimension;
 use tract_onnx::pb::type_proto::Value as TypeValue;
+use tract_onnx::pb::{ModelProto, NodeProto};
 
 use crate::features::TASK_FEATURES;
 use crate::golden::random_inputs;
 use crate::net::masked_softmax;
 use crate::onnx::{META_CARD, META_FORMAT, META_HIDDEN};
 use crate::{
-    Card, GOLDEN_TOLERANCE, Golden, Init, Inputs, Network, NetworkPolicy, OnnxPolicy, check_golden,
-    export, golden,
+    Card, Dense, GOLDEN_TOLERANCE, Golden, Init, Inputs, Network, NetworkPolicy, OnnxPolicy,
+    check_golden, export, golden,
 };
 
 /// A random network whose every layer matters: the skip and output layers are random too.
@@ -42,24 +42,71 @@ fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
 }
 
-/// The exported graph, run by tract, reproduces the reference forward for varying N and M.
+/// The exported graph, run by tract, reproduces the reference forward for varying N and M;
+/// the policy itself runs that forward (the model is recognised as dcmrta's export).
 #[test]
 fn export_matches_reference_forward() {
     let sizes = [(1, 1), (1, 9), (7, 1), (10, 100), (33, 2), (64, 1000)];
     for (hidden, seed) in [(4, 1), (32, 2), (64, 3)] {
         let net = random_network(hidden, seed);
         let policy = load(&net);
+        assert_eq!(policy.runtime(), "native");
         for (i, &(n, m)) in sizes.iter().enumerate() {
             let inputs = random_inputs(n, m, 100 * seed + i as u64);
             let expected = net.logits(&inputs);
-            let got = policy.logits(&inputs).unwrap();
+            let got = policy.tract_logits(&inputs).unwrap();
             let d = max_abs_diff(&got, &expected);
             assert!(d <= 1e-5, "H={hidden} N={n} M={m}: logits differ by {d}");
-            let d =
-                max_abs_diff(&policy.probabilities(&inputs).unwrap(), &net.probabilities(&inputs));
+            let tract = masked_softmax(&got, &inputs.reachable);
+            let d = max_abs_diff(&tract, &net.probabilities(&inputs));
             assert!(d <= 1e-5, "H={hidden} N={n} M={m}: probabilities differ by {d}");
+            assert_eq!(policy.logits(&inputs).unwrap(), expected);
         }
     }
+}
+
+/// Only a graph that is exactly dcmrta's export runs natively: a node with a doc string,
+/// weights stored as raw bytes or an extra node leave the model to tract, which still answers
+/// what the graph computes.
+#[test]
+fn other_graphs_run_in_tract() {
+    // The network `edited` starts from.
+    let net = random_network(4, 9);
+    let inputs = random_inputs(5, 7, 21);
+    let expected = net.logits(&inputs);
+    let renamed = edited(|p| p.graph.as_mut().unwrap().node[0].doc_string = "edited".into());
+    let raw = edited(|p| {
+        let w = &mut p.graph.as_mut().unwrap().initializer[0];
+        w.raw_data = w.float_data.iter().flat_map(|v| v.to_le_bytes()).collect();
+        w.float_data.clear();
+    });
+    for (what, bytes) in [("documented node", renamed), ("raw weights", raw)] {
+        let policy = OnnxPolicy::from_bytes("p", &bytes).unwrap();
+        assert_eq!(policy.runtime(), "tract", "{what}");
+        let d = max_abs_diff(&policy.logits(&inputs).unwrap(), &expected);
+        assert!(d <= 1e-5, "{what}: logits differ by {d}");
+    }
+    // A graph with an extra node (a second Relu on the output) computes something else.
+    let extra = edited(|p| {
+        let g = p.graph.as_mut().unwrap();
+        let last = g.node.iter().position(|n| n.output[0] == "logits").unwrap();
+        g.node[last].output[0] = "logits.pre".into();
+        g.node[last].name = "logits.pre".into();
+        g.node.insert(
+            last + 1,
+            NodeProto {
+                input: vec!["logits.pre".into()],
+                output: vec!["logits".into()],
+                name: "logits".into(),
+                op_type: "Relu".into(),
+                ..Default::default()
+            },
+        );
+    });
+    let policy = OnnxPolicy::from_bytes("p", &extra).unwrap();
+    assert_eq!(policy.runtime(), "tract");
+    let relu: Vec<f32> = expected.iter().map(|v| v.max(0.0)).collect();
+    assert!(max_abs_diff(&policy.logits(&inputs).unwrap(), &relu) <= 1e-5);
 }
 
 /// The graph's own `probabilities` output is the unmasked softmax of its logits.
@@ -380,6 +427,8 @@ fn inputs_that_do_not_fit_are_inference_errors() {
     inputs.tasks.pop();
     let e = policy.logits(&inputs).unwrap_err().to_string();
     assert!(e.starts_with("inference failed: "), "{e}");
+    let e = policy.tract_logits(&inputs).unwrap_err().to_string();
+    assert!(e.starts_with("inference failed: "), "{e}");
 }
 
 #[test]
@@ -446,8 +495,58 @@ fn shipped_policies_reproduce_their_golden_files() {
             "{stem}: the card in the model differs from the card file"
         );
         assert!(!card.evaluation.is_null(), "{stem}.card.json has no evaluation");
+        assert_eq!(policy.runtime(), "native", "{stem} is dcmrta's export");
         let d = check_golden(&policy, &read(".golden.json")).unwrap();
         assert!(d <= GOLDEN_TOLERANCE, "{stem}: golden differs by {d}");
         println!("{stem}: golden max |diff| {d:e}");
+    }
+}
+
+/// The blocked, vectorised `Dense::apply` equals the textbook row-by-row product on shapes
+/// around its blocks (rows not a multiple of 4, outputs not a multiple of 8, one output, no
+/// inputs), exactly where it keeps the textbook's order and to 1e-5 in the one-output dot
+/// products it sums in lanes.
+#[test]
+fn dense_apply_equals_the_textbook_product() {
+    let mut rng = ChaCha8Rng::seed_from_u64(31);
+    for (inputs, outputs, rows, bias) in [
+        (3, 32, 100, true),
+        (32, 32, 10, true),
+        (96, 32, 1, true),
+        (32, 1, 101, false),
+        (8, 1, 7, false),
+        (32, 1, 3, true),
+        (5, 13, 6, true),
+        (17, 9, 5, false),
+        (0, 4, 3, true),
+        (0, 1, 2, true),
+        (4, 8, 0, true),
+    ] {
+        let mut layer = Dense::zeros(inputs, outputs, bias);
+        for v in layer.weight.iter_mut().chain(&mut layer.bias) {
+            *v = rng.random_range(-1.0..1.0);
+        }
+        let x: Vec<f32> = (0..rows * inputs)
+            .map(|_| if rng.random_bool(0.3) { 0.0 } else { rng.random_range(-1.0..1.0) })
+            .collect();
+        let mut expected = vec![0.0f32; rows * outputs];
+        for r in 0..rows {
+            for j in 0..outputs {
+                let mut y = layer.bias.get(j).copied().unwrap_or(0.0);
+                for i in 0..inputs {
+                    y += x[r * inputs + i] * layer.weight[i * outputs + j];
+                }
+                expected[r * outputs + j] = y;
+            }
+        }
+        let mut got = vec![99.0];
+        layer.apply(&x, rows, &mut got);
+        let shape = format!("[{rows}, {inputs}] x [{inputs}, {outputs}]");
+        if outputs == 1 && inputs > 0 {
+            let d = max_abs_diff(&got, &expected);
+            assert!(d <= 1e-5, "{shape}: differs by {d}");
+        } else {
+            assert_eq!(got, expected, "{shape}");
+        }
     }
 }
