@@ -291,10 +291,12 @@ impl Policy for OnnxPolicy {
         crate::choose_learned(request, stop, |inputs| Ok(self.probabilities(inputs)?))
     }
 
-    /// As the plain network's; a model without the hidden-width metadata is costed as the
-    /// widest shipped one (64).
+    /// As the plain network's, with the width of the network that runs: a recognised export's
+    /// own (whatever its metadata says), else the metadata's; a model with neither is costed
+    /// as the widest shipped one (64).
     fn cost(&self, robots: usize, tasks: usize) -> u64 {
-        crate::learned_cost(self.hidden.unwrap_or(64), robots, tasks)
+        let hidden = self.native.as_ref().map(|net| net.hidden).or(self.hidden).unwrap_or(64);
+        crate::learned_cost(hidden, robots, tasks)
     }
 }
 

@@ -268,10 +268,7 @@ fn same_bytes_give_the_same_choices() {
 
 /// Decodes an exported model, lets `edit` change it and re-encodes it.
 fn edited(edit: impl FnOnce(&mut ModelProto)) -> Vec<u8> {
-    let bytes = export(&random_network(4, 9), None).unwrap();
-    let mut proto = ModelProto::decode(bytes.as_slice()).unwrap();
-    edit(&mut proto);
-    proto.encode_to_vec()
+    edited_net(&random_network(4, 9), edit)
 }
 
 fn input_dims(
@@ -549,4 +546,28 @@ fn dense_apply_equals_the_textbook_product() {
             assert_eq!(got, expected, "{shape}");
         }
     }
+}
+
+/// A recognised export is costed by the width of the network that runs, not by metadata that
+/// says otherwise.
+#[test]
+fn a_native_model_is_costed_by_its_own_width() {
+    let net = random_network(16, 5);
+    let honest = load(&net);
+    let lying = edited_net(&net, |p| {
+        p.metadata_props.retain(|e| e.key != META_HIDDEN);
+        p.metadata_props.push(tract_onnx::pb::StringStringEntryProto {
+            key: META_HIDDEN.into(),
+            value: "1".into(),
+        });
+    });
+    let lying = OnnxPolicy::from_bytes("lying", &lying).unwrap();
+    assert_eq!((lying.runtime(), lying.hidden()), ("native", Some(1)));
+    assert_eq!(lying.cost(100, 10), honest.cost(100, 10));
+}
+
+fn edited_net(net: &Network, edit: impl FnOnce(&mut ModelProto)) -> Vec<u8> {
+    let mut proto = ModelProto::decode(export(net, None).unwrap().as_slice()).unwrap();
+    edit(&mut proto);
+    proto.encode_to_vec()
 }
