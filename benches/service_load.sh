@@ -120,7 +120,7 @@ LUA
 echo "$bin, log mode ${mode:-default}, $connections connections, ${duration} s, policy $policy, $fleet robots"
 rounds="${DCMRTA_CEILING:-0}"
 if [ "$rounds" -gt 0 ]; then
-  ceiling_bin="$(cargo bench --quiet --bench ceiling --no-run --message-format=json 2> /dev/null \
+  ceiling_bin="$(cargo build --release --quiet -p dcmrta --bench ceiling --message-format=json 2> /dev/null \
     | python3 -c 'import json,sys; print([m["executable"] for m in map(json.loads, sys.stdin) if m.get("executable")][-1])')"
   "$ceiling_bin" 127.0.0.1:0 > "$work/ceiling.out" 2> "$work/ceiling.err" &
   ceiling=$!

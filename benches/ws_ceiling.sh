@@ -11,7 +11,7 @@ rounds="${1:-3}"
 policy="${2:-mpdm}"
 trips="${3:-20000}"
 executables() {
-  cargo bench --quiet --bench ws_roundtrip --bench ceiling --no-run --message-format=json 2> /dev/null \
+  cargo build --release --quiet -p dcmrta --bench ws_roundtrip --bench ceiling --message-format=json 2> /dev/null \
     | python3 -c 'import json,sys
 for m in map(json.loads, sys.stdin):
     if m.get("executable"): print(m["target"]["name"], m["executable"])'
