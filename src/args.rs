@@ -357,6 +357,9 @@ pub struct SimArgs {
     pub robots: usize,
     /// Policy: random, mpdm, rbts, lookahead, dcmrta/<name> (a learned policy: built in, or
     /// `<name>.onnx` of $DCMRTA_POLICIES_DIR, which comes first) or an ONNX file `*.onnx`.
+    /// Or the clairvoyant reference `oracle-rollout[:H]` (direct and A* modes, not with
+    /// --server): each decision tries every queued task and rolls the true future on for H
+    /// decisions (default 30) with MPDM.
     #[arg(long, default_value = "mpdm")]
     pub policy: String,
     /// Run seed (tasks, robot starts, policy randomness, noise).
@@ -417,7 +420,8 @@ pub struct TableArgs {
     pub seeds: String,
     /// Policies, comma-separated; one column each: random, mpdm, rbts, lookahead,
     /// dcmrta/<name> (built in, or `<name>.onnx` of $DCMRTA_POLICIES_DIR), `*.onnx` files,
-    /// or `dcmrta`: each row's own shipped policy (`dcmrta/Direct`, `dcmrta/A`, ...).
+    /// or `dcmrta`: each row's own shipped policy (`dcmrta/Direct`, `dcmrta/A`, ...). The
+    /// clairvoyant reference `oracle-rollout[:H]` is a column too (direct and A* metrics).
     #[arg(long, default_value = "mpdm,rbts", value_delimiter = ',')]
     pub policies: Vec<String>,
     /// The policy whose % improvement over the others is reported (default: the last).

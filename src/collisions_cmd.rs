@@ -15,7 +15,7 @@ const MODES: [(&str, &str); 2] = [("astar-continuous", "A* (no avoidance)"), ("o
 
 pub fn run(a: &CollisionArgs) -> Result<(), CliError> {
     let seeds = resolve::seeds(&a.seeds)?;
-    let policy = resolve::policy(&a.policy)?;
+    let policy = resolve::Allocator::Policy(resolve::policy(&a.policy)?.into());
     if a.robots == 0 {
         return Err(CliError::Usage("--robots must be at least 1".into()));
     }
@@ -35,7 +35,7 @@ pub fn run(a: &CollisionArgs) -> Result<(), CliError> {
     let threads = parallel::threads(a.jobs);
     let start = Instant::now();
     let reports = parallel::run(&jobs, threads, |&(m, l, seed)| {
-        rows[m][l].run(policy.as_ref(), a.robots, seed, &run)
+        rows[m][l].run(&policy, a.robots, seed, &run)
     })?;
     let wall = start.elapsed().as_secs_f64();
 

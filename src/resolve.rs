@@ -8,8 +8,8 @@ use dcmrta_layout::Layout;
 use dcmrta_nav::{Connectivity, Direct, DistanceOracle, GridNav};
 use dcmrta_policy::{OnnxPolicy, PolicySpec};
 use dcmrta_sim::{
-    MotionConfig, NavKind, Observer, Report, SimConfig, TaskMode, generate_tasks, parse_tasks,
-    simulate, simulate_motion,
+    MotionConfig, NavKind, Observer, OracleRollout, Report, SimConfig, TaskMode, generate_tasks,
+    parse_tasks, simulate, simulate_motion, simulate_oracle,
 };
 use dcmrta_vda5050::MapFrame;
 
@@ -68,6 +68,29 @@ impl Navigation {
         name.parse::<NavKind>().is_ok_and(|k| k.motion().is_some())
     }
 
+    /// Runs one simulation decided by `allocator`; the clairvoyant reference runs only with an
+    /// event-driven metric.
+    pub fn run(
+        &self,
+        layout: &Layout,
+        allocator: &Allocator,
+        tasks: &[Task],
+        config: &SimConfig,
+        observer: Option<&mut dyn Observer>,
+    ) -> Result<Report, CliError> {
+        match (allocator, self) {
+            (Allocator::Policy(policy), _) => {
+                self.simulate(layout, policy.as_ref(), tasks, config, observer)
+            }
+            (Allocator::Oracle(oracle), Navigation::Metric(nav)) => {
+                Ok(simulate_oracle(layout, nav.as_ref(), oracle, tasks, config, observer)?)
+            }
+            (Allocator::Oracle(oracle), Navigation::Motion(..)) => {
+                Err(CliError::Usage(oracle_needs_events(oracle)))
+            }
+        }
+    }
+
     /// Runs one simulation.
     pub fn simulate(
         &self,
@@ -86,6 +109,42 @@ impl Navigation {
             }
         })
     }
+}
+
+/// What makes a simulated run's decisions: a policy, or the simulator's clairvoyant reference.
+#[derive(Clone)]
+pub enum Allocator {
+    /// A baseline or learned policy ([`policy`]).
+    Policy(Arc<dyn Policy>),
+    /// `oracle-rollout:H`, which sees the future and so exists only in the simulator.
+    Oracle(OracleRollout),
+}
+
+impl Allocator {
+    /// Whether this is the clairvoyant reference.
+    pub fn is_oracle(&self) -> bool {
+        matches!(self, Allocator::Oracle(_))
+    }
+}
+
+/// What decides the runs named `name`: `oracle-rollout[:H]` is the clairvoyant reference,
+/// anything else a [`policy`].
+pub fn allocator(name: &str) -> Result<Allocator, CliError> {
+    if OracleRollout::is_named(name) {
+        let oracle = name
+            .parse()
+            .map_err(|e: dcmrta_sim::oracle::OracleError| CliError::Usage(e.to_string()))?;
+        return Ok(Allocator::Oracle(oracle));
+    }
+    Ok(Allocator::Policy(Arc::from(policy(name)?)))
+}
+
+/// Why `oracle` cannot run with continuous motion.
+pub fn oracle_needs_events(oracle: &OracleRollout) -> String {
+    format!(
+        "{oracle} is a clairvoyant reference of the event-driven simulator: run it with --nav \
+         direct, astar or astar8"
+    )
 }
 
 /// The environment variable naming a directory of learned policies that add to or replace

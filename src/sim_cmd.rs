@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-use dcmrta_sim::{DecisionRecord, Frame, Observer, Report, SimConfig};
+use dcmrta_sim::{DecisionRecord, Frame, Observer, OracleRollout, Report, SimConfig};
 use dcmrta_viz::{ReplayOptions, ReplayRecorder, SnapshotOptions};
 use serde::Serialize;
 
@@ -155,20 +155,32 @@ pub fn run(a: &SimArgs) -> Result<(), CliError> {
         }
         resolve::Navigation::Metric(_) => {}
     }
-    let policy: Box<dyn dcmrta_alloc::Policy> = match &a.server {
+    let allocator = match &a.server {
+        Some(_) if OracleRollout::is_named(&a.policy) => {
+            return Err(CliError::Usage(format!(
+                "{} is a clairvoyant reference that only the simulator runs; a service has no \
+                 future to look at: drop --server",
+                a.policy
+            )));
+        }
         // Check the name here too, so a typo fails before connecting.
         Some(url) => {
             resolve::policy(&a.policy)?;
-            Box::new(crate::remote::RemotePolicy::connect(
+            resolve::Allocator::Policy(Arc::new(crate::remote::RemotePolicy::connect(
                 url,
                 a.token.as_deref(),
                 &a.policy,
                 &layout,
                 &a.nav,
-            )?)
+            )?))
         }
-        None => resolve::policy(&a.policy)?,
+        None => resolve::allocator(&a.policy)?,
     };
+    if let (resolve::Allocator::Oracle(oracle), resolve::Navigation::Motion(..)) =
+        (&allocator, &nav)
+    {
+        return Err(CliError::Usage(resolve::oracle_needs_events(oracle)));
+    }
     let tasks =
         resolve::tasks(&layout, a.task_file.as_deref(), a.run.task_mode, a.run.tasks, a.seed)?;
     let config = SimConfig {
@@ -197,7 +209,7 @@ pub fn run(a: &SimArgs) -> Result<(), CliError> {
         last_time: None,
     };
     let start = Instant::now();
-    let report = nav.simulate(&layout, policy.as_ref(), &tasks, &config, Some(&mut watch))?;
+    let report = nav.run(&layout, &allocator, &tasks, &config, Some(&mut watch))?;
     let wall_time_s = start.elapsed().as_secs_f64();
     if let (Some(path), Some(mut w)) = (&a.decisions, watch.log.take()) {
         if let Some(e) = watch.log_error.take() {

@@ -4,14 +4,13 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-use dcmrta_alloc::Policy;
 use dcmrta_layout::Layout;
 use dcmrta_sim::table::{Job, RowSpec, TableSpec, aggregate};
 use dcmrta_sim::{Report, SimConfig};
 
 use crate::args::{RunArgs, TableArgs};
 use crate::error::CliError;
-use crate::resolve::{self, Navigation};
+use crate::resolve::{self, Allocator, Navigation};
 use crate::{output, parallel};
 
 /// A row, resolved once and shared by every job on it (so is the distance-field cache).
@@ -31,14 +30,14 @@ impl Row {
     /// One run on this row.
     pub fn run(
         &self,
-        policy: &dyn Policy,
+        allocator: &Allocator,
         robots: usize,
         seed: u64,
         run: &RunArgs,
     ) -> Result<Report, CliError> {
         let tasks = resolve::tasks(&self.layout, None, run.task_mode, run.tasks, seed)?;
         let config = SimConfig { robots, queue: run.queue, seed, noise: run.noise, starts: None };
-        self.nav.simulate(&self.layout, policy, &tasks, &config, None)
+        self.nav.run(&self.layout, allocator, &tasks, &config, None)
     }
 }
 
@@ -125,20 +124,26 @@ fn run_table(a: &TableArgs, plot: Option<(&PathBuf, PlotFormat)>) -> Result<(), 
         spec.rows.iter().map(|r| Row::new(&r.layout, &r.nav)).collect::<Result<_, _>>()?;
     // Policies per row: `dcmrta` is each row's own shipped policy (`dcmrta/<row label>`); any
     // other name is one policy shared by every row (loaded once).
-    let shared: Vec<Option<Arc<dyn Policy>>> = a
+    let shared: Vec<Option<Allocator>> = a
         .policies
         .iter()
-        .map(|p| (p != PER_ROW_POLICY).then(|| resolve::policy(p).map(Arc::from)).transpose())
+        .map(|p| (p != PER_ROW_POLICY).then(|| resolve::allocator(p)).transpose())
         .collect::<Result<_, _>>()?;
-    let policies: Vec<Vec<Arc<dyn Policy>>> = spec
+    if let Some(Allocator::Oracle(oracle)) = shared.iter().flatten().find(|p| p.is_oracle())
+        && Navigation::is_motion(&a.nav)
+    {
+        return Err(CliError::Usage(resolve::oracle_needs_events(oracle)));
+    }
+    let policies: Vec<Vec<Allocator>> = spec
         .rows
         .iter()
         .map(|row| {
             shared
                 .iter()
                 .map(|p| match p {
-                    Some(p) => Ok(Arc::clone(p)),
-                    None => resolve::policy(&format!("dcmrta/{}", row.label)).map(Arc::from),
+                    Some(p) => Ok(p.clone()),
+                    None => resolve::policy(&format!("dcmrta/{}", row.label))
+                        .map(|p| Allocator::Policy(Arc::from(p))),
                 })
                 .collect::<Result<Vec<_>, _>>()
         })
@@ -153,7 +158,7 @@ fn run_table(a: &TableArgs, plot: Option<(&PathBuf, PlotFormat)>) -> Result<(), 
     let threads = parallel::threads(a.jobs);
     let start = Instant::now();
     let reports = parallel::run(&jobs, threads, |job: &Job| {
-        rows[job.row].run(policies[job.row][job.policy].as_ref(), job.robots, job.seed, &a.run)
+        rows[job.row].run(&policies[job.row][job.policy], job.robots, job.seed, &a.run)
     })?;
     let wall = start.elapsed().as_secs_f64();
     let incomplete =

@@ -294,6 +294,57 @@ fn noise_models_on_the_command_line() {
     check_error(&["table", "--noise", "exp:nan"], "the factor must be finite, above 0");
 }
 
+/// The clairvoyant reference runs in `sim` and as a `table` column with the event-driven
+/// metrics, deterministically and ahead of MPDM here; it is refused with continuous motion and
+/// through a service, and a bad horizon is a usage error.
+#[test]
+fn oracle_reference_in_sim_and_table() {
+    let args = [
+        "--layout", "A", "--nav", "astar", "--robots", "10", "--tasks", "120", "--seed", "3",
+        "--noise", "exp:0.3",
+    ];
+    let run = |policy: &str| {
+        let mut all = args.to_vec();
+        all.extend(["--policy", policy]);
+        let mut r = sim_json(&all);
+        r.as_object_mut().unwrap().remove("wall_time_s");
+        r
+    };
+    let oracle = run("oracle-rollout:10");
+    assert_eq!(oracle["policy"], "oracle-rollout:10");
+    assert_eq!(oracle["decisions"], 120);
+    assert_eq!(oracle, run("oracle-rollout:10"), "the same seed gives the same run");
+    let mpdm = run("mpdm");
+    assert!(oracle["ttd"].as_f64() < mpdm["ttd"].as_f64(), "{oracle} {mpdm}");
+    assert_eq!(run("oracle-rollout")["policy"], "oracle-rollout:30");
+
+    let table = "table --layouts A --robots 5 --tasks 60 --seeds 1..2 \
+                 --policies mpdm,oracle-rollout:5,rbts --candidate rbts";
+    let o = dcmrta(&table.split_whitespace().collect::<Vec<_>>());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = stdout(&o);
+    assert!(table.contains("| ORACLE-ROLLOUT:5 |"), "{table}");
+    assert!(table.contains("% imp. RBTS vs ORACLE-ROLLOUT:5"), "{table}");
+    assert!(table.contains("clairvoyant reference"), "{table}");
+
+    check_error(
+        &["sim", "--nav", "orca", "--policy", "oracle-rollout"],
+        "oracle-rollout:30 is a clairvoyant reference of the event-driven simulator",
+    );
+    check_error(
+        &["table", "--nav", "orca", "--policies", "mpdm,oracle-rollout:3"],
+        "run it with --nav direct, astar or astar8",
+    );
+    check_error(
+        &["sim", "--server", "ws://127.0.0.1:9/v1/ws", "--policy", "oracle-rollout:3"],
+        "only the simulator runs; a service has no future to look at",
+    );
+    check_error(
+        &["sim", "--policy", "oracle-rollout:0"],
+        "the horizon H of oracle-rollout:H must be a whole number from 1 to 1000",
+    );
+}
+
 #[test]
 fn sim_with_orca_motion() {
     let r = sim_json(&[

@@ -26,6 +26,7 @@ pub(crate) fn initial_states(starts: &[Cell]) -> Vec<RobotState> {
 }
 
 /// A task in the visible queue.
+#[derive(Clone)]
 struct Queued {
     task: Task,
     /// Task length, pickup to drop.
@@ -47,7 +48,9 @@ pub(crate) struct Assignment {
 }
 
 /// The visible queue and the policy: shared by the event-driven and the continuous simulator,
-/// so both allocate in exactly the same way.
+/// so both allocate in exactly the same way. A clone carries on from the same point with the
+/// same future stream (the clairvoyant reference runs clones ahead).
+#[derive(Clone)]
 pub(crate) struct Dispatcher<'a> {
     nav: &'a dyn DistanceOracle,
     policy: &'a dyn Policy,
@@ -94,6 +97,11 @@ impl<'a> Dispatcher<'a> {
         self.decisions
     }
 
+    /// How many tasks the visible queue holds.
+    pub fn queue_len(&self) -> usize {
+        self.queue.len()
+    }
+
     /// The visible queue as (pickup, drop) pairs, oldest first.
     pub fn queued(&self) -> Vec<(Cell, Cell)> {
         self.queue.iter().map(|q| (q.task.origin, q.task.destination)).collect()
@@ -133,18 +141,36 @@ impl<'a> Dispatcher<'a> {
             extent: self.extent,
         };
         let policy = self.policy;
-        let policy_error =
-            |error| SimError::Policy { policy: policy.name().into(), time: now, error };
-        let choice = policy.choose(&request, &mut self.rng).map_err(policy_error)?;
-        if choice.index >= self.queue.len() {
-            return Err(policy_error(PolicyError::Failed(format!(
-                "chose index {} of a {}-task queue",
-                choice.index,
-                self.queue.len()
-            ))));
+        let choice = policy.choose(&request, &mut self.rng).map_err(|error| SimError::Policy {
+            policy: policy.name().into(),
+            time: now,
+            error,
+        })?;
+        self.assign_index(now, robot, robots, choice.index, observer)
+    }
+
+    /// Gives robot `robot` the task at `index` of the visible queue (oldest first), as
+    /// [`Dispatcher::assign`] does with the policy's choice; the policy is not asked.
+    pub fn assign_index(
+        &mut self,
+        now: f64,
+        robot: usize,
+        robots: &[RobotState],
+        index: usize,
+        observer: &mut Option<&mut dyn Observer>,
+    ) -> Result<Assignment, SimError> {
+        if index >= self.queue.len() {
+            return Err(SimError::Policy {
+                policy: self.policy.name().into(),
+                time: now,
+                error: PolicyError::Failed(format!(
+                    "chose index {index} of a {}-task queue",
+                    self.queue.len()
+                )),
+            });
         }
         let from = robots[robot].position;
-        let chosen = self.queue[choice.index].task;
+        let chosen = self.queue[index].task;
         let k = self
             .nav
             .distance(from, chosen.origin)
@@ -170,7 +196,7 @@ impl<'a> Dispatcher<'a> {
             };
             obs.decision(&record);
         }
-        let Queued { task, l, entered } = self.queue.remove(choice.index);
+        let Queued { task, l, entered } = self.queue.remove(index);
         self.decisions += 1;
         self.refill(now)?;
         Ok(Assignment { task, l, entered, k })

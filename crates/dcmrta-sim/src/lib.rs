@@ -14,6 +14,8 @@
 //! - [`nav_kind`]: the navigation modes by name ([`NavKind`]).
 //! - [`noise`]: execution-time models ([`NoiseModel`]: `none`, `paper`, `exp:F`), the delay a
 //!   task takes beyond its plan.
+//! - [`oracle`]: the clairvoyant reference `oracle-rollout:H` ([`OracleRollout`]): each decision
+//!   rolls the true future forward with MPDM for every queued task; simulator only.
 //! - [`stats`]: mean and 95% confidence intervals over seeds (from `dcmrta-stats`).
 //! - [`experiment`]: A/B experiments in process, routed and reported as the service does.
 //! - [`table`]: the paper's Table I as a grid of runs, aggregated and rendered as markdown/CSV.
@@ -27,6 +29,7 @@ pub mod experiment;
 pub mod motion;
 pub mod nav_kind;
 pub mod noise;
+pub mod oracle;
 pub mod report;
 pub mod rng;
 pub mod sim;
@@ -40,7 +43,8 @@ pub use config::{MotionConfig, MotionMode, SimConfig, SimError};
 pub use motion::simulate_motion;
 pub use nav_kind::NavKind;
 pub use noise::{NoiseError, NoiseModel};
+pub use oracle::OracleRollout;
 pub use report::{DecisionRecord, MotionStats, QueuedTaskRecord, Report};
-pub use sim::simulate;
+pub use sim::{simulate, simulate_oracle};
 pub use tasks::{TaskError, TaskMode, generate_tasks, parse_tasks};
 pub use trace::{Frame, FrameRecorder, Observer, RobotFrame, RobotPhase};

@@ -1,7 +1,7 @@
 //! What a run reports: the [`Report`] of its totals (with [`MotionStats`] for the continuous
 //! modes), and the [`DecisionRecord`] of every allocation decision, for auditing a run.
 
-use dcmrta_alloc::{Policy, Task};
+use dcmrta_alloc::Task;
 use dcmrta_layout::{Cell, Layout};
 use serde::Serialize;
 
@@ -147,7 +147,7 @@ pub(crate) struct Totals {
 pub(crate) fn report(
     layout: &Layout,
     nav: &str,
-    policy: &dyn Policy,
+    policy: &str,
     tasks: &[Task],
     config: &SimConfig,
     totals: Totals,
@@ -158,7 +158,7 @@ pub(crate) fn report(
     Report {
         layout: layout.name().to_string(),
         nav: nav.to_string(),
-        policy: policy.name().to_string(),
+        policy: policy.to_string(),
         robots: config.robots,
         tasks: tasks.len(),
         queue: config.queue,

@@ -23,16 +23,18 @@
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
-use dcmrta_alloc::{Policy, RobotState, Task};
+use dcmrta_alloc::{Mpdm, Policy, RobotState, Task};
 use dcmrta_layout::{Cell, Layout};
 use dcmrta_nav::DistanceOracle;
 
+use crate::NoiseModel;
 use crate::config::prepare;
 pub use crate::config::{SimConfig, SimError, start_cells};
 use crate::dispatch::{Assignment, Dispatcher, initial_states};
+use crate::oracle::OracleRollout;
 pub use crate::report::{DecisionRecord, QueuedTaskRecord, Report};
 use crate::report::{Totals, report};
-use crate::rng::{Stream, stream};
+use crate::rng::{Stream, StreamRng, stream};
 use crate::trace::{Frame, Observer, Polyline, RobotFrame, RobotPhase};
 
 /// A robot becoming free: ordered so that `BinaryHeap` pops the earliest time, then the lowest
@@ -67,9 +69,24 @@ pub fn simulate(
     config: &SimConfig,
     observer: Option<&mut dyn Observer>,
 ) -> Result<Report, SimError> {
-    let mut noise_rng = stream(config.seed, Stream::Noise);
-    let mut delay = |planned: f64| config.noise.delay(planned, &mut noise_rng);
-    run_events(layout, nav, policy, tasks, config, &mut delay, Told::Planned, observer)
+    let state = Events::new(layout, nav, policy, tasks, config, Drawn::new(config), Told::Planned)?;
+    run_events(layout, nav, Decide::Policy(policy.name()), tasks, config, state, observer)
+}
+
+/// Runs `tasks` with [`OracleRollout`]'s clairvoyant decisions (see [`crate::oracle`]): the
+/// same run as [`simulate`] in every other respect.
+pub fn simulate_oracle(
+    layout: &Layout,
+    nav: &dyn DistanceOracle,
+    oracle: &OracleRollout,
+    tasks: &[Task],
+    config: &SimConfig,
+    observer: Option<&mut dyn Observer>,
+) -> Result<Report, SimError> {
+    let name = oracle.to_string();
+    // The rollouts' policy; the run's own decisions are the oracle's.
+    let state = Events::new(layout, nav, &Mpdm, tasks, config, Drawn::new(config), Told::Planned)?;
+    run_events(layout, nav, Decide::Oracle(oracle, &name), tasks, config, state, observer)
 }
 
 /// What the event loop tells policies a busy robot's remaining time is.
@@ -83,79 +100,224 @@ enum Told {
     Realised,
 }
 
-/// The event loop of [`simulate`], with the delays drawn by `delay` (called once per decision,
-/// in decision order, with the task's planned time `k + l`) and the remaining times `told`.
-#[allow(clippy::too_many_arguments)]
-fn run_events(
+/// How much longer than planned each task takes: drawn once per decision, in decision order,
+/// from the task's planned time `k + l`. A clone draws the same future.
+trait Delays: Clone {
+    /// The delay of the next task handed out, planned to take `planned` seconds.
+    fn draw(&mut self, planned: f64) -> f64;
+}
+
+/// The run's noise model, drawn from the run's noise stream.
+#[derive(Clone)]
+struct Drawn {
+    model: NoiseModel,
+    rng: StreamRng,
+}
+
+impl Drawn {
+    fn new(config: &SimConfig) -> Self {
+        Drawn { model: config.noise, rng: stream(config.seed, Stream::Noise) }
+    }
+}
+
+impl Delays for Drawn {
+    fn draw(&mut self, planned: f64) -> f64 {
+        self.model.delay(planned, &mut self.rng)
+    }
+}
+
+/// Who makes the run's decisions, and the name its report gives.
+enum Decide<'a> {
+    /// The state's own policy.
+    Policy(&'a str),
+    /// The clairvoyant reference, its rollouts run with the state's policy.
+    Oracle(&'a OracleRollout, &'a str),
+}
+
+/// An event-driven run between two decisions: everything the rest of the run depends on, the
+/// future delays included, so that a clone runs on exactly as the run itself would.
+#[derive(Clone)]
+struct Events<'a, D> {
+    robots: Vec<RobotState>,
+    /// When each robot becomes free, and when its plan said it would: only the plan is told.
+    free_at: Vec<f64>,
+    planned_at: Vec<f64>,
+    events: BinaryHeap<FreeEvent>,
+    dispatcher: Dispatcher<'a>,
+    delays: D,
+    told: Told,
+}
+
+/// One decision carried out.
+struct Step {
+    /// Where the robot was when it was given the task.
+    pub from: Cell,
+    /// The task and its travel delay `k`.
+    pub assignment: Assignment,
+    /// How long the task takes, delay included.
+    pub duration: f64,
+}
+
+impl<'a, D: Delays> Events<'a, D> {
+    /// Every robot free at its start at time 0, the queue holding the stream's first tasks.
+    fn new(
+        layout: &Layout,
+        nav: &'a dyn DistanceOracle,
+        policy: &'a dyn Policy,
+        tasks: &'a [Task],
+        config: &SimConfig,
+        delays: D,
+        told: Told,
+    ) -> Result<Self, SimError> {
+        let starts = prepare(layout, tasks, config)?;
+        let robots = initial_states(&starts);
+        let n = robots.len();
+        Ok(Events {
+            robots,
+            free_at: vec![0.0; n],
+            planned_at: vec![0.0; n],
+            events: (0..n).map(|robot| FreeEvent { time: 0.0, robot }).collect(),
+            dispatcher: Dispatcher::new(
+                nav,
+                policy,
+                (layout.width(), layout.height()),
+                tasks,
+                config,
+            )?,
+            delays,
+            told,
+        })
+    }
+
+    /// The next robot to become free and when, every robot's remaining time set as of then;
+    /// `None` once every task has been handed out.
+    fn next_free(&mut self) -> Option<(f64, usize)> {
+        if self.dispatcher.is_empty() {
+            return None;
+        }
+        let FreeEvent { time: now, robot } = self.events.pop()?;
+        let ends = match self.told {
+            Told::Planned => &self.planned_at,
+            #[cfg(test)]
+            Told::Realised => &self.free_at,
+        };
+        for (r, &end) in self.robots.iter_mut().zip(ends) {
+            r.remaining_time = (end - now).max(0.0);
+        }
+        self.robots[robot].destination = None;
+        Some((now, robot))
+    }
+
+    /// Gives `robot`, free at `now` ([`Events::next_free`]), the task at `index` of the queue,
+    /// or the policy's choice without an index, and draws its delay.
+    fn assign(
+        &mut self,
+        now: f64,
+        robot: usize,
+        index: Option<usize>,
+        observer: &mut Option<&mut dyn Observer>,
+    ) -> Result<Step, SimError> {
+        let from = self.robots[robot].position;
+        let assignment = match index {
+            None => self.dispatcher.assign(now, robot, &self.robots, observer)?,
+            Some(i) => self.dispatcher.assign_index(now, robot, &self.robots, i, observer)?,
+        };
+        let planned = assignment.k + assignment.l;
+        let duration = planned + self.delays.draw(planned);
+        let done = now + duration;
+        self.free_at[robot] = done;
+        self.planned_at[robot] = now + planned;
+        self.robots[robot] = self.robots[robot].assigned(&assignment.task, planned);
+        self.events.push(FreeEvent { time: done, robot });
+        Ok(Step { from, assignment, duration })
+    }
+
+    /// How many tasks the visible queue holds.
+    fn queue_len(&self) -> usize {
+        self.dispatcher.queue_len()
+    }
+}
+
+/// The queue index [`OracleRollout`] gives `state`'s free robot `robot` at `now`: for each
+/// queued task, a copy of the run given that task and rolled on by its own policy (MPDM) for
+/// `horizon` decisions in all, the true future tasks and delays included; the task whose
+/// rollout adds up the least travel delay wins (ties: the oldest). `None` when the robot
+/// reaches no queued pickup, so that the run's policy reports it as it would.
+fn best_rollout<D: Delays>(
+    state: &Events<'_, D>,
+    now: f64,
+    robot: usize,
+    horizon: usize,
+) -> Result<Option<usize>, SimError> {
+    let mut best: Option<(f64, usize)> = None;
+    for index in 0..state.queue_len() {
+        let mut copy = state.clone();
+        let mut total = match copy.assign(now, robot, Some(index), &mut None) {
+            Ok(step) => step.assignment.k,
+            Err(SimError::Unreachable { .. }) => continue,
+            Err(e) => return Err(e),
+        };
+        for _ in 1..horizon {
+            let Some((t, r)) = copy.next_free() else { break };
+            total += copy.assign(t, r, None, &mut None)?.assignment.k;
+        }
+        if best.is_none_or(|(b, _)| total < b) {
+            best = Some((total, index));
+        }
+    }
+    Ok(best.map(|(_, index)| index))
+}
+
+/// The event loop of [`simulate`] and [`simulate_oracle`] from `state` to the last task.
+fn run_events<D: Delays>(
     layout: &Layout,
     nav: &dyn DistanceOracle,
-    policy: &dyn Policy,
+    decide: Decide<'_>,
     tasks: &[Task],
     config: &SimConfig,
-    delay: &mut dyn FnMut(f64) -> f64,
-    told: Told,
+    mut state: Events<'_, D>,
     mut observer: Option<&mut dyn Observer>,
 ) -> Result<Report, SimError> {
-    let starts = prepare(layout, tasks, config)?;
-    let mut robots = initial_states(&starts);
-    // When each robot becomes free, and when its plan said it would: only the plan is told.
-    let mut free_at = vec![0.0f64; robots.len()];
-    let mut planned_at = vec![0.0f64; robots.len()];
-    let mut busy = 0.0f64;
-    let mut events: BinaryHeap<FreeEvent> =
-        (0..robots.len()).map(|robot| FreeEvent { time: 0.0, robot }).collect();
-    let mut dispatcher =
-        Dispatcher::new(nav, policy, (layout.width(), layout.height()), tasks, config)?;
-
     let mut ttd = 0.0;
+    let mut busy = 0.0f64;
     let mut makespan = 0.0f64;
     let mut waits = Vec::with_capacity(tasks.len());
     let mut frames = observer
         .as_ref()
         .and_then(|o| o.frame_interval())
-        .map(|every| EventFrames::new(every, robots.len()));
-    while !dispatcher.is_empty() {
-        let FreeEvent { time: now, robot } = events.pop().expect("every robot has a pending event");
+        .map(|every| EventFrames::new(every, state.robots.len()));
+    while let Some((now, robot)) = state.next_free() {
         if let (Some(f), Some(obs)) = (frames.as_mut(), observer.as_deref_mut()) {
-            f.up_to(now, &robots, &dispatcher, obs);
+            f.up_to(now, &state.robots, &state.dispatcher, obs);
         }
-        let ends = match told {
-            Told::Planned => &planned_at,
-            #[cfg(test)]
-            Told::Realised => &free_at,
+        let index = match decide {
+            Decide::Policy(_) => None,
+            Decide::Oracle(oracle, _) => best_rollout(&state, now, robot, oracle.horizon())?,
         };
-        for (r, &end) in robots.iter_mut().zip(ends) {
-            r.remaining_time = (end - now).max(0.0);
-        }
-        robots[robot].destination = None;
-        let Assignment { task, l, entered, k } =
-            dispatcher.assign(now, robot, &robots, &mut observer)?;
-        let planned = k + l;
-        let duration = planned + delay(planned);
+        let Step { from, assignment, duration } = state.assign(now, robot, index, &mut observer)?;
+        let Assignment { task, entered, k, .. } = assignment;
         ttd += k;
         busy += duration;
         waits.push(now + k - entered);
         let done = now + duration;
         makespan = makespan.max(done);
-        free_at[robot] = done;
-        planned_at[robot] = now + planned;
         if let Some(f) = frames.as_mut() {
-            f.plans[robot] = Some(Plan::new(nav, robots[robot].position, task, now, k, done));
+            f.plans[robot] = Some(Plan::new(nav, from, task, now, k, done));
         }
-        robots[robot] = robots[robot].assigned(&task, planned);
-        events.push(FreeEvent { time: done, robot });
     }
     if let (Some(f), Some(obs)) = (frames, observer) {
-        f.finish(makespan, &robots, &dispatcher, obs);
+        f.finish(makespan, &state.robots, &state.dispatcher, obs);
     }
-
+    let name = match decide {
+        Decide::Policy(name) | Decide::Oracle(_, name) => name,
+    };
     Ok(report(
         layout,
         nav.metric_name(),
-        policy,
+        name,
         tasks,
         config,
-        Totals { ttd, waits, end: makespan, busy, decisions: dispatcher.decisions() },
+        Totals { ttd, waits, end: makespan, busy, decisions: state.dispatcher.decisions() },
         None,
     ))
 }
@@ -489,6 +651,30 @@ mod tests {
         decisions: Vec<(f64, f64, f64)>,
     }
 
+    /// Delays of `model` drawn from `before`, and from `after` from decision `from` on, each
+    /// noted in `draws`.
+    #[derive(Clone)]
+    struct Switching {
+        model: NoiseModel,
+        before: StreamRng,
+        after: StreamRng,
+        from: Option<usize>,
+        draws: std::rc::Rc<std::cell::RefCell<Vec<f64>>>,
+    }
+
+    impl Delays for Switching {
+        fn draw(&mut self, planned: f64) -> f64 {
+            let mut draws = self.draws.borrow_mut();
+            let d = if self.from.is_some_and(|j| draws.len() >= j) {
+                self.model.delay(planned, &mut self.after)
+            } else {
+                self.model.delay(planned, &mut self.before)
+            };
+            draws.push(d);
+            d
+        }
+    }
+
     /// A 20-robot run of 150 tasks on an open 64×64 grid under lookahead (which reads the
     /// remaining times), the remaining times `told`, the delays `exp:0.3` of a stream of
     /// seed `seed` up to decision `j` and of seed `seed + 1000` from decision `j` on.
@@ -496,18 +682,13 @@ mod tests {
         let layout = open(64, 64);
         let tasks = generate_tasks(&layout, TaskMode::Gaussian, 150, seed).unwrap();
         let config = SimConfig { robots: 20, seed, ..SimConfig::default() };
-        let model = NoiseModel::Exponential { factor: 0.3 };
-        let (mut before, mut after) =
-            (stream(seed, Stream::Noise), stream(seed + 1000, Stream::Noise));
-        let mut draws = Vec::new();
-        let mut delay = |planned: f64| {
-            let d = if switch && draws.len() >= j {
-                model.delay(planned, &mut after)
-            } else {
-                model.delay(planned, &mut before)
-            };
-            draws.push(d);
-            d
+        let draws = std::rc::Rc::new(std::cell::RefCell::new(Vec::new()));
+        let delays = Switching {
+            model: NoiseModel::Exponential { factor: 0.3 },
+            before: stream(seed, Stream::Noise),
+            after: stream(seed + 1000, Stream::Noise),
+            from: switch.then_some(j),
+            draws: std::rc::Rc::clone(&draws),
         };
         let policy =
             Recording { inner: dcmrta_alloc::Lookahead::default(), seen: Default::default() };
@@ -516,9 +697,19 @@ mod tests {
             let l = d.queue.iter().find(|q| q.id == d.chosen).unwrap().l;
             planned.push((d.time, d.ttd + l));
         };
-        run_events(&layout, &Direct, &policy, &tasks, &config, &mut delay, told, Some(&mut obs))
-            .unwrap();
-        let decisions = planned.iter().zip(&draws).map(|(&(t, p), &d)| (t, p, d)).collect();
+        let state = Events::new(&layout, &Direct, &policy, &tasks, &config, delays, told).unwrap();
+        run_events(
+            &layout,
+            &Direct,
+            Decide::Policy("recording"),
+            &tasks,
+            &config,
+            state,
+            Some(&mut obs),
+        )
+        .unwrap();
+        let draws = draws.borrow();
+        let decisions = planned.iter().zip(draws.iter()).map(|(&(t, p), &d)| (t, p, d)).collect();
         Recorded { seen: policy.seen.into_inner().unwrap(), decisions }
     }
 

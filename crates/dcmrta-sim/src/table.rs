@@ -9,6 +9,7 @@
 
 use serde::Serialize;
 
+use crate::oracle::OracleRollout;
 use crate::stats::Summary;
 
 /// One table row: a label, the layout to run on and the navigation metric.
@@ -184,12 +185,21 @@ impl Table {
             }
         }
         let mut out = format!("| {} |\n|{}\n", head.join(" | "), "---|".repeat(head.len()));
+        // The clairvoyant reference is a column, never the best policy.
+        let reference: Vec<bool> =
+            self.spec.policies.iter().map(|p| OracleRollout::is_named(p)).collect();
         for line in &self.lines {
             let mut cells = vec![line.label.clone(), line.robots.to_string()];
-            let best = line.ttd.iter().map(|s| s.mean).fold(f64::INFINITY, f64::min);
-            cells.extend(line.ttd.iter().map(|s| {
+            let best = line
+                .ttd
+                .iter()
+                .zip(&reference)
+                .filter(|&(_, &r)| !r)
+                .map(|(s, _)| s.mean)
+                .fold(f64::INFINITY, f64::min);
+            cells.extend(line.ttd.iter().zip(&reference).map(|(s, &r)| {
                 let text = fmt_summary(s, 1);
-                if s.mean == best { format!("**{text}**") } else { text }
+                if s.mean == best && !r { format!("**{text}**") } else { text }
             }));
             cells.extend(line.improvement.iter().flatten().map(|s| fmt_summary(s, 2)));
             out.push_str(&format!("| {} |\n", cells.join(" | ")));
@@ -202,6 +212,12 @@ impl Table {
             self.spec.seeds.len(),
             self.candidate_name()
         ));
+        if reference.iter().any(|&r| r) {
+            out.push_str(
+                "oracle-rollout is a clairvoyant reference, not a policy: it sees the future \
+                 tasks and delays; it is not counted for bold.\n",
+            );
+        }
         out
     }
 
@@ -276,6 +292,11 @@ mod tests {
             md.contains("| X | 10 | 150.0 ± 635.3 | **140.0 ± 635.3** | 7.50 ± 31.77 |"),
             "{md}"
         );
+        let mut with_reference = t.clone();
+        with_reference.spec.policies[1] = "oracle-rollout:30".into();
+        let md = with_reference.to_markdown();
+        assert!(md.contains("| X | 10 | **150.0 ± 635.3** | 140.0 ± 635.3 |"), "{md}");
+        assert!(md.contains("clairvoyant reference"), "{md}");
         let csv = t.to_csv();
         assert!(csv.starts_with("layout,robots,seeds,mpdm_ttd_mean,"), "{csv}");
         assert_eq!(csv.lines().count(), 2);

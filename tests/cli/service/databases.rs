@@ -146,7 +146,10 @@ fn postgres_outage_buffers_decisions_until_recovery() {
     assert_eq!(health.decision_log.refused, 0);
     proxy.restore();
     let mut health = health;
-    for _ in 0..150 {
+    // The writer retries with a backoff that doubles up to 5 s, and an attempt can wait out the
+    // pool's 5 s acquire timeout: on a loaded machine the first attempt after the restore can
+    // come more than 10 s later (seen: none within 15 s after 8 failed attempts).
+    for _ in 0..300 {
         health = server.get("/healthz").json();
         if health.decision_log.written == 35 {
             break;

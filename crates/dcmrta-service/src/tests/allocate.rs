@@ -132,6 +132,14 @@ async fn bad_requests_are_problem_details() {
             "unknown policy 'greedy', expected one of random, mpdm, rbts",
         ),
         (
+            // The simulator's clairvoyant reference sees the future; a service has none.
+            "the clairvoyant reference",
+            with(&ok, "policy", json!("oracle-rollout:30")),
+            422,
+            ProblemKind::UnknownPolicy,
+            "unknown policy 'oracle-rollout:30'",
+        ),
+        (
             "free robot not in fleet",
             with(&ok, "free_robot", json!(9)),
             422,

@@ -75,7 +75,7 @@ pub fn simulate_motion(
     let mut run = Run::new(Site { layout, nav, motion }, policy, tasks, config, frame_every)?;
     run.until_done(&mut observer)?;
     let (totals, stats) = run.finish();
-    Ok(report(layout, motion.mode.nav_name(), policy, tasks, config, totals, Some(stats)))
+    Ok(report(layout, motion.mode.nav_name(), policy.name(), tasks, config, totals, Some(stats)))
 }
 
 #[cfg(test)]
