@@ -85,9 +85,17 @@ impl Navigation {
             (Allocator::Oracle(oracle), Navigation::Metric(nav)) => {
                 Ok(simulate_oracle(layout, nav.as_ref(), oracle, tasks, config, observer)?)
             }
-            (Allocator::Oracle(oracle), Navigation::Motion(..)) => {
-                Err(CliError::Usage(oracle_needs_events(oracle)))
-            }
+            (Allocator::Oracle(oracle), Navigation::Motion(..)) => Err(needs_events(oracle)),
+        }
+    }
+
+    /// Whether `allocator` can decide runs with this navigation: the clairvoyant reference
+    /// needs an event-driven metric. Callers check before any work; [`Navigation::run`] checks
+    /// too.
+    pub fn check(&self, allocator: &Allocator) -> Result<(), CliError> {
+        match (allocator, self) {
+            (Allocator::Oracle(oracle), Navigation::Motion(..)) => Err(needs_events(oracle)),
+            _ => Ok(()),
         }
     }
 
@@ -111,6 +119,14 @@ impl Navigation {
     }
 }
 
+/// Why `oracle` cannot run with continuous motion.
+fn needs_events(oracle: &OracleRollout) -> CliError {
+    CliError::Usage(format!(
+        "{oracle} is a clairvoyant reference of the event-driven simulator: run it with --nav \
+         direct, astar or astar8"
+    ))
+}
+
 /// What makes a simulated run's decisions: a policy, or the simulator's clairvoyant reference.
 #[derive(Clone)]
 pub enum Allocator {
@@ -118,13 +134,6 @@ pub enum Allocator {
     Policy(Arc<dyn Policy>),
     /// `oracle-rollout:H`, which sees the future and so exists only in the simulator.
     Oracle(OracleRollout),
-}
-
-impl Allocator {
-    /// Whether this is the clairvoyant reference.
-    pub fn is_oracle(&self) -> bool {
-        matches!(self, Allocator::Oracle(_))
-    }
 }
 
 /// What decides the runs named `name`: `oracle-rollout[:H]` is the clairvoyant reference,
@@ -137,14 +146,6 @@ pub fn allocator(name: &str) -> Result<Allocator, CliError> {
         return Ok(Allocator::Oracle(oracle));
     }
     Ok(Allocator::Policy(Arc::from(policy(name)?)))
-}
-
-/// Why `oracle` cannot run with continuous motion.
-pub fn oracle_needs_events(oracle: &OracleRollout) -> String {
-    format!(
-        "{oracle} is a clairvoyant reference of the event-driven simulator: run it with --nav \
-         direct, astar or astar8"
-    )
 }
 
 /// The environment variable naming a directory of learned policies that add to or replace

@@ -176,11 +176,7 @@ pub fn run(a: &SimArgs) -> Result<(), CliError> {
         }
         None => resolve::allocator(&a.policy)?,
     };
-    if let (resolve::Allocator::Oracle(oracle), resolve::Navigation::Motion(..)) =
-        (&allocator, &nav)
-    {
-        return Err(CliError::Usage(resolve::oracle_needs_events(oracle)));
-    }
+    nav.check(&allocator)?;
     let tasks =
         resolve::tasks(&layout, a.task_file.as_deref(), a.run.task_mode, a.run.tasks, a.seed)?;
     let config = SimConfig {

@@ -129,10 +129,9 @@ fn run_table(a: &TableArgs, plot: Option<(&PathBuf, PlotFormat)>) -> Result<(), 
         .iter()
         .map(|p| (p != PER_ROW_POLICY).then(|| resolve::allocator(p)).transpose())
         .collect::<Result<_, _>>()?;
-    if let Some(Allocator::Oracle(oracle)) = shared.iter().flatten().find(|p| p.is_oracle())
-        && Navigation::is_motion(&a.nav)
-    {
-        return Err(CliError::Usage(resolve::oracle_needs_events(oracle)));
+    // Before any run: the clairvoyant reference needs an event-driven metric.
+    for row in &rows {
+        shared.iter().flatten().try_for_each(|p| row.nav.check(p))?;
     }
     let policies: Vec<Vec<Allocator>> = spec
         .rows

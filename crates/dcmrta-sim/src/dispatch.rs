@@ -97,6 +97,11 @@ impl<'a> Dispatcher<'a> {
         self.decisions
     }
 
+    /// The name of the policy [`Dispatcher::assign`] asks.
+    pub fn policy_name(&self) -> &str {
+        self.policy.name()
+    }
+
     /// How many tasks the visible queue holds.
     pub fn queue_len(&self) -> usize {
         self.queue.len()

@@ -61,7 +61,7 @@ impl OracleRollout {
     /// Whether `name` asks for the reference (`oracle-rollout` or `oracle-rollout:…`), so that
     /// a caller can parse it as one rather than as a policy.
     pub fn is_named(name: &str) -> bool {
-        name == NAME || name.starts_with(&format!("{NAME}:"))
+        name.strip_prefix(NAME).is_some_and(|rest| rest.is_empty() || rest.starts_with(':'))
     }
 }
 

@@ -70,7 +70,7 @@ pub fn simulate(
     observer: Option<&mut dyn Observer>,
 ) -> Result<Report, SimError> {
     let state = Events::new(layout, nav, policy, tasks, config, Drawn::new(config), Told::Planned)?;
-    run_events(layout, nav, Decide::Policy(policy.name()), tasks, config, state, observer)
+    run_events(layout, nav, None, tasks, config, state, observer)
 }
 
 /// Runs `tasks` with [`OracleRollout`]'s clairvoyant decisions (see [`crate::oracle`]): the
@@ -83,10 +83,9 @@ pub fn simulate_oracle(
     config: &SimConfig,
     observer: Option<&mut dyn Observer>,
 ) -> Result<Report, SimError> {
-    let name = oracle.to_string();
     // The rollouts' policy; the run's own decisions are the oracle's.
     let state = Events::new(layout, nav, &Mpdm, tasks, config, Drawn::new(config), Told::Planned)?;
-    run_events(layout, nav, Decide::Oracle(oracle, &name), tasks, config, state, observer)
+    run_events(layout, nav, Some(oracle), tasks, config, state, observer)
 }
 
 /// What the event loop tells policies a busy robot's remaining time is.
@@ -124,14 +123,6 @@ impl Delays for Drawn {
     fn draw(&mut self, planned: f64) -> f64 {
         self.model.delay(planned, &mut self.rng)
     }
-}
-
-/// Who makes the run's decisions, and the name its report gives.
-enum Decide<'a> {
-    /// The state's own policy.
-    Policy(&'a str),
-    /// The clairvoyant reference, its rollouts run with the state's policy.
-    Oracle(&'a OracleRollout, &'a str),
 }
 
 /// An event-driven run between two decisions: everything the rest of the run depends on, the
@@ -231,11 +222,6 @@ impl<'a, D: Delays> Events<'a, D> {
         self.events.push(FreeEvent { time: done, robot });
         Ok(Step { from, assignment, duration })
     }
-
-    /// How many tasks the visible queue holds.
-    fn queue_len(&self) -> usize {
-        self.dispatcher.queue_len()
-    }
 }
 
 /// The queue index [`OracleRollout`] gives `state`'s free robot `robot` at `now`: for each
@@ -250,7 +236,7 @@ fn best_rollout<D: Delays>(
     horizon: usize,
 ) -> Result<Option<usize>, SimError> {
     let mut best: Option<(f64, usize)> = None;
-    for index in 0..state.queue_len() {
+    for index in 0..state.dispatcher.queue_len() {
         let mut copy = state.clone();
         let mut total = match copy.assign(now, robot, Some(index), &mut None) {
             Ok(step) => step.assignment.k,
@@ -268,11 +254,12 @@ fn best_rollout<D: Delays>(
     Ok(best.map(|(_, index)| index))
 }
 
-/// The event loop of [`simulate`] and [`simulate_oracle`] from `state` to the last task.
+/// The event loop of [`simulate`] and [`simulate_oracle`] from `state` to the last task: the
+/// state's policy decides, or `oracle` does when given (its rollouts run with that policy).
 fn run_events<D: Delays>(
     layout: &Layout,
     nav: &dyn DistanceOracle,
-    decide: Decide<'_>,
+    oracle: Option<&OracleRollout>,
     tasks: &[Task],
     config: &SimConfig,
     mut state: Events<'_, D>,
@@ -290,9 +277,9 @@ fn run_events<D: Delays>(
         if let (Some(f), Some(obs)) = (frames.as_mut(), observer.as_deref_mut()) {
             f.up_to(now, &state.robots, &state.dispatcher, obs);
         }
-        let index = match decide {
-            Decide::Policy(_) => None,
-            Decide::Oracle(oracle, _) => best_rollout(&state, now, robot, oracle.horizon())?,
+        let index = match oracle {
+            None => None,
+            Some(oracle) => best_rollout(&state, now, robot, oracle.horizon())?,
         };
         let Step { from, assignment, duration } = state.assign(now, robot, index, &mut observer)?;
         let Assignment { task, entered, k, .. } = assignment;
@@ -308,13 +295,11 @@ fn run_events<D: Delays>(
     if let (Some(f), Some(obs)) = (frames, observer) {
         f.finish(makespan, &state.robots, &state.dispatcher, obs);
     }
-    let name = match decide {
-        Decide::Policy(name) | Decide::Oracle(_, name) => name,
-    };
+    let name = oracle.map_or_else(|| state.dispatcher.policy_name().to_owned(), |o| o.to_string());
     Ok(report(
         layout,
         nav.metric_name(),
-        name,
+        &name,
         tasks,
         config,
         Totals { ttd, waits, end: makespan, busy, decisions: state.dispatcher.decisions() },
@@ -698,16 +683,7 @@ mod tests {
             planned.push((d.time, d.ttd + l));
         };
         let state = Events::new(&layout, &Direct, &policy, &tasks, &config, delays, told).unwrap();
-        run_events(
-            &layout,
-            &Direct,
-            Decide::Policy("recording"),
-            &tasks,
-            &config,
-            state,
-            Some(&mut obs),
-        )
-        .unwrap();
+        run_events(&layout, &Direct, None, &tasks, &config, state, Some(&mut obs)).unwrap();
         let draws = draws.borrow();
         let decisions = planned.iter().zip(draws.iter()).map(|(&(t, p), &d)| (t, p, d)).collect();
         Recorded { seen: policy.seen.into_inner().unwrap(), decisions }
