@@ -148,7 +148,9 @@ fn postgres_outage_buffers_decisions_until_recovery() {
     let mut health = health;
     // The writer retries with a backoff that doubles up to 5 s, and an attempt can wait out the
     // pool's 5 s acquire timeout: on a loaded machine the first attempt after the restore can
-    // come more than 10 s later (seen: none within 15 s after 8 failed attempts).
+    // come more than 10 s later. A batch whose commit reached the server just before the cut
+    // is retried too and must not fail on its own ids (the service's
+    // `*_a_retried_commit_writes_each_row_once` tests pin that down without a race).
     for _ in 0..300 {
         health = server.get("/healthz").json();
         if health.decision_log.written == 35 {

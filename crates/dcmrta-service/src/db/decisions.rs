@@ -67,6 +67,11 @@ fn bind_decision<'q>(
 impl Db {
     /// Inserts decisions in one transaction (statements of up to 100 rows): all or none.
     ///
+    /// Idempotent: a row whose id is already stored is skipped (`ON CONFLICT (id) DO
+    /// NOTHING`). A commit can reach the database while its acknowledgement is lost with the
+    /// connection; the decision log then retries the same batch, which must succeed instead of
+    /// failing on the ids it already wrote, forever.
+    ///
     /// On SQLite the placeholders are anonymous `?`: binding looks each parameter's name up
     /// by a linear scan of the statement's names, so a 1100-parameter statement with `$N`
     /// names costs quadratically (it took a third of the process's CPU under load), while `?`
@@ -95,6 +100,7 @@ impl Db {
                 }
                 sql.push(')');
             }
+            sql.push_str(" ON CONFLICT (id) DO NOTHING");
             let mut query = sqlx::query(sqlx::AssertSqlSafe(sql));
             for r in chunk {
                 query = bind_decision(query, r);

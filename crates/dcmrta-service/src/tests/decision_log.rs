@@ -7,6 +7,7 @@ use std::time::Duration;
 use axum::http::StatusCode;
 use dcmrta_api::{AllocateBody, Decision, Health, ProblemKind};
 
+use super::postgres::TestDatabase;
 use super::support::*;
 use crate::db::{Db, DecisionRow};
 use crate::decision_log::{DecisionLog, LogConfig, LogMode};
@@ -142,6 +143,35 @@ async fn the_log_retries_until_the_database_is_back() {
     let ids: Vec<String> = db.decisions(10).await.unwrap().into_iter().map(|r| r.id).collect();
     assert_eq!(ids, vec!["d0", "d1", "d2"]);
     assert_eq!((log.stats().refused, log.stats().lost), (0, 0));
+}
+
+/// A commit that reached the database while its acknowledgement was lost (the connection cut
+/// between the two) leaves the writer retrying rows that are already stored: the retry must
+/// succeed, with each row once, not fail on their ids forever (seen with PostgreSQL behind a
+/// cut proxy: `written` stayed 0 after the outage while the database answered again).
+async fn a_retried_commit_writes_each_row_once(url: &str) {
+    let db = Db::connect(url, 1).await.unwrap();
+    // The first attempt's commit, as the database saw it.
+    db.insert_decisions(&[log_row(0), log_row(1)]).await.unwrap();
+    let (log, writer) = DecisionLog::start(db.clone(), LogConfig::default());
+    log.commit(vec![log_row(0), log_row(1), log_row(2)]).await.unwrap();
+    writer.shutdown().await;
+    let stats = log.stats();
+    assert_eq!((stats.written, stats.failed_attempts, stats.lost), (3, 0, 0), "{stats:?}");
+    let ids: Vec<String> = db.decisions(10).await.unwrap().into_iter().map(|r| r.id).collect();
+    assert_eq!(ids, vec!["d0", "d1", "d2"]);
+    db.close().await;
+}
+
+#[tokio::test]
+async fn sqlite_a_retried_commit_writes_each_row_once() {
+    a_retried_commit_writes_each_row_once("sqlite::memory:").await;
+}
+
+#[tokio::test]
+async fn postgres_a_retried_commit_writes_each_row_once() {
+    let Some(database) = TestDatabase::create() else { return };
+    a_retried_commit_writes_each_row_once(database.url()).await;
 }
 
 /// With the database gone, built-in layouts still allocate, registered ones are a 503, and
