@@ -64,12 +64,17 @@ impl Dense {
 
     /// `x·W + b` for the `rows` rows of `x` (`[rows, inputs]`), into `out` (`[rows, outputs]`).
     ///
-    /// Written for speed with `wide`'s 8-wide vectors (safe SIMD; SSE or AVX as the build
-    /// targets), a multiply then an add (no fused rounding). A layer of one output (the
-    /// attention queries, the output and skip layers) is one dot product per row, summed in
-    /// eight lanes. Any other layer is blocked by [`ROWS`] rows × [`LANES`] outputs with the
-    /// accumulators in registers, each output summed `b_j + x_0·w_0j + x_1·w_1j + …` in that
-    /// order. Results are deterministic: they depend only on the layer and `x`.
+    /// Each output is summed `b_j + x_0·w_0j + x_1·w_1j + …` in that order, a multiply then
+    /// an add (never fused), so the result is the textbook product's, bit for bit, on every
+    /// machine and on either path below. A layer of one output (the attention queries, the
+    /// output and skip layers) is one dot product per row, summed in eight lanes: the same
+    /// lanes on every machine, within 1e-5 of the textbook sum.
+    ///
+    /// On an x86-64 CPU with AVX2 the other layers run 256-bit vectors (`pulp`'s run-time
+    /// dispatch, [`Blocks`]); elsewhere [`Dense::apply_portable`] runs `wide`'s 8-wide vectors
+    /// as the build targets them (SSE2 on a default x86-64 build). `pulp`'s FMA is not used:
+    /// a fused multiply-add rounds once, which would make AVX2 machines disagree with the
+    /// others in the last bit, and a decision could then differ between two machines.
     pub fn apply(&self, x: &[f32], rows: usize, out: &mut Vec<f32>) {
         let (ni, no) = (self.inputs, self.outputs);
         out.clear();
@@ -81,6 +86,28 @@ impl Dense {
             }
             return;
         }
+        #[cfg(target_arch = "x86_64")]
+        if let Some(simd) = pulp::x86::V3::try_new() {
+            simd.vectorize(Blocks { simd, layer: self, x, rows, out });
+            return;
+        }
+        self.blocks_portable(x, rows, out);
+    }
+
+    /// [`Dense::apply`] without the AVX2 path (tests compare the two).
+    pub fn apply_portable(&self, x: &[f32], rows: usize, out: &mut Vec<f32>) {
+        out.clear();
+        out.resize(rows * self.outputs, 0.0);
+        if self.outputs == 1 && self.inputs > 0 {
+            return self.apply(x, rows, out);
+        }
+        self.blocks_portable(x, rows, out);
+    }
+
+    /// The layer blocked by [`ROWS`] rows × [`LANES`] outputs with the accumulators in
+    /// registers (`wide`'s safe 8-wide vectors), into `out`, already `[rows, outputs]`.
+    fn blocks_portable(&self, x: &[f32], rows: usize, out: &mut [f32]) {
+        let (ni, no) = (self.inputs, self.outputs);
         for r0 in (0..rows).step_by(ROWS) {
             let nr = ROWS.min(rows - r0);
             let row = |r: usize| &x[(r0 + r) * ni..][..ni];
@@ -113,13 +140,19 @@ impl Dense {
                             }
                         }
                     }
-                    acc = v.map(|v| v.to_array());
-                } else {
-                    for (r, a) in acc[..nr].iter_mut().enumerate() {
-                        for (&xi, w) in row(r).iter().zip(self.weight.chunks_exact(no)) {
-                            for (al, wl) in a[..nl].iter_mut().zip(&w[j0..j0 + nl]) {
-                                *al += xi * wl;
-                            }
+                    // Whole blocks are copied at a length known when compiling (a variable
+                    // length is a call to memmove: an eighth of the forward pass's time).
+                    for (r, v) in v[..nr].iter().enumerate() {
+                        let dst: &mut [f32; LANES] =
+                            (&mut out[(r0 + r) * no + j0..][..LANES]).try_into().expect("LANES");
+                        *dst = v.to_array();
+                    }
+                    continue;
+                }
+                for (r, a) in acc[..nr].iter_mut().enumerate() {
+                    for (&xi, w) in row(r).iter().zip(self.weight.chunks_exact(no)) {
+                        for (al, wl) in a[..nl].iter_mut().zip(&w[j0..j0 + nl]) {
+                            *al += xi * wl;
                         }
                     }
                 }
@@ -133,6 +166,100 @@ impl Dense {
     /// Number of parameters.
     pub fn parameters(&self) -> usize {
         self.weight.len() + self.bias.len()
+    }
+}
+
+/// [`Dense::apply`]'s AVX2 path, run by `pulp::x86::V3::vectorize` (which enables the CPU
+/// features for the inlined body; pulp's safe dispatch is why no `unsafe` is needed here).
+/// Blocks of 4 rows × 16 outputs keep eight 256-bit accumulators in registers; narrower and
+/// shorter blocks take the same order of operations.
+#[cfg(target_arch = "x86_64")]
+struct Blocks<'a> {
+    simd: pulp::x86::V3,
+    layer: &'a Dense,
+    x: &'a [f32],
+    rows: usize,
+    out: &'a mut [f32],
+}
+
+#[cfg(target_arch = "x86_64")]
+impl pulp::NullaryFnOnce for Blocks<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn call(self) {
+        let Blocks { simd, layer, x, rows, out } = self;
+        let no = layer.outputs;
+        for r0 in (0..rows).step_by(ROWS) {
+            let nr = ROWS.min(rows - r0);
+            let mut j0 = 0;
+            while j0 + LANES <= no {
+                let two = j0 + 2 * LANES <= no;
+                match (nr, two) {
+                    (4, true) => block::<4, 2>(simd, layer, x, r0, j0, out),
+                    (3, true) => block::<3, 2>(simd, layer, x, r0, j0, out),
+                    (2, true) => block::<2, 2>(simd, layer, x, r0, j0, out),
+                    (1, true) => block::<1, 2>(simd, layer, x, r0, j0, out),
+                    (4, false) => block::<4, 1>(simd, layer, x, r0, j0, out),
+                    (3, false) => block::<3, 1>(simd, layer, x, r0, j0, out),
+                    (2, false) => block::<2, 1>(simd, layer, x, r0, j0, out),
+                    _ => block::<1, 1>(simd, layer, x, r0, j0, out),
+                }
+                j0 += if two { 2 * LANES } else { LANES };
+            }
+            // The last outputs, fewer than a vector: scalar, in the same order.
+            for r in r0..r0 + nr {
+                let xr = &x[r * layer.inputs..][..layer.inputs];
+                for j in j0..no {
+                    let mut y = layer.bias.get(j).copied().unwrap_or(0.0);
+                    for (i, &xi) in xr.iter().enumerate() {
+                        y += xi * layer.weight[i * no + j];
+                    }
+                    out[r * no + j] = y;
+                }
+            }
+        }
+    }
+}
+
+/// `R` rows from `r0` × `B` vectors of [`LANES`] outputs from `j0` of `x·W + b`, into `out`.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn block<const R: usize, const B: usize>(
+    simd: pulp::x86::V3,
+    layer: &Dense,
+    x: &[f32],
+    r0: usize,
+    j0: usize,
+    out: &mut [f32],
+) {
+    use pulp::Simd;
+    type V = pulp::f32x8;
+    let (ni, no) = (layer.inputs, layer.outputs);
+    let load = |s: &[f32], at: usize| -> V {
+        let lanes: [f32; LANES] = s[at..at + LANES].try_into().expect("LANES values");
+        pulp::cast(lanes)
+    };
+    let start: [V; B] = std::array::from_fn(|b| {
+        if layer.bias.is_empty() { simd.splat_f32s(0.0) } else { load(&layer.bias, j0 + b * LANES) }
+    });
+    let mut acc = [start; R];
+    let rows: [&[f32]; R] = std::array::from_fn(|r| &x[(r0 + r) * ni..][..ni]);
+    for (i, w) in layer.weight.chunks_exact(no).enumerate() {
+        let w: [V; B] = std::array::from_fn(|b| load(w, j0 + b * LANES));
+        for (a, row) in acc.iter_mut().zip(&rows) {
+            let xi = simd.splat_f32s(row[i]);
+            for (ab, wb) in a.iter_mut().zip(&w) {
+                *ab = simd.add_f32s(*ab, simd.mul_f32s(xi, *wb));
+            }
+        }
+    }
+    for (r, a) in acc.iter().enumerate() {
+        for (b, v) in a.iter().enumerate() {
+            let dst: &mut [f32; LANES] =
+                (&mut out[(r0 + r) * no + j0 + b * LANES..][..LANES]).try_into().expect("LANES");
+            *dst = pulp::cast(*v);
+        }
     }
 }
 

@@ -500,15 +500,22 @@ fn shipped_policies_reproduce_their_golden_files() {
 }
 
 /// The blocked, vectorised `Dense::apply` equals the textbook row-by-row product on shapes
-/// around its blocks (rows not a multiple of 4, outputs not a multiple of 8, one output, no
-/// inputs), exactly where it keeps the textbook's order and to 1e-5 in the one-output dot
-/// products it sums in lanes.
+/// around its blocks (rows not a multiple of 4, outputs not a multiple of 8 or 16, one output,
+/// no inputs), exactly where it keeps the textbook's order and to 1e-5 in the one-output dot
+/// products it sums in lanes; and the portable path equals it bit for bit, so a machine with
+/// AVX2 and one without make the same decisions.
 #[test]
 fn dense_apply_equals_the_textbook_product() {
+    #[cfg(target_arch = "x86_64")]
+    println!("AVX2 path taken by Dense::apply: {}", pulp::x86::V3::try_new().is_some());
     let mut rng = ChaCha8Rng::seed_from_u64(31);
     for (inputs, outputs, rows, bias) in [
         (3, 32, 100, true),
         (32, 32, 10, true),
+        (32, 64, 9, false),
+        (7, 24, 6, true),
+        (9, 40, 5, true),
+        (6, 16, 1, false),
         (96, 32, 1, true),
         (32, 1, 101, false),
         (8, 1, 7, false),
@@ -539,6 +546,13 @@ fn dense_apply_equals_the_textbook_product() {
         let mut got = vec![99.0];
         layer.apply(&x, rows, &mut got);
         let shape = format!("[{rows}, {inputs}] x [{inputs}, {outputs}]");
+        let mut portable = vec![-7.0; 3];
+        layer.apply_portable(&x, rows, &mut portable);
+        assert_eq!(
+            got.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            portable.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            "{shape}: the AVX2 and portable paths differ"
+        );
         if outputs == 1 && inputs > 0 {
             let d = max_abs_diff(&got, &expected);
             assert!(d <= 1e-5, "{shape}: differs by {d}");
