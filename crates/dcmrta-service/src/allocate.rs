@@ -85,7 +85,8 @@ impl Scene {
         if self.robots.len().saturating_mul(self.queue.len()) > INLINE_WORK {
             return false;
         }
-        // A learned policy's forward pass is hundreds of microseconds: the blocking pool.
+        // A learned policy's cost counts every multiply-add of its network (hundreds of
+        // thousands even for ten tasks and a hundred robots): the blocking pool.
         let (robots, tasks) = (self.robots.len(), self.queue.len());
         if self.policies.iter().any(|p| p.policy.cost(robots, tasks) > INLINE_WORK as u64) {
             return false;
