@@ -163,8 +163,9 @@ pub trait Policy: Send + Sync {
     }
 
     /// An upper estimate of the work of one decision over `robots` robots and `tasks` queued
-    /// tasks, in elementary steps (a distance lookup, one cell update of a matching, one
-    /// multiply-add), distance fields not counted. A service bounds a request's cost with it
+    /// tasks, in elementary steps (a distance lookup, one cell update of a matching; a learned
+    /// network's vectorised multiply-adds count several to a step, as many as take no longer
+    /// than a lookup), distance fields not counted. A service bounds a request's cost with it
     /// before any work starts. The default, `robots + tasks` lookups, fits the myopic
     /// baselines.
     fn cost(&self, robots: usize, tasks: usize) -> u64 {

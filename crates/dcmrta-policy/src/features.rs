@@ -81,14 +81,26 @@ pub fn encode_cost(robots: usize, tasks: usize) -> u64 {
         .saturating_add((robots as u64).saturating_mul(tasks as u64))
 }
 
+/// Multiply-adds of the network counted as one step of [`Policy::cost`] when the native
+/// forward runs it. Measured on the decision bench (N = 10, M = 100, H = 32, 454 656
+/// multiply-adds, AMD EPYC with AVX2): the forward took 7.4 µs and the features 7.8 µs for
+/// their 3 000 steps, so a step of the features took 2.6 ns and the forward ran about
+/// 160 multiply-adds in that time. 64 leaves a margin of 2.5×, for CPUs without AVX2 too.
+pub const NATIVE_MACS_PER_STEP: u64 = 64;
+/// The same for a model tract runs: 41 µs for that forward is about 29 multiply-adds per
+/// step; 8 (one vector) leaves a margin of 3.6×.
+pub const TRACT_MACS_PER_STEP: u64 = 8;
+
 /// Work of the network's forward pass with hidden width `hidden`: a few `H × H` layers per
-/// task and per robot.
-pub fn network_cost(hidden: usize, robots: usize, tasks: usize) -> u64 {
+/// task and per robot, `4 H²` multiply-adds per row, counted `macs_per_step` to a step
+/// ([`NATIVE_MACS_PER_STEP`], [`TRACT_MACS_PER_STEP`]).
+pub fn network_cost(hidden: usize, robots: usize, tasks: usize, macs_per_step: u64) -> u64 {
     let h2 = (hidden as u64).saturating_mul(hidden as u64);
     (robots as u64)
         .saturating_add(tasks as u64)
         .saturating_add(1)
         .saturating_mul(h2.saturating_mul(4))
+        .div_ceil(macs_per_step.max(1))
 }
 
 /// Computes the inputs for `request`. Fails on an empty queue, a free-robot index out of range,

@@ -96,7 +96,7 @@ impl Policy for NetworkPolicy {
     }
 
     fn cost(&self, robots: usize, tasks: usize) -> u64 {
-        learned_cost(self.net.hidden, robots, tasks)
+        learned_cost(self.net.hidden, robots, tasks, features::NATIVE_MACS_PER_STEP)
     }
 }
 
@@ -114,8 +114,13 @@ pub(crate) fn choose_learned(
     choice_from_probabilities(&forward(&inputs)?, &inputs.reachable)
 }
 
-/// A learned policy's [`Policy::cost`]: its features and a network of hidden width `hidden`.
-pub(crate) fn learned_cost(hidden: usize, robots: usize, tasks: usize) -> u64 {
-    features::encode_cost(robots, tasks)
-        .saturating_add(features::network_cost(hidden, robots, tasks))
+/// A learned policy's [`Policy::cost`]: its features and a network of hidden width `hidden`
+/// whose multiply-adds count `macs_per_step` to a step.
+pub(crate) fn learned_cost(hidden: usize, robots: usize, tasks: usize, macs_per_step: u64) -> u64 {
+    features::encode_cost(robots, tasks).saturating_add(features::network_cost(
+        hidden,
+        robots,
+        tasks,
+        macs_per_step,
+    ))
 }

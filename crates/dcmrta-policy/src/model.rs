@@ -293,10 +293,15 @@ impl Policy for OnnxPolicy {
 
     /// As the plain network's, with the width of the network that runs: a recognised export's
     /// own (whatever its metadata says), else the metadata's; a model with neither is costed
-    /// as the widest shipped one (64).
+    /// as the widest shipped one (64). A model tract runs counts fewer multiply-adds to a step
+    /// ([`crate::features::TRACT_MACS_PER_STEP`]): tract is slower per multiply-add.
     fn cost(&self, robots: usize, tasks: usize) -> u64 {
         let hidden = self.native.as_ref().map(|net| net.hidden).or(self.hidden).unwrap_or(64);
-        crate::learned_cost(hidden, robots, tasks)
+        let per_step = match self.native {
+            Some(_) => crate::features::NATIVE_MACS_PER_STEP,
+            None => crate::features::TRACT_MACS_PER_STEP,
+        };
+        crate::learned_cost(hidden, robots, tasks, per_step)
     }
 }
 

@@ -580,6 +580,31 @@ fn a_native_model_is_costed_by_its_own_width() {
     assert_eq!(lying.cost(100, 10), honest.cost(100, 10));
 }
 
+/// The learned cost in steps: the features' look-ahead (2·9·10 per task, plus 10 per task
+/// and one per robot), every robot's distance to every pickup, and `4 H²` multiply-adds per
+/// row counted 64 to a step in the native forward and 8 when tract runs the model.
+#[test]
+fn the_learned_cost_counts_the_network_by_its_runtime() {
+    let net = random_network(32, 5);
+    let native = load(&net);
+    assert_eq!(native.runtime(), "native");
+    let (robots, tasks) = (100u64, 10u64);
+    let features = 2 * 9 * 10 * tasks + 10 * tasks + robots + robots * tasks;
+    let macs = (robots + tasks + 1) * 4 * 32 * 32;
+    assert_eq!(native.cost(100, 10), features + macs.div_ceil(64));
+    assert_eq!(
+        NetworkPolicy::new("plain", net.clone()).cost(100, 10),
+        features + macs.div_ceil(64)
+    );
+    // A documented node makes it another exporter's graph: tract runs it.
+    let foreign = edited_net(&net, |p| {
+        p.graph.as_mut().unwrap().node[0].doc_string = "edited".into();
+    });
+    let foreign = OnnxPolicy::from_bytes("foreign", &foreign).unwrap();
+    assert_eq!(foreign.runtime(), "tract");
+    assert_eq!(foreign.cost(100, 10), features + macs.div_ceil(8));
+}
+
 fn edited_net(net: &Network, edit: impl FnOnce(&mut ModelProto)) -> Vec<u8> {
     let mut proto = ModelProto::decode(export(net, None).unwrap().as_slice()).unwrap();
     edit(&mut proto);

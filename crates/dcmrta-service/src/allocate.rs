@@ -85,8 +85,9 @@ impl Scene {
         if self.robots.len().saturating_mul(self.queue.len()) > INLINE_WORK {
             return false;
         }
-        // A learned policy's cost counts every multiply-add of its network (hundreds of
-        // thousands even for ten tasks and a hundred robots): the blocking pool.
+        // A learned policy qualifies while its features and network stay small (ten tasks and a
+        // hundred robots with H = 32 are about 10 000 steps, some 15 µs); larger ones go to the
+        // blocking pool.
         let (robots, tasks) = (self.robots.len(), self.queue.len());
         if self.policies.iter().any(|p| p.policy.cost(robots, tasks) > INLINE_WORK as u64) {
             return false;
