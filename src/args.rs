@@ -170,7 +170,8 @@ pub struct ServeArgs {
     #[arg(long, env = "DCMRTA_NAV_CACHE_MIB", default_value_t = 64)]
     pub nav_cache_mib: usize,
     /// Most work one allocation request may ask for, in the policies' cost steps (a distance
-    /// lookup, one cell update of a matching, one multiply-add; summed over a batch); above it
+    /// lookup, one cell update of a matching, 64 of a learned network's multiply-adds, 8 when
+    /// tract runs it; summed over a batch); above it
     /// the request is refused with 422 `too-expensive` before any work starts. The default
     /// bounds the costliest accepted decision to a fraction of a second.
     #[arg(long, env = "DCMRTA_MAX_DECISION_COST", default_value_t = dcmrta_service::DEFAULT_MAX_DECISION_COST)]
