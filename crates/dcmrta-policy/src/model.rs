@@ -296,10 +296,9 @@ impl Policy for OnnxPolicy {
     /// as the widest shipped one (64). A model tract runs counts fewer multiply-adds to a step
     /// ([`crate::features::TRACT_MACS_PER_STEP`]): tract is slower per multiply-add.
     fn cost(&self, robots: usize, tasks: usize) -> u64 {
-        let hidden = self.native.as_ref().map(|net| net.hidden).or(self.hidden).unwrap_or(64);
-        let per_step = match self.native {
-            Some(_) => crate::features::NATIVE_MACS_PER_STEP,
-            None => crate::features::TRACT_MACS_PER_STEP,
+        let (hidden, per_step) = match &self.native {
+            Some(net) => (net.hidden, crate::features::NATIVE_MACS_PER_STEP),
+            None => (self.hidden.unwrap_or(64), crate::features::TRACT_MACS_PER_STEP),
         };
         crate::learned_cost(hidden, robots, tasks, per_step)
     }

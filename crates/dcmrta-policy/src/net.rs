@@ -76,6 +76,16 @@ impl Dense {
     /// a fused multiply-add rounds once, which would make AVX2 machines disagree with the
     /// others in the last bit, and a decision could then differ between two machines.
     pub fn apply(&self, x: &[f32], rows: usize, out: &mut Vec<f32>) {
+        self.apply_on(x, rows, out, true);
+    }
+
+    /// [`Dense::apply`] without the AVX2 path (tests compare the two).
+    pub fn apply_portable(&self, x: &[f32], rows: usize, out: &mut Vec<f32>) {
+        self.apply_on(x, rows, out, false);
+    }
+
+    /// [`Dense::apply`], taking the AVX2 path only if `avx2` allows it and the CPU has it.
+    fn apply_on(&self, x: &[f32], rows: usize, out: &mut Vec<f32>, avx2: bool) {
         let (ni, no) = (self.inputs, self.outputs);
         out.clear();
         out.resize(rows * no, 0.0);
@@ -87,21 +97,29 @@ impl Dense {
             return;
         }
         #[cfg(target_arch = "x86_64")]
-        if let Some(simd) = pulp::x86::V3::try_new() {
+        if let Some(simd) = pulp::x86::V3::try_new().filter(|_| avx2) {
             simd.vectorize(Blocks { simd, layer: self, x, rows, out });
             return;
         }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = avx2;
         self.blocks_portable(x, rows, out);
     }
 
-    /// [`Dense::apply`] without the AVX2 path (tests compare the two).
-    pub fn apply_portable(&self, x: &[f32], rows: usize, out: &mut Vec<f32>) {
-        out.clear();
-        out.resize(rows * self.outputs, 0.0);
-        if self.outputs == 1 && self.inputs > 0 {
-            return self.apply(x, rows, out);
+    /// Outputs `j0..` of rows `r0..r0 + nr`, one scalar sum each in the textbook order: the
+    /// outputs left over after the last whole vector, on either path.
+    fn scalar_tail(&self, x: &[f32], r0: usize, nr: usize, j0: usize, out: &mut [f32]) {
+        let (ni, no) = (self.inputs, self.outputs);
+        for r in r0..r0 + nr {
+            let xr = &x[r * ni..][..ni];
+            for j in j0..no {
+                let mut y = self.bias.get(j).copied().unwrap_or(0.0);
+                for (i, &xi) in xr.iter().enumerate() {
+                    y += xi * self.weight[i * no + j];
+                }
+                out[r * no + j] = y;
+            }
         }
-        self.blocks_portable(x, rows, out);
     }
 
     /// The layer blocked by [`ROWS`] rows × [`LANES`] outputs with the accumulators in
@@ -112,52 +130,36 @@ impl Dense {
             let nr = ROWS.min(rows - r0);
             let row = |r: usize| &x[(r0 + r) * ni..][..ni];
             for j0 in (0..no).step_by(LANES) {
-                let nl = LANES.min(no - j0);
-                let mut acc = [[0f32; LANES]; ROWS];
-                if !self.bias.is_empty() {
-                    for a in &mut acc[..nr] {
-                        a[..nl].copy_from_slice(&self.bias[j0..j0 + nl]);
-                    }
-                }
-                if nl == LANES {
-                    let lanes = |w: &[f32]| {
-                        f32x8::new(w[j0..j0 + LANES].try_into().expect("LANES weights"))
-                    };
-                    let mut v = acc.map(f32x8::new);
-                    if nr == ROWS {
-                        let (x0, x1, x2, x3) = (row(0), row(1), row(2), row(3));
-                        for (i, w) in self.weight.chunks_exact(no).enumerate() {
-                            let w = lanes(w);
-                            v[0] += f32x8::splat(x0[i]) * w;
-                            v[1] += f32x8::splat(x1[i]) * w;
-                            v[2] += f32x8::splat(x2[i]) * w;
-                            v[3] += f32x8::splat(x3[i]) * w;
-                        }
-                    } else {
-                        for (r, vr) in v[..nr].iter_mut().enumerate() {
-                            for (&xi, w) in row(r).iter().zip(self.weight.chunks_exact(no)) {
-                                *vr += f32x8::splat(xi) * lanes(w);
-                            }
-                        }
-                    }
-                    // Whole blocks are copied at a length known when compiling (a variable
-                    // length is a call to memmove: an eighth of the forward pass's time).
-                    for (r, v) in v[..nr].iter().enumerate() {
-                        let dst: &mut [f32; LANES] =
-                            (&mut out[(r0 + r) * no + j0..][..LANES]).try_into().expect("LANES");
-                        *dst = v.to_array();
-                    }
+                if no - j0 < LANES {
+                    self.scalar_tail(x, r0, nr, j0, out);
                     continue;
                 }
-                for (r, a) in acc[..nr].iter_mut().enumerate() {
-                    for (&xi, w) in row(r).iter().zip(self.weight.chunks_exact(no)) {
-                        for (al, wl) in a[..nl].iter_mut().zip(&w[j0..j0 + nl]) {
-                            *al += xi * wl;
+                let lanes =
+                    |w: &[f32]| f32x8::new(w[j0..j0 + LANES].try_into().expect("LANES values"));
+                let start = if self.bias.is_empty() { f32x8::ZERO } else { lanes(&self.bias) };
+                let mut v = [start; ROWS];
+                if nr == ROWS {
+                    let (x0, x1, x2, x3) = (row(0), row(1), row(2), row(3));
+                    for (i, w) in self.weight.chunks_exact(no).enumerate() {
+                        let w = lanes(w);
+                        v[0] += f32x8::splat(x0[i]) * w;
+                        v[1] += f32x8::splat(x1[i]) * w;
+                        v[2] += f32x8::splat(x2[i]) * w;
+                        v[3] += f32x8::splat(x3[i]) * w;
+                    }
+                } else {
+                    for (r, vr) in v[..nr].iter_mut().enumerate() {
+                        for (&xi, w) in row(r).iter().zip(self.weight.chunks_exact(no)) {
+                            *vr += f32x8::splat(xi) * lanes(w);
                         }
                     }
                 }
-                for (r, a) in acc[..nr].iter().enumerate() {
-                    out[(r0 + r) * no + j0..][..nl].copy_from_slice(&a[..nl]);
+                // Whole blocks are copied at a length known when compiling (a variable length
+                // is a call to memmove: an eighth of the forward pass's time).
+                for (r, v) in v[..nr].iter().enumerate() {
+                    let dst: &mut [f32; LANES] =
+                        (&mut out[(r0 + r) * no + j0..][..LANES]).try_into().expect("LANES");
+                    *dst = v.to_array();
                 }
             }
         }
@@ -207,17 +209,7 @@ impl pulp::NullaryFnOnce for Blocks<'_> {
                 }
                 j0 += if two { 2 * LANES } else { LANES };
             }
-            // The last outputs, fewer than a vector: scalar, in the same order.
-            for r in r0..r0 + nr {
-                let xr = &x[r * layer.inputs..][..layer.inputs];
-                for j in j0..no {
-                    let mut y = layer.bias.get(j).copied().unwrap_or(0.0);
-                    for (i, &xi) in xr.iter().enumerate() {
-                        y += xi * layer.weight[i * no + j];
-                    }
-                    out[r * no + j] = y;
-                }
-            }
+            layer.scalar_tail(x, r0, nr, j0, out);
         }
     }
 }
