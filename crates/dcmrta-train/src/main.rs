@@ -53,6 +53,10 @@ struct Args {
     /// Adam learning rate.
     #[arg(long, default_value_t = 1e-3)]
     lr: f64,
+    /// Learning rate of the last iteration: the rate falls linearly from --lr to it. Without
+    /// it the rate stays --lr.
+    #[arg(long)]
+    lr_end: Option<f64>,
     /// Discount γ.
     #[arg(long, default_value_t = 0.95)]
     gamma: f32,
@@ -65,6 +69,21 @@ struct Args {
     /// Passes over each iteration's decisions.
     #[arg(long, default_value_t = 1)]
     epochs: usize,
+    /// `ppo` (clipped surrogate with GAE advantages, the paper's algorithm) or `reinforce`
+    /// (discounted returns minus the critic's value).
+    #[arg(long, default_value = "ppo")]
+    algorithm: String,
+    /// GAE's λ (PPO).
+    #[arg(long, default_value_t = 0.95)]
+    gae_lambda: f32,
+    /// PPO's clip ε.
+    #[arg(long, default_value_t = 0.2)]
+    clip: f32,
+    /// Execution-time noise models, comma-separated (`none`, `paper`, `exp:F`): each training
+    /// episode draws one from its seed; validation seed i of every setting runs model i mod
+    /// their number, so every model is validated alike.
+    #[arg(long, default_value = "none", value_delimiter = ',')]
+    noise: Vec<String>,
     /// Initial policy: `regret` (c − k), `nearest` (−k), `lookahead` (a), `blend` (c − k and a)
     /// or `random`.
     #[arg(long, default_value = "regret")]
@@ -144,11 +163,13 @@ fn settings(args: &Args) -> Result<Vec<Setting>, String> {
     Ok(out)
 }
 
-/// Total TTD of `policy` on every (setting, validation seed), in that order, run on `pool`.
+/// Total TTD of `policy` on every (setting, validation seed), in that order, run on `pool`;
+/// validation seed i runs noise model `noise[i mod len]`.
 fn validate(
     pool: &ThreadPool,
     settings: &[Setting],
     policy: &dyn Policy,
+    noise: &[NoiseModel],
     args: &Args,
 ) -> Result<Vec<f64>, String> {
     let jobs: Vec<(usize, u64)> = (0..settings.len())
@@ -162,7 +183,7 @@ fn validate(
             robots: st.robots,
             queue: args.queue,
             seed,
-            noise: NoiseModel::None,
+            noise: noise[((seed - VALIDATION_SEED) % noise.len() as u64) as usize],
             starts: None,
         };
         simulate(&st.layout, st.nav.as_ref(), policy, &tasks, &config, None)
@@ -202,12 +223,18 @@ fn run(args: &Args) -> Result<(), String> {
         queue: args.queue,
         gamma: args.gamma,
         lr: args.lr,
+        lr_end: args.lr_end,
         entropy: args.entropy,
         value_coef: 0.5,
         batch: args.batch,
         epochs: args.epochs,
+        algorithm: args.algorithm.clone(),
+        gae_lambda: args.gae_lambda,
+        clip: args.clip,
+        noise: args.noise.clone(),
     };
     config.validate()?;
+    let noise = config.noise_models()?;
     let settings = settings(args)?;
     let checkpoint = match (&args.checkpoint, args.resume) {
         (Some(path), true) => {
@@ -230,7 +257,10 @@ fn run(args: &Args) -> Result<(), String> {
 
     let validating = args.validate_every > 0 && args.validation_seeds > 0;
     let (mpdm, rbts) = if validating {
-        (validate(&pool, &settings, &Mpdm, args)?, validate(&pool, &settings, &Rbts, args)?)
+        (
+            validate(&pool, &settings, &Mpdm, &noise, args)?,
+            validate(&pool, &settings, &Rbts, &noise, args)?,
+        )
     } else {
         (Vec::new(), Vec::new())
     };
@@ -253,7 +283,8 @@ fn run(args: &Args) -> Result<(), String> {
             return Ok(());
         }
         let net = trainer.network();
-        let ttd = validate(&pool, &settings, &NetworkPolicy::new(name.clone(), net.clone()), args)?;
+        let policy = NetworkPolicy::new(name.clone(), net.clone());
+        let ttd = validate(&pool, &settings, &policy, &noise, args)?;
         let r = ratio(&ttd, &best_baseline);
         let mean = ttd.iter().sum::<f64>() / ttd.len() as f64;
         curve_row.push_str(&format!(",{r:.5},{mean:.1}"));
@@ -322,6 +353,10 @@ fn run(args: &Args) -> Result<(), String> {
     let wall = started.elapsed().as_secs_f64();
     let mut training = serde_json::to_value(&config).map_err(|e| e.to_string())?;
     training["selected_iteration"] = json!(chosen_iteration);
+    // What the policy was shown: the simulator tells every policy the planned remaining times.
+    training["information"] = json!(
+        "planned remaining times: each busy robot's k + l from its decision minus the time since, clipped at 0 (never the realised times)"
+    );
     training["validation_ratio_to_best_baseline"] = json!(chosen_ratio);
     training["curve"] = json!(
         sibling(&args.out, ".curve.csv").file_name().map(|f| f.to_string_lossy().into_owned())

@@ -22,6 +22,8 @@ pub struct Step {
     pub inputs: Inputs,
     /// The index it chose.
     pub action: usize,
+    /// The log-probability of that choice under the sampling policy (PPO's old policy).
+    pub logp: f32,
 }
 
 impl Step {
@@ -78,7 +80,9 @@ impl Policy for Sampler<'_> {
             action.ok_or(PolicyError::NoReachableTask { from: request.free()?.position })?;
         let mut choice = choice_from_probabilities(&p, &inputs.reachable)?;
         choice.index = action;
-        self.steps.lock().unwrap_or_else(|e| e.into_inner()).push(Step { inputs, action });
+        // A sampled task has p > 0; the floor only keeps a rounding 0 finite.
+        let logp = p[action].max(f32::MIN_POSITIVE).ln();
+        self.steps.lock().unwrap_or_else(|e| e.into_inner()).push(Step { inputs, action, logp });
         Ok(choice)
     }
 }
@@ -102,6 +106,24 @@ pub fn episode(
     let sampler = Sampler::new(net);
     let report = simulate(layout, nav, &sampler, tasks, config, None)?;
     Ok(Episode { steps: sampler.into_steps(), ttd: report.ttd })
+}
+
+/// Generalised advantage estimates of an episode (Schulman et al. 2016): with the critic's
+/// `values` of its steps, `δ_t = r_t + γ·V_{t+1} − V_t` (`V` after the last step is 0: the
+/// episode ends with its last task) and `A_t = δ_t + γλ·A_{t+1}`. Returns `(A_t, A_t + V_t)`,
+/// the advantages and the critic's targets.
+pub fn gae(steps: &[Step], values: &[f32], gamma: f32, lambda: f32) -> (Vec<f32>, Vec<f32>) {
+    let mut adv = vec![0.0; steps.len()];
+    let mut next_value = 0.0;
+    let mut next_adv = 0.0;
+    for i in (0..steps.len()).rev() {
+        let delta = steps[i].reward() + gamma * next_value - values[i];
+        next_adv = delta + gamma * lambda * next_adv;
+        adv[i] = next_adv;
+        next_value = values[i];
+    }
+    let targets = adv.iter().zip(values).map(|(a, v)| a + v).collect();
+    (adv, targets)
 }
 
 /// Discounted returns `G_t = r_t + γ·G_{t+1}` of an episode's rewards.

@@ -1,15 +1,21 @@
-//! Policy-gradient training: REINFORCE with a learned critic (advantage actor-critic over whole
-//! episodes), Adam, entropy bonus.
+//! Policy-gradient training: PPO with generalised advantage estimation (the paper's algorithm),
+//! or REINFORCE with a learned critic; Adam, entropy bonus.
 //!
 //! One iteration: `episodes` rollouts of the sampling policy, spread over the training settings
-//! (layout × robot count) and seeded from the training seed base; discounted returns of the
-//! per-decision rewards (minus the normalised travel delay); then `epochs` passes of
-//! minibatches over the decisions, grouped by `(N, M)` so nothing is padded:
+//! (layout × robot count), each with an execution-time noise model drawn from its seed among
+//! the configured ones, and seeded from the training seed base. Rewards are minus the
+//! normalised travel delay of each decision. Then `epochs` passes of minibatches over the
+//! decisions, grouped by `(N, M)` so nothing is padded:
 //!
 //! ```text
-//! A = normalise(G − V(s))          (per minibatch)
-//! loss = −mean(A · log π(a|s)) + c_v · mean((V(s) − G)²) − β · mean(H(π(·|s)))
+//! PPO:        A = normalise(GAE_λ(r, V_old))   (per minibatch),  ρ = π(a|s) / π_old(a|s)
+//!             loss = −mean(min(ρA, clip(ρ, 1 − ε, 1 + ε)A)) + c_v · mean((V(s) − (A_raw + V_old))²) − β · H
+//! REINFORCE:  A = normalise(G − V(s))
+//!             loss = −mean(A · log π(a|s)) + c_v · mean((V(s) − G)²) − β · H
 //! ```
+//!
+//! `V_old` is the critic before the iteration's update; `π_old` the policy that sampled the
+//! episode (the log-probability recorded with each decision).
 //!
 //! Every random choice (episode seeds, minibatch order, the initial weights) comes from the
 //! configuration's seed, and burn's CPU backend is deterministic here, so the same
@@ -25,6 +31,7 @@ use dcmrta_nav::DistanceOracle;
 use dcmrta_policy::features::{FREE_FEATURES, ROBOT_FEATURES, TASK_FEATURES};
 use dcmrta_policy::{Dense, Init, Network};
 use dcmrta_sim::{NoiseModel, SimConfig, SimError, TaskMode, generate_tasks};
+use rand::Rng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::SeedableRng;
@@ -33,7 +40,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::model::{Batch, Model, critic_init};
-use crate::rollout::{Episode, Step, episode, returns};
+use crate::rollout::{Episode, Step, episode, gae, returns};
 
 /// The smallest training seed: seeds below it are evaluation seeds and never trained on.
 pub const MIN_TRAINING_SEED: u64 = 1_000_000;
@@ -80,6 +87,10 @@ pub struct TrainConfig {
     pub gamma: f32,
     /// Adam learning rate.
     pub lr: f64,
+    /// The learning rate of the last iteration: the rate falls linearly from `lr` to it over
+    /// the iterations. `None`: constant.
+    #[serde(default)]
+    pub lr_end: Option<f64>,
     /// Entropy bonus β.
     pub entropy: f32,
     /// Critic loss weight.
@@ -88,6 +99,41 @@ pub struct TrainConfig {
     pub batch: usize,
     /// Passes over an iteration's decisions.
     pub epochs: usize,
+    /// `ppo` (clipped surrogate, GAE advantages) or `reinforce` (returns minus the critic).
+    #[serde(default = "reinforce")]
+    pub algorithm: String,
+    /// GAE's λ (PPO).
+    #[serde(default)]
+    pub gae_lambda: f32,
+    /// PPO's clip ε: the probability ratio counts within `[1 − ε, 1 + ε]`.
+    #[serde(default)]
+    pub clip: f32,
+    /// Execution-time noise models (`none`, `paper`, `exp:F`); each training episode draws one
+    /// from its seed ([`episode_noise`]).
+    #[serde(default = "no_noise")]
+    pub noise: Vec<String>,
+}
+
+/// What a configuration written before PPO and noise trained with.
+fn reinforce() -> String {
+    "reinforce".into()
+}
+
+fn no_noise() -> Vec<String> {
+    vec!["none".into()]
+}
+
+/// The noise model of the training episode of `seed`: drawn uniformly from `models` by a
+/// stream of the seed of its own, so it does not depend on the order episodes run in.
+pub fn episode_noise(models: &[NoiseModel], seed: u64) -> NoiseModel {
+    match models {
+        [] => NoiseModel::None,
+        [one] => *one,
+        _ => {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6e01_5e00);
+            models[rng.random_range(0..models.len())]
+        }
+    }
 }
 
 impl Default for TrainConfig {
@@ -104,10 +150,15 @@ impl Default for TrainConfig {
             queue: 10,
             gamma: 0.95,
             lr: 1e-3,
+            lr_end: None,
             entropy: 0.01,
             value_coef: 0.5,
             batch: 256,
             epochs: 1,
+            algorithm: "ppo".into(),
+            gae_lambda: 0.95,
+            clip: 0.2,
+            noise: no_noise(),
         }
     }
 }
@@ -138,6 +189,19 @@ impl TrainConfig {
         if !(self.lr > 0.0 && self.lr.is_finite()) {
             return Err(format!("--lr {} must be positive", self.lr));
         }
+        if let Some(end) = self.lr_end.filter(|e| !(*e >= 0.0 && *e <= self.lr)) {
+            return Err(format!("--lr-end {end} must be between 0 and --lr {}", self.lr));
+        }
+        if !matches!(self.algorithm.as_str(), "ppo" | "reinforce") {
+            return Err(format!("--algorithm '{}': expected ppo or reinforce", self.algorithm));
+        }
+        if !(0.0..=1.0).contains(&self.gae_lambda) {
+            return Err(format!("--gae-lambda {} is outside [0, 1]", self.gae_lambda));
+        }
+        if self.algorithm == "ppo" && !(self.clip > 0.0 && self.clip < 1.0) {
+            return Err(format!("--clip {} must be above 0 and below 1", self.clip));
+        }
+        self.noise_models()?;
         match self.init.as_str() {
             "regret" => Ok(Init::Regret { gain: self.init_gain }),
             "nearest" => Ok(Init::Nearest { gain: self.init_gain }),
@@ -150,6 +214,19 @@ impl TrainConfig {
                 "--init '{other}': expected regret, nearest, lookahead, blend or random"
             )),
         }
+    }
+}
+
+impl TrainConfig {
+    /// The parsed noise models (at least one).
+    pub fn noise_models(&self) -> Result<Vec<NoiseModel>, String> {
+        if self.noise.is_empty() {
+            return Err("--noise needs at least one model".into());
+        }
+        self.noise
+            .iter()
+            .map(|n| n.parse::<NoiseModel>().map_err(|e| format!("--noise: {e}")))
+            .collect()
     }
 }
 
@@ -188,6 +265,7 @@ pub struct Trainer {
     device: Device,
     rng: ChaCha8Rng,
     iteration: usize,
+    noise: Vec<NoiseModel>,
 }
 
 impl Trainer {
@@ -199,6 +277,7 @@ impl Trainer {
         checkpoint: Option<Checkpoint>,
     ) -> Result<Self, String> {
         let init = config.validate()?;
+        let noise = config.noise_models()?;
         if settings.is_empty() {
             return Err("no training settings".into());
         }
@@ -224,7 +303,7 @@ impl Trainer {
         // Minibatch order: its own stream, advanced to where the checkpoint left it.
         let rng = ChaCha8Rng::seed_from_u64(config.seed.wrapping_add(iteration as u64) ^ 0xba7c);
         let optim = AdamConfig::new().init();
-        Ok(Self { config, settings, model, optim, device, rng, iteration })
+        Ok(Self { config, settings, model, optim, device, rng, iteration, noise })
     }
 
     /// Iterations done.
@@ -276,7 +355,7 @@ impl Trainer {
                 robots: setting.robots,
                 queue: self.config.queue,
                 seed,
-                noise: NoiseModel::None,
+                noise: episode_noise(&self.noise, seed),
                 starts: None,
             };
             episode(&setting.layout, setting.nav.as_ref(), &net, &tasks, &config)
@@ -286,14 +365,23 @@ impl Trainer {
     /// One policy-gradient update from `episodes` (normally [`Trainer::rollouts`]'s).
     pub fn update(&mut self, episodes: &[Episode]) -> UpdateStats {
         let mean_ttd = episodes.iter().map(|e| e.ttd).sum::<f64>() / episodes.len().max(1) as f64;
-        // Group decisions by shape; a group's decisions become minibatches.
-        let mut groups: BTreeMap<(usize, usize), Vec<(&Step, f32)>> = BTreeMap::new();
-        for e in episodes {
-            for (step, g) in e.steps.iter().zip(returns(&e.steps, self.config.gamma)) {
-                groups.entry((step.inputs.n(), step.inputs.m())).or_default().push((step, g));
+        let ppo = self.config.algorithm == "ppo";
+        let values = if ppo { self.values(episodes) } else { Vec::new() };
+        // Group decisions by shape; a group's decisions become minibatches. Each decision
+        // carries the critic's target and (PPO) its advantage.
+        let mut groups: BTreeMap<(usize, usize), Vec<Item<'_>>> = BTreeMap::new();
+        for (i, e) in episodes.iter().enumerate() {
+            let (adv, targets) = if ppo {
+                gae(&e.steps, &values[i], self.config.gamma, self.config.gae_lambda)
+            } else {
+                (vec![0.0; e.steps.len()], returns(&e.steps, self.config.gamma))
+            };
+            for ((step, target), adv) in e.steps.iter().zip(targets).zip(adv) {
+                let shape = (step.inputs.n(), step.inputs.m());
+                groups.entry(shape).or_default().push(Item { step, target, adv });
             }
         }
-        let mut batches: Vec<Vec<(&Step, f32)>> = Vec::new();
+        let mut batches: Vec<Vec<Item<'_>>> = Vec::new();
         for (_, mut items) in groups {
             items.shuffle(&mut self.rng);
             for chunk in items.chunks(self.config.batch) {
@@ -303,9 +391,9 @@ impl Trainer {
         let (mut pl, mut vl, mut ent, mut count) = (0.0, 0.0, 0.0, 0usize);
         for _ in 0..self.config.epochs {
             batches.shuffle(&mut self.rng);
-            for batch in &batches {
-                let (p, v, h) = self.step(batch);
-                let w = batch.len();
+            for minibatch in &batches {
+                let (p, v, h) = self.step(minibatch);
+                let w = minibatch.len();
                 pl += p * w as f64;
                 vl += v * w as f64;
                 ent += h * w as f64;
@@ -323,55 +411,121 @@ impl Trainer {
         }
     }
 
-    fn step(&mut self, items: &[(&Step, f32)]) -> (f64, f64, f64) {
+    /// This iteration's learning rate (see [`TrainConfig::lr_end`]).
+    fn learning_rate(&self) -> f64 {
+        match self.config.lr_end {
+            Some(end) if self.config.iterations > 1 => {
+                let done = self.iteration.min(self.config.iterations - 1) as f64;
+                let span = (self.config.iterations - 1) as f64;
+                self.config.lr + (end - self.config.lr) * done / span
+            }
+            _ => self.config.lr,
+        }
+    }
+
+    /// The critic's values of every episode's decisions, by the weights before this update
+    /// (no gradient is kept).
+    fn values(&self, episodes: &[Episode]) -> Vec<Vec<f32>> {
+        let device = Device::default();
+        let model = Model::from_network(&self.model.network(), &self.model.critic(), &device);
+        let mut out: Vec<Vec<f32>> = episodes.iter().map(|e| vec![0.0; e.steps.len()]).collect();
+        let mut groups: BTreeMap<(usize, usize), Vec<(usize, usize)>> = BTreeMap::new();
+        for (i, e) in episodes.iter().enumerate() {
+            for (j, s) in e.steps.iter().enumerate() {
+                groups.entry((s.inputs.n(), s.inputs.m())).or_default().push((i, j));
+            }
+        }
+        for at in groups.values() {
+            for chunk in at.chunks(self.config.batch) {
+                let steps: Vec<&Step> = chunk.iter().map(|&(i, j)| &episodes[i].steps[j]).collect();
+                let values = model.forward(&batch(&steps, &device)).values;
+                let values: Vec<f32> = values.into_data().try_to_vec().unwrap_or_default();
+                for (&(i, j), v) in chunk.iter().zip(values) {
+                    out[i][j] = v;
+                }
+            }
+        }
+        out
+    }
+
+    fn step(&mut self, items: &[Item<'_>]) -> (f64, f64, f64) {
         let b = items.len();
-        let (n, m) = (items[0].0.inputs.n(), items[0].0.inputs.m());
-        let mut tasks = Vec::with_capacity(b * n * TASK_FEATURES);
-        let mut robots = Vec::with_capacity(b * m * ROBOT_FEATURES);
-        let mut free = Vec::with_capacity(b * FREE_FEATURES);
-        let mut mask = Vec::with_capacity(b * n);
+        let n = items[0].step.inputs.n();
         let mut onehot = vec![0.0f32; b * n];
-        let mut g = Vec::with_capacity(b);
-        for (i, (step, ret)) in items.iter().enumerate() {
-            tasks.extend_from_slice(&step.inputs.tasks);
-            robots.extend_from_slice(&step.inputs.robots);
-            free.extend_from_slice(&step.inputs.free);
-            mask.extend(step.inputs.reachable.iter().map(|&r| if r { 0.0 } else { MASKED }));
-            onehot[i * n + step.action] = 1.0;
-            g.push(*ret);
+        for (i, item) in items.iter().enumerate() {
+            onehot[i * n + item.step.action] = 1.0;
         }
         let d = &self.device;
-        let batch = Batch {
-            tasks: Tensor::from_data(TensorData::new(tasks, [b, n, TASK_FEATURES]), d),
-            robots: Tensor::from_data(TensorData::new(robots, [b, m, ROBOT_FEATURES]), d),
-            free: Tensor::from_data(TensorData::new(free, [b, 1, FREE_FEATURES]), d),
-            mask: Tensor::from_data(TensorData::new(mask, [b, n]), d),
-        };
+        let steps: Vec<&Step> = items.iter().map(|i| i.step).collect();
+        let batch = batch(&steps, d);
+        let vector = |v: Vec<f32>| Tensor::<1>::from_data(TensorData::new(v, [b]), d);
         let onehot = Tensor::<2>::from_data(TensorData::new(onehot, [b, n]), d);
-        let g = Tensor::<1>::from_data(TensorData::new(g, [b]), d);
+        let target = vector(items.iter().map(|i| i.target).collect());
 
         let out = self.model.forward(&batch);
         let logp = (out.log_probs.clone() * onehot).sum_dim(1).reshape([b]);
-        let adv = g.clone() - out.values.clone().detach();
-        let adv = if b > 1 {
-            let mean = adv.clone().mean();
-            let centred = adv - mean.unsqueeze();
-            let sd = centred.clone().powf_scalar(2.0).mean().sqrt().add_scalar(1e-6);
-            centred / sd.unsqueeze()
+        let policy_loss = if self.config.algorithm == "ppo" {
+            let adv = normalise(vector(items.iter().map(|i| i.adv).collect()));
+            let old = vector(items.iter().map(|i| i.step.logp).collect());
+            let ratio = (logp - old).exp();
+            let clip = self.config.clip;
+            let clipped = ratio.clone().clamp(1.0 - clip, 1.0 + clip) * adv.clone();
+            (ratio * adv).min_pair(clipped).mean().neg()
         } else {
-            adv
+            let adv = normalise(target.clone() - out.values.clone().detach());
+            (logp * adv).mean().neg()
         };
-        let policy_loss = (logp * adv).mean().neg();
-        let value_loss = (out.values - g).powf_scalar(2.0).mean();
+        let value_loss = (out.values - target).powf_scalar(2.0).mean();
         let entropy = (out.log_probs.clone().exp() * out.log_probs).sum_dim(1).mean().neg();
         let loss = policy_loss.clone() + value_loss.clone().mul_scalar(self.config.value_coef)
             - entropy.clone().mul_scalar(self.config.entropy);
         let grads = GradientsParams::from_grads(loss.backward(), &self.model);
         // The optimiser takes the module by value; a clone shares the tensors.
-        self.model = self.optim.step(self.config.lr, self.model.clone(), grads);
+        self.model = self.optim.step(self.learning_rate(), self.model.clone(), grads);
         let scalar = |t: Tensor<1>| f64::from(t.into_scalar::<f32>());
         (scalar(policy_loss), scalar(value_loss), scalar(entropy))
     }
+}
+
+/// One decision in a minibatch: the critic's target and, for PPO, its advantage.
+#[derive(Clone, Copy)]
+struct Item<'a> {
+    step: &'a Step,
+    target: f32,
+    adv: f32,
+}
+
+/// The network's inputs of `steps` (all of one `N` and `M`) as one batch.
+fn batch(steps: &[&Step], device: &Device) -> Batch {
+    let b = steps.len();
+    let (n, m) = (steps[0].inputs.n(), steps[0].inputs.m());
+    let mut tasks = Vec::with_capacity(b * n * TASK_FEATURES);
+    let mut robots = Vec::with_capacity(b * m * ROBOT_FEATURES);
+    let mut free = Vec::with_capacity(b * FREE_FEATURES);
+    let mut mask = Vec::with_capacity(b * n);
+    for step in steps {
+        tasks.extend_from_slice(&step.inputs.tasks);
+        robots.extend_from_slice(&step.inputs.robots);
+        free.extend_from_slice(&step.inputs.free);
+        mask.extend(step.inputs.reachable.iter().map(|&r| if r { 0.0 } else { MASKED }));
+    }
+    Batch {
+        tasks: Tensor::from_data(TensorData::new(tasks, [b, n, TASK_FEATURES]), device),
+        robots: Tensor::from_data(TensorData::new(robots, [b, m, ROBOT_FEATURES]), device),
+        free: Tensor::from_data(TensorData::new(free, [b, 1, FREE_FEATURES]), device),
+        mask: Tensor::from_data(TensorData::new(mask, [b, n]), device),
+    }
+}
+
+/// Zero mean and unit spread over the minibatch (left alone for a single decision).
+fn normalise(adv: Tensor<1>) -> Tensor<1> {
+    if adv.dims()[0] < 2 {
+        return adv;
+    }
+    let mean = adv.clone().mean();
+    let centred = adv - mean.unsqueeze();
+    let sd = centred.clone().powf_scalar(2.0).mean().sqrt().add_scalar(1e-6);
+    centred / sd.unsqueeze()
 }
 
 /// Runs `f` over `jobs` on `pool`; results in job order. If jobs fail, one of their errors is
@@ -486,8 +640,20 @@ mod tests {
     fn training_improves_on_the_random_start() {
         // A toy warehouse: 4 robots, queue 5, 40 tasks, direct metric. Evaluated greedily on
         // seeds the training never saw (training-side seeds, not evaluation seeds).
-        let config =
-            TrainConfig { iterations: 30, episodes: 4, lr: 3e-3, ..tiny(MIN_TRAINING_SEED) };
+        for algorithm in ["ppo", "reinforce"] {
+            let config = TrainConfig {
+                iterations: 30,
+                episodes: 4,
+                lr: 3e-3,
+                algorithm: algorithm.into(),
+                ..tiny(MIN_TRAINING_SEED)
+            };
+            improves(config);
+        }
+    }
+
+    fn improves(config: TrainConfig) {
+        let algorithm = config.algorithm.clone();
         let start = Trainer::new(config.clone(), toy(), None).unwrap().network();
         let trained = train(config, 30).network();
         let s = &toy()[0];
@@ -509,7 +675,55 @@ mod tests {
                 .sum()
         };
         let (before, after) = (score(&start), score(&trained));
-        assert!(after < 0.9 * before, "TTD before {before:.1}, after {after:.1}");
+        assert!(after < 0.9 * before, "{algorithm}: TTD before {before:.1}, after {after:.1}");
+    }
+
+    #[test]
+    fn gae_spans_one_step_td_to_the_discounted_return() {
+        let t = Trainer::new(tiny(MIN_TRAINING_SEED), toy(), None).unwrap();
+        let episodes = t.rollouts(&pool(1)).unwrap();
+        let steps = &episodes[0].steps;
+        let values: Vec<f32> = (0..steps.len()).map(|i| -(i as f32) * 0.01).collect();
+        // λ = 1 with a zero critic: the advantage is the discounted return.
+        let (adv, targets) = gae(steps, &vec![0.0; steps.len()], 0.9, 1.0);
+        let g = returns(steps, 0.9);
+        for ((a, t), g) in adv.iter().zip(&targets).zip(&g) {
+            assert!((a - g).abs() < 1e-5 && (t - g).abs() < 1e-5, "{a} {t} {g}");
+        }
+        // λ = 0: the one-step temporal difference, and the target is r + γV'.
+        let (adv, targets) = gae(steps, &values, 0.9, 0.0);
+        for i in 0..steps.len() {
+            let next = values.get(i + 1).copied().unwrap_or(0.0);
+            let delta = steps[i].reward() + 0.9 * next - values[i];
+            assert!((adv[i] - delta).abs() < 1e-6);
+            assert!((targets[i] - (steps[i].reward() + 0.9 * next)).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn every_noise_model_is_drawn_and_the_draw_is_the_seeds() {
+        let models: Vec<NoiseModel> =
+            ["none", "paper", "exp:0.3"].iter().map(|m| m.parse().unwrap()).collect();
+        let draws: Vec<NoiseModel> =
+            (0..60).map(|i| episode_noise(&models, MIN_TRAINING_SEED + i)).collect();
+        for m in &models {
+            assert!(draws.contains(m), "{m:?} never drawn");
+        }
+        let again: Vec<NoiseModel> =
+            (0..60).map(|i| episode_noise(&models, MIN_TRAINING_SEED + i)).collect();
+        assert_eq!(draws, again);
+        // Noisy episodes differ from quiet ones of the same seed (same tasks, same policy).
+        let quiet = Trainer::new(tiny(MIN_TRAINING_SEED), toy(), None).unwrap();
+        let noisy = Trainer::new(
+            TrainConfig { noise: vec!["exp:0.5".into()], ..tiny(MIN_TRAINING_SEED) },
+            toy(),
+            None,
+        )
+        .unwrap();
+        let ttd = |t: &Trainer| -> Vec<f64> {
+            t.rollouts(&pool(1)).unwrap().iter().map(|e| e.ttd).collect()
+        };
+        assert_ne!(ttd(&quiet), ttd(&noisy));
     }
 
     #[test]
@@ -522,5 +736,13 @@ mod tests {
             bad(TrainConfig { init: "best".into(), ..tiny(MIN_TRAINING_SEED) }).contains("--init")
         );
         assert!(bad(TrainConfig { episodes: 0, ..tiny(MIN_TRAINING_SEED) }).contains("--episodes"));
+        let noise = |n: &str| TrainConfig { noise: vec![n.into()], ..tiny(MIN_TRAINING_SEED) };
+        assert!(bad(noise("loud")).contains("--noise"));
+        assert!(bad(TrainConfig { noise: vec![], ..tiny(MIN_TRAINING_SEED) }).contains("--noise"));
+        assert!(bad(TrainConfig { clip: 1.5, ..tiny(MIN_TRAINING_SEED) }).contains("--clip"));
+        assert!(
+            bad(TrainConfig { algorithm: "sac".into(), ..tiny(MIN_TRAINING_SEED) })
+                .contains("--algorithm")
+        );
     }
 }
