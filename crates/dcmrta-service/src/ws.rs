@@ -9,7 +9,10 @@
 //! the connection stays open.
 //! Up to `window` requests are worked on at once (answers may come out of order; `seq` pairs
 //! them); beyond that the session stops reading, so a fast client is slowed down rather than
-//! buffered without bound. The server pings every `ping_interval` and closes a connection that
+//! buffered without bound. A message that arrives while none is in flight is answered on the
+//! session's own task (no hand-off, the shortest round trip); one that arrives while others
+//! are in flight is answered on a task of its own, so one connection's decisions run on every
+//! core. The server pings every `ping_interval` and closes a connection that
 //! has not answered the previous ping. When the server shuts down, a session stops reading,
 //! answers the messages it has read and closes with 1001 (going away). At most
 //! `max_ws_sessions` sessions are open at once; an upgrade beyond that is answered 503
@@ -18,6 +21,8 @@
 //! [`session`] is written over any `Sink`/`Stream` of [`Frame`]s, so it is unit-tested with
 //! channels; [`handler`] adapts axum's WebSocket to it.
 
+use std::future::Future;
+use std::pin::Pin;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -81,6 +86,25 @@ fn message(message: ServerMessage) -> String {
     })
 }
 
+/// An answer being worked on: on the session's task, or a spawned task's result.
+type Answering = Pin<Box<dyn Future<Output = String> + Send>>;
+
+/// The answer to `text`: worked on inline when nothing else is in flight, else on a task of
+/// its own (another core may take it). A spawned answer that panics is answered with a
+/// problem, without the message's `seq` (it is not known here), and the session goes on.
+fn answering(state: AppState, text: String, inline: bool) -> Answering {
+    if inline {
+        return Box::pin(async move { answer(&state, &text).await });
+    }
+    let task = tokio::spawn(async move { answer(&state, &text).await });
+    Box::pin(async move {
+        task.await.unwrap_or_else(|e| {
+            let problem = ApiError::Internal(format!("the answer failed: {e}")).problem();
+            message(ServerMessage { seq: None, reply: Reply::Error { problem } })
+        })
+    })
+}
+
 /// Runs one session until the peer closes, the stream ends, or a ping goes unanswered.
 pub async fn session<S, R, E>(
     state: AppState,
@@ -93,7 +117,7 @@ pub async fn session<S, R, E>(
     R: Stream<Item = Result<Frame, E>> + Unpin,
 {
     let (_open, mut stopping) = state.drain.session();
-    let mut in_flight = FuturesUnordered::new();
+    let mut in_flight = FuturesUnordered::<Answering>::new();
     let mut ping = tokio::time::interval(ping_interval);
     ping.reset();
     let mut awaiting_pong = false;
@@ -117,8 +141,8 @@ pub async fn session<S, R, E>(
             frame = stream.next(), if reading && in_flight.len() < window.max(1) => {
                 match frame {
                     Some(Ok(Frame::Text(text))) => {
-                        let state = state.clone();
-                        in_flight.push(async move { answer(&state, &text).await });
+                        let inline = in_flight.is_empty();
+                        in_flight.push(answering(state.clone(), text, inline));
                     }
                     Some(Ok(Frame::Binary(_))) => {
                         let e = ApiError::InvalidBody("binary messages are not accepted; send JSON text".to_owned());
