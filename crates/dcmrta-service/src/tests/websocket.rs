@@ -4,7 +4,9 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use dcmrta_api::{AllocateBody, ClientMessage, Decision, OutcomeBody, ProblemKind, Reply};
+use dcmrta_api::{
+    AllocateBody, ClientMessage, Decision, OutcomeBody, ProblemKind, Reply, ServerMessage,
+};
 use serde_json::json;
 
 use super::support::*;
@@ -36,7 +38,13 @@ async fn websocket_session_answers_every_message_and_survives_errors() {
         assert_eq!(out.last(), Some(&Frame::Close), "window {window}");
         let mut replies = server_messages(&out);
         assert_eq!(replies.len(), 6, "window {window}: {replies:?}");
-        replies.sort_by_key(|r| r.seq.unwrap_or(0));
+        // Answers may come in any order (a message answered on its own task can overtake the
+        // ones before it); the two without a `seq` are told apart by their status.
+        let status = |r: &ServerMessage| match &r.reply {
+            Reply::Error { problem } => u64::from(problem.status),
+            _ => 0,
+        };
+        replies.sort_by_key(|r| (r.seq.unwrap_or(0), status(r)));
         let summary: Vec<(Option<u64>, &str, u64)> = replies
             .iter()
             .map(|r| match &r.reply {
