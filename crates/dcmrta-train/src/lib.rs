@@ -2,7 +2,7 @@
 //!
 //! - [`model`]: the network of `dcmrta_policy::net` in burn, batched, with a critic.
 //! - [`rollout`]: episodes of the event-driven simulator with a sampling policy.
-//! - [`train`]: REINFORCE with a learned critic and Adam; checkpoints.
+//! - [`train`]: PPO with GAE (or REINFORCE with a learned critic), Adam, noise per episode; checkpoints.
 //!
 //! This crate is the only one that compiles burn; the service and the CLI use the exported
 //! ONNX file through `dcmrta-policy`. Its library does no I/O and starts no threads:

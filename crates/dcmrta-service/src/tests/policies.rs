@@ -504,7 +504,7 @@ async fn builtin_policies_are_the_repository_directory() {
     let ready: Ready = get(&builtin, "/readyz").await.json();
     let ready_files: Ready = get(&from_files, "/readyz").await.json();
     assert_eq!(ready.policies, ready_files.policies);
-    assert_eq!(ready.policies[4], "dcmrta/A@1");
+    assert_eq!(ready.policies[4], "dcmrta/A@2");
 
     let r = post(&builtin, "/v1/allocate", &allocate_body("dcmrta/A")).await;
     assert_eq!(r.status, StatusCode::OK, "{r}");
