@@ -56,8 +56,20 @@ impl AgentTree {
         &self.agents
     }
 
-    /// Rebuilds the tree from the agents' current state.
+    /// Rebuilds the tree from the agents' current state, on the calling thread.
     pub(crate) fn build(&mut self, states: &[Agent]) {
+        self.build_with(states, false);
+    }
+
+    /// Rebuilds the tree, building the two halves of each of the largest nodes on two
+    /// threads of the current rayon pool (`rayon::join`). The subtrees of a node hold disjoint
+    /// agents and disjoint nodes, and each is partitioned exactly as [`build`](Self::build)
+    /// partitions it, so the tree is the same bit for bit.
+    pub(crate) fn build_parallel(&mut self, states: &[Agent]) {
+        self.build_with(states, true);
+    }
+
+    fn build_with(&mut self, states: &[Agent], parallel: bool) {
         if self.agents.len() < states.len() {
             // Newly added agents join at the end, as in RVO2.
             for (index, s) in states.iter().enumerate().skip(self.agents.len()) {
@@ -77,64 +89,8 @@ impl AgentTree {
             a.radius = s.params.radius;
         }
         if !self.agents.is_empty() {
-            self.build_recursive(0, self.agents.len(), 0);
-        }
-    }
-
-    /// RVO2's `buildAgentTreeRecursive`.
-    fn build_recursive(&mut self, begin: usize, end: usize, node: usize) {
-        let first = self.agents[begin].position;
-        let (mut min_x, mut max_x, mut min_y, mut max_y) = (first.x, first.x, first.y, first.y);
-        for a in &self.agents[begin + 1..end] {
-            max_x = max_x.max(a.position.x);
-            min_x = min_x.min(a.position.x);
-            max_y = max_y.max(a.position.y);
-            min_y = min_y.min(a.position.y);
-        }
-        let n = &mut self.nodes[node];
-        n.begin = begin;
-        n.end = end;
-        n.min_x = min_x;
-        n.max_x = max_x;
-        n.min_y = min_y;
-        n.max_y = max_y;
-
-        if end - begin > MAX_LEAF_SIZE {
-            // Split the longer side of the bounding box at its middle.
-            let is_vertical = max_x - min_x > max_y - min_y;
-            let split_value =
-                if is_vertical { 0.5 * (max_x + min_x) } else { 0.5 * (max_y + min_y) };
-            let coord = |a: &TreeAgent| if is_vertical { a.position.x } else { a.position.y };
-
-            // Hoare-style partition with RVO2's exact swap pattern.
-            let mut left = begin;
-            let mut right = end;
-            while left < right {
-                while left < right && coord(&self.agents[left]) < split_value {
-                    left += 1;
-                }
-                while right > left && coord(&self.agents[right - 1]) >= split_value {
-                    right -= 1;
-                }
-                if left < right {
-                    self.agents.swap(left, right - 1);
-                    left += 1;
-                    right -= 1;
-                }
-            }
-
-            // Nothing fell below the split value (coincident positions, or a box so
-            // thin that the midpoint rounds to its edge): split off one agent.
-            if left == begin {
-                left += 1;
-            }
-
-            let left_node = node + 1;
-            let right_node = node + 2 * (left - begin);
-            self.nodes[node].left = left_node;
-            self.nodes[node].right = right_node;
-            self.build_recursive(begin, left, left_node);
-            self.build_recursive(left, end, right_node);
+            let n = self.agents.len();
+            build_range(&mut self.agents, &mut self.nodes[..2 * n - 1], 0, 0, parallel);
         }
     }
 
@@ -232,6 +188,85 @@ fn insert_agent_neighbor(
         out[i] = (dist_sq, slot);
         if out.len() == max_neighbors {
             *range_sq = out[out.len() - 1].0;
+        }
+    }
+}
+
+/// Fewest agents in a node whose two halves [`AgentTree::build_parallel`] builds on two
+/// threads: below it a `rayon::join` costs more than the half it hands over. Tests use 16, so
+/// that their crowds of tens of agents take the parallel path too.
+const PARALLEL_BUILD_MIN: usize = if cfg!(test) { 16 } else { 256 };
+
+/// RVO2's `buildAgentTreeRecursive` over the agents `agents` (tree slots `begin..`) and the
+/// nodes `nodes` of their subtree (node `node..`; a subtree of `n` agents has `2n − 1` nodes:
+/// the root, then the left subtree's, then the right subtree's). Nodes store absolute slots
+/// and node numbers, as the queries read them.
+fn build_range(
+    agents: &mut [TreeAgent],
+    nodes: &mut [Node],
+    begin: usize,
+    node: usize,
+    parallel: bool,
+) {
+    let len = agents.len();
+    let first = agents[0].position;
+    let (mut min_x, mut max_x, mut min_y, mut max_y) = (first.x, first.x, first.y, first.y);
+    for a in &agents[1..] {
+        max_x = max_x.max(a.position.x);
+        min_x = min_x.min(a.position.x);
+        max_y = max_y.max(a.position.y);
+        min_y = min_y.min(a.position.y);
+    }
+    let n = &mut nodes[0];
+    n.begin = begin;
+    n.end = begin + len;
+    n.min_x = min_x;
+    n.max_x = max_x;
+    n.min_y = min_y;
+    n.max_y = max_y;
+
+    if len > MAX_LEAF_SIZE {
+        // Split the longer side of the bounding box at its middle.
+        let is_vertical = max_x - min_x > max_y - min_y;
+        let split_value = if is_vertical { 0.5 * (max_x + min_x) } else { 0.5 * (max_y + min_y) };
+        let coord = |a: &TreeAgent| if is_vertical { a.position.x } else { a.position.y };
+
+        // Hoare-style partition with RVO2's exact swap pattern.
+        let mut left = 0;
+        let mut right = len;
+        while left < right {
+            while left < right && coord(&agents[left]) < split_value {
+                left += 1;
+            }
+            while right > left && coord(&agents[right - 1]) >= split_value {
+                right -= 1;
+            }
+            if left < right {
+                agents.swap(left, right - 1);
+                left += 1;
+                right -= 1;
+            }
+        }
+
+        // Nothing fell below the split value (coincident positions, or a box so
+        // thin that the midpoint rounds to its edge): split off one agent.
+        if left == 0 {
+            left = 1;
+        }
+
+        let (left_node, right_node) = (node + 1, node + 2 * left);
+        nodes[0].left = left_node;
+        nodes[0].right = right_node;
+        let (left_agents, right_agents) = agents.split_at_mut(left);
+        let (left_nodes, right_nodes) = nodes[1..].split_at_mut(2 * left - 1);
+        if parallel && len >= PARALLEL_BUILD_MIN {
+            rayon::join(
+                || build_range(left_agents, left_nodes, begin, left_node, true),
+                || build_range(right_agents, right_nodes, begin + left, right_node, true),
+            );
+        } else {
+            build_range(left_agents, left_nodes, begin, left_node, parallel);
+            build_range(right_agents, right_nodes, begin + left, right_node, parallel);
         }
     }
 }

@@ -182,8 +182,8 @@ impl Simulator {
         self.finish_step();
     }
 
-    /// Advances the simulation by one time step, computing the new velocities on
-    /// the threads of `pool`. The result is bit-for-bit the one of
+    /// Advances the simulation by one time step, building the agent tree and
+    /// computing the new velocities on the threads of `pool`. The result is bit-for-bit the one of
     /// [`step`](Self::step): each agent's new velocity depends only on the state
     /// at the start of the step, so it does not matter which thread computes it
     /// or in which order.
@@ -201,14 +201,19 @@ impl Simulator {
             self.step();
             return;
         }
-        self.prepare_step();
+        if self.obstacles_dirty {
+            self.process_obstacles();
+        }
         let blocks = threads * BLOCKS_PER_THREAD;
         if self.scratch.len() < blocks {
             self.scratch.resize_with(blocks, Scratch::default);
         }
         let block_len = n.div_ceil(blocks);
-        let (world, velocities, scratch) = self.parts();
+        // The tree is built in the same pool visit as the velocities, so the pool's threads
+        // do not fall asleep between the two.
         pool.install(|| {
+            self.agent_tree.build_parallel(&self.agents);
+            let (world, velocities, scratch) = self.parts();
             velocities.par_chunks_mut(block_len).zip(scratch.par_iter_mut()).enumerate().for_each(
                 |(k, (out, scratch))| {
                     let first = k * block_len;
