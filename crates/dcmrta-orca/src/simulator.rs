@@ -173,7 +173,8 @@ impl Simulator {
 
     /// Advances the simulation by one time step on the calling thread.
     pub fn step(&mut self) {
-        self.prepare_step();
+        self.refresh_obstacles();
+        self.agent_tree.build(&self.agents);
         let (world, velocities, scratch) = self.parts();
         let scratch = &mut scratch[0];
         for (i, v) in velocities.iter_mut().enumerate() {
@@ -183,8 +184,8 @@ impl Simulator {
     }
 
     /// Advances the simulation by one time step, building the agent tree and
-    /// computing the new velocities on the threads of `pool`. The result is bit-for-bit the one of
-    /// [`step`](Self::step): each agent's new velocity depends only on the state
+    /// computing the new velocities on the threads of `pool`. The result is
+    /// bit-for-bit the one of [`step`](Self::step): each agent's new velocity depends only on the state
     /// at the start of the step, so it does not matter which thread computes it
     /// or in which order.
     ///
@@ -201,9 +202,7 @@ impl Simulator {
             self.step();
             return;
         }
-        if self.obstacles_dirty {
-            self.process_obstacles();
-        }
+        self.refresh_obstacles();
         let blocks = threads * BLOCKS_PER_THREAD;
         if self.scratch.len() < blocks {
             self.scratch.resize_with(blocks, Scratch::default);
@@ -240,12 +239,12 @@ impl Simulator {
         (world, &mut self.new_velocities, &mut self.scratch)
     }
 
-    /// Phase zero: make sure the trees describe the current state.
-    fn prepare_step(&mut self) {
+    /// Phase zero, first half: make sure the obstacle tree describes the current obstacles
+    /// (the agent tree is built next, on the calling thread or on the pool).
+    fn refresh_obstacles(&mut self) {
         if self.obstacles_dirty {
             self.process_obstacles();
         }
-        self.agent_tree.build(&self.agents);
     }
 
     /// Phase two (RVO2's `Agent::update` for all agents): apply the new velocities.

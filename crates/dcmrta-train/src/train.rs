@@ -600,35 +600,14 @@ mod tests {
         let t = train(tiny(MIN_TRAINING_SEED), 1);
         let net = t.network();
         let episodes = t.rollouts(&pool(1)).unwrap();
-        let steps: Vec<(&Step, f32)> = episodes[0].steps.iter().take(7).map(|s| (s, 0.0)).collect();
-        let (n, m) = (steps[0].0.inputs.n(), steps[0].0.inputs.m());
-        let batch = Batch {
-            tasks: Tensor::from_data(
-                TensorData::new(
-                    steps.iter().flat_map(|(s, _)| s.inputs.tasks.clone()).collect::<Vec<_>>(),
-                    [steps.len(), n, TASK_FEATURES],
-                ),
-                &t.device,
-            ),
-            robots: Tensor::from_data(
-                TensorData::new(
-                    steps.iter().flat_map(|(s, _)| s.inputs.robots.clone()).collect::<Vec<_>>(),
-                    [steps.len(), m, ROBOT_FEATURES],
-                ),
-                &t.device,
-            ),
-            free: Tensor::from_data(
-                TensorData::new(
-                    steps.iter().flat_map(|(s, _)| s.inputs.free).collect::<Vec<_>>(),
-                    [steps.len(), 1, FREE_FEATURES],
-                ),
-                &t.device,
-            ),
-            mask: Tensor::zeros([steps.len(), n], &t.device),
-        };
+        let steps: Vec<&Step> = episodes[0].steps.iter().take(7).collect();
+        let n = steps[0].inputs.n();
+        // The trainer's own batching (every task of the toy grid is reachable: no mask).
+        assert!(steps.iter().all(|s| s.inputs.reachable.iter().all(|&r| r)));
+        let batch = batch(&steps, &t.device);
         let Output { log_probs, .. } = t.model.forward(&batch);
         let burn: Vec<f32> = log_probs.exp().into_data().try_to_vec().unwrap();
-        for (i, (s, _)) in steps.iter().enumerate() {
+        for (i, s) in steps.iter().enumerate() {
             let plain = net.probabilities(&s.inputs);
             for (a, b) in plain.iter().zip(&burn[i * n..(i + 1) * n]) {
                 assert!((a - b).abs() < 1e-5, "plain {a} vs burn {b}");
