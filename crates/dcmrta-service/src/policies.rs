@@ -399,9 +399,12 @@ impl PolicyRegistry {
                         && matches!(&model.origin, Origin::Uploaded { revision, .. } if *revision == s.revision)
                 })
         });
-        // Only names the database holds are kept: a miss is not remembered, so requests
-        // naming ever new unknown policies cannot grow the cache (each costs one lookup).
-        if versions.is_empty() {
+        // Only names the database holds, or that ship with the service, are kept: a miss on
+        // any other name is not remembered, so requests naming ever new unknown policies
+        // cannot grow the cache (each costs one lookup). A shipped name is remembered even
+        // with no uploads (a fixed set of names): otherwise every decision of a shipped
+        // policy would cost a database round trip.
+        if versions.is_empty() && !self.shipped.models.contains_key(name) {
             self.listed.forget(name);
         } else {
             self.listed.put(name, versions);

@@ -457,6 +457,19 @@ async fn shipped_directory(url: &str) {
     // Deleting the uploads leaves the shipped version.
     assert_eq!(delete(&app, "/v1/policies/plain").await.status, StatusCode::NO_CONTENT);
     assert_eq!(version("dcmrta/plain").await, "1");
+
+    // A shipped name with no uploads is remembered for the TTL like any other version list,
+    // not looked up in the database on every decision: a version uploaded through another
+    // replica shows here only once the list is re-read.
+    let (other, _w2) = replica(url, Duration::from_secs(60), Some(&dir)).await;
+    assert_eq!(
+        upload(&other, "/v1/policies/plain?version=3", &model(6, None)).await.status,
+        StatusCode::CREATED
+    );
+    assert_eq!(version("dcmrta/plain").await, "1", "the cached list, within the TTL");
+    let (fresh, _w3) = replica(url, Duration::ZERO, Some(&dir)).await;
+    let r = post(&fresh, "/v1/allocate", &allocate_body("dcmrta/plain")).await;
+    assert_eq!(r.json::<Decision>().version, "3", "a replica that re-reads every time");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
