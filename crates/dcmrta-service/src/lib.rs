@@ -50,7 +50,10 @@ pub fn app(state: AppState) -> Router {
         .merge(openapi::router())
         .fallback(problem::not_found)
         .method_not_allowed_fallback(problem::method_not_allowed)
-        .route_layer(axum::middleware::from_fn_with_state(state.clone(), telemetry::mark_route))
+        .route_layer(axum::middleware::from_fn_with_state(
+            state.metrics.clone(),
+            telemetry::mark_route,
+        ))
         .with_state(state.clone())
         // A panic is a bug; answer it as a 500 problem rather than dropping the connection.
         .layer(tower_http::catch_panic::CatchPanicLayer::custom(|_| {

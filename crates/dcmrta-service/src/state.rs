@@ -70,9 +70,23 @@ impl Default for Limits {
     }
 }
 
-/// Everything a handler needs; cheap to clone.
+/// Everything a handler needs, behind one `Arc`: every request clones it (the router, the
+/// route middleware and the handler each take a copy), and one reference count is cheaper
+/// than a dozen.
 #[derive(Clone)]
-pub struct AppState {
+pub struct AppState(Arc<Shared>);
+
+impl std::ops::Deref for AppState {
+    type Target = Shared;
+
+    fn deref(&self) -> &Shared {
+        &self.0
+    }
+}
+
+/// What an [`AppState`] shares.
+#[derive(Clone)]
+pub struct Shared {
     /// Layouts and their navigators.
     pub registry: Arc<Registry>,
     /// Where decisions are recorded.
@@ -117,7 +131,7 @@ impl AppState {
             registry.ttl(),
             Shipped::default(),
         ));
-        AppState {
+        AppState(Arc::new(Shared {
             registry,
             log,
             admin_token,
@@ -129,18 +143,24 @@ impl AppState {
             policies,
             drain: Arc::new(Drain::default()),
             ws_sessions,
-        }
+        }))
     }
 
     /// This state requiring `token` (or the admin token) for allocation and outcomes.
     pub fn with_client_token(mut self, token: Option<Arc<str>>) -> Self {
-        self.client_token = token;
+        Arc::make_mut(&mut self.0).client_token = token;
+        self
+    }
+
+    /// This state with `admin_token` (`None` disables layout writes).
+    pub fn with_admin_token(mut self, token: Option<Arc<str>>) -> Self {
+        Arc::make_mut(&mut self.0).admin_token = token;
         self
     }
 
     /// This state with `policies` instead of the baselines and uploads only.
     pub fn with_policies(mut self, policies: PolicyRegistry) -> Self {
-        self.policies = Arc::new(policies);
+        Arc::make_mut(&mut self.0).policies = Arc::new(policies);
         self
     }
 }

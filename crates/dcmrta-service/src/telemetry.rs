@@ -45,8 +45,12 @@ struct Route(&'static str);
 
 /// Route middleware: notes the matched route pattern on the response (routing has happened
 /// only inside the router, where the outer layers cannot see it).
-pub async fn mark_route(State(state): State<AppState>, request: Request, next: Next) -> Response {
-    let route = request.extensions().get::<MatchedPath>().map(|p| state.metrics.route(p.as_str()));
+pub async fn mark_route(
+    State(metrics): State<Arc<Metrics>>,
+    request: Request,
+    next: Next,
+) -> Response {
+    let route = request.extensions().get::<MatchedPath>().map(|p| metrics.route(p.as_str()));
     let mut response = next.run(request).await;
     if let Some(route) = route {
         response.extensions_mut().insert(Route(route));

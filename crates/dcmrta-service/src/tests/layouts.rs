@@ -126,8 +126,8 @@ async fn layout_registry_round_trip_and_admin_auth() {
 
 #[tokio::test]
 async fn writes_are_refused_without_a_configured_token() {
-    let (mut state, _writer) = state(Limits::default()).await;
-    state.admin_token = None;
+    let (state, _writer) = state(Limits::default()).await;
+    let state = state.with_admin_token(None);
     let r =
         call(&app(state), "PUT", "/v1/layouts/x", Some(&bearer()), Body::from(ISLAND_MAP)).await;
     assert_problem(
@@ -138,8 +138,8 @@ async fn writes_are_refused_without_a_configured_token() {
         "no token",
     );
     // Every admin endpoint names itself, not the layouts.
-    let (mut other, _other_writer) = super::support::state(Limits::default()).await;
-    other.admin_token = None;
+    let (other, _other_writer) = super::support::state(Limits::default()).await;
+    let other = other.with_admin_token(None);
     let r = post(&app(other), "/v1/experiments", &two_arms("e", dcmrta_api::Unit::Robot)).await;
     assert_problem(
         &r,
