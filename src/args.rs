@@ -284,7 +284,9 @@ pub struct OrcaArgs {
     /// Dump every N-th step (step 0 and the last step are always written).
     #[arg(long, default_value_t = 1)]
     pub every: usize,
-    /// Threads for the velocity computation (results are identical for any count).
+    /// Threads for the velocity computation (results are identical for any count). With more
+    /// than one, each step runs on the pool or on this thread, whichever has lately been
+    /// faster.
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
     /// Distance at which an agent counts as at its goal (default: its radius, as RVO2's

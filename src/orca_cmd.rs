@@ -3,6 +3,7 @@
 use std::time::Instant;
 
 use dcmrta_orca::scenario::{CSV_HEADER, Scenario, ScenarioRun, write_csv_rows};
+use dcmrta_orca::{Governor, Way};
 
 use crate::args::OrcaArgs;
 use crate::error::CliError;
@@ -22,13 +23,23 @@ pub fn run(a: &OrcaArgs) -> Result<(), CliError> {
     if let Some(out) = csv.as_mut() {
         let _ = write_csv_rows(out, 0, run.simulator());
     }
-    // One pool for the whole run; one thread is the plain sequential step.
+    // One pool for the whole run; one thread is the plain sequential step. With a pool, the
+    // governor runs each step on it or on this thread, whichever recent steps say is faster
+    // (a loaded machine can make the pool slower than one thread); results are identical.
     let pool = if a.threads > 1 { Some(parallel::pool(a.threads)?) } else { None };
+    let mut governor = Governor::new();
     let start = Instant::now();
     let mut reached_at = None;
     for step in 1..=a.steps {
         match &pool {
-            Some(pool) => run.advance_in(pool),
+            Some(pool) => {
+                let t = Instant::now();
+                match governor.next() {
+                    Way::Pool => run.advance_in(pool),
+                    Way::Caller => run.advance(),
+                }
+                governor.record(t.elapsed().as_secs_f64());
+            }
             None => run.advance(),
         }
         if let Some(out) = csv.as_mut()
@@ -60,7 +71,7 @@ pub fn run(a: &OrcaArgs) -> Result<(), CliError> {
         "{n} agents, {} steps of {} s in {wall:.3} s ({:.2} M agent-steps/s, {} thread(s), \
          speed clamp {})\n\
          agents at their goals at the end: {} of {n}; all at their goals: {}\n\
-         deepest overlap in the final state: {:.1}% of the radius\n",
+         deepest overlap in the final state: {:.1}% of the radius\n{}",
         a.steps,
         sim.time_step(),
         (n * a.steps) as f64 / wall.max(1e-9) / 1e6,
@@ -71,7 +82,17 @@ pub fn run(a: &OrcaArgs) -> Result<(), CliError> {
             Some(s) => format!("yes, from step {s}"),
             None => "no".into(),
         },
-        100.0 * deepest.max(0.0)
+        100.0 * deepest.max(0.0),
+        if pool.is_some() {
+            format!(
+                "steps on the pool: {}, on one thread: {} ({} switches)\n",
+                governor.pool_steps(),
+                governor.caller_steps(),
+                governor.switches()
+            )
+        } else {
+            String::new()
+        }
     ))
 }
 

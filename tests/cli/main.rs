@@ -481,6 +481,56 @@ fn orca_scenario_dump() {
     check_error(&["orca", "--scenario", scenario.to_str().unwrap()], "pair.json:");
 }
 
+/// With several threads, `dcmrta orca` runs each step on its pool or on the calling thread,
+/// whichever has lately been faster, says how many steps went each way, and dumps the same
+/// positions as one thread.
+#[test]
+fn orca_threads_are_governed_and_change_no_position() {
+    let scenario = temp("circle600.json");
+    std::fs::write(
+        &scenario,
+        r#"{"time_step": 0.25,
+            "defaults": {"neighbor_dist": 15.0, "max_neighbors": 10, "time_horizon": 10.0, "time_horizon_obst": 10.0, "radius": 1.5, "max_speed": 2.0},
+            "circle": {"n": 600, "radius": 400.0}}"#,
+    )
+    .unwrap();
+    let dumps: Vec<String> = ["1", "2"]
+        .iter()
+        .map(|threads| {
+            let dump = temp(&format!("circle600-{threads}.csv"));
+            let o = dcmrta(&[
+                "orca",
+                "--scenario",
+                scenario.to_str().unwrap(),
+                "--steps",
+                "300",
+                "--every",
+                "100",
+                "--threads",
+                threads,
+                "--dump",
+                dump.to_str().unwrap(),
+            ]);
+            assert!(o.status.success(), "{}", stderr(&o));
+            let out = stdout(&o);
+            if *threads == "2" {
+                let line = out.lines().find(|l| l.starts_with("steps on the pool: ")).unwrap();
+                let counts: Vec<u64> = line
+                    .split(|c: char| !c.is_ascii_digit())
+                    .filter_map(|w| w.parse().ok())
+                    .collect();
+                // Pool steps, caller steps, switches: every window probes the other way.
+                assert_eq!(counts[0] + counts[1], 300, "{line}");
+                assert!(counts[1] >= 8 && counts[0] >= 8, "{line}");
+            } else {
+                assert!(!out.contains("steps on the pool"), "{out}");
+            }
+            std::fs::read_to_string(&dump).unwrap()
+        })
+        .collect();
+    assert_eq!(dumps[0], dumps[1]);
+}
+
 /// `dcmrta orca` clamps speeds unless told not to (by the flag or the scenario), and says which.
 #[test]
 fn orca_speed_clamp_flag() {

@@ -34,7 +34,9 @@
 //! The [`scenario`] module adds a JSON scenario format and the goal-seeking
 //! loop of RVO2's examples. The crate does no I/O of any kind (no files, no
 //! clock, no printing) and starts no threads: [`Simulator::step_in`] computes
-//! the velocities on a rayon thread pool that the caller builds and passes in.
+//! the velocities on a rayon thread pool that the caller builds and passes in,
+//! and the [`governor`] tells the caller, from step times the caller measures,
+//! whether the pool or the calling thread has lately been faster.
 //!
 //! # Determinism
 //!
@@ -138,6 +140,7 @@
 
 mod agent;
 mod error;
+pub mod governor;
 mod kdtree;
 pub mod line;
 pub mod linear_program;
@@ -151,6 +154,7 @@ mod test_support;
 
 pub use agent::AgentParams;
 pub use error::OrcaError;
+pub use governor::{Governor, Way};
 pub use line::Line;
 pub use math::{Real, Vector};
 pub use scenario::{Scenario, ScenarioError, ScenarioRun};

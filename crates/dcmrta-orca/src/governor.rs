@@ -1,0 +1,147 @@
+//! Which way to run the next step, a thread pool ([`Simulator::step_in`]) or the calling
+//! thread ([`Simulator::step`]), from how long recent steps took each way.
+//!
+//! On an idle machine the pool is faster; when other programs keep the cores busy, a pool
+//! thread that the operating system deschedules in the middle of a step holds the whole step
+//! up, and the pool becomes slower than one thread. The two ways give bit-identical results,
+//! so the choice changes only the speed. The governor runs its current way and, in the last
+//! [`PROBES`] steps of every [`WINDOW`], the other one; at the end of the window it switches
+//! when the other way's mean step was clearly faster (by [`MARGIN`]).
+//!
+//! The governor does not read the clock (this crate never does): the caller times each step
+//! and reports it with [`Governor::record`].
+//!
+//! [`Simulator::step_in`]: crate::Simulator::step_in
+//! [`Simulator::step`]: crate::Simulator::step
+
+/// Steps per decision.
+pub const WINDOW: u32 = 128;
+/// Steps of every window run the other way.
+pub const PROBES: u32 = 4;
+/// The other way must take less than this fraction of the current way's mean step.
+pub const MARGIN: f64 = 0.9;
+
+/// A way of running a step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Way {
+    /// [`Simulator::step_in`](crate::Simulator::step_in) on the pool.
+    Pool,
+    /// [`Simulator::step`](crate::Simulator::step) on the calling thread.
+    Caller,
+}
+
+impl Way {
+    fn other(self) -> Way {
+        match self {
+            Way::Pool => Way::Caller,
+            Way::Caller => Way::Pool,
+        }
+    }
+}
+
+/// The choice between the pool and the calling thread; see the module docs.
+#[derive(Clone, Debug)]
+pub struct Governor {
+    current: Way,
+    /// Step of the window, `0..WINDOW`.
+    at: u32,
+    /// Seconds and steps of the window so far: the current way's, then the other's.
+    sums: [(f64, u32); 2],
+    /// Steps run each way over the whole run: the pool's, then the calling thread's.
+    counts: [u64; 2],
+    switches: u64,
+}
+
+impl Default for Governor {
+    fn default() -> Self {
+        Governor::new()
+    }
+}
+
+impl Governor {
+    /// A governor that starts on the pool.
+    pub fn new() -> Self {
+        Governor { current: Way::Pool, at: 0, sums: [(0.0, 0); 2], counts: [0; 2], switches: 0 }
+    }
+
+    /// The way to run the next step.
+    pub fn next(&self) -> Way {
+        if self.at >= WINDOW - PROBES { self.current.other() } else { self.current }
+    }
+
+    /// Records that the step [`next`](Self::next) chose took `seconds`.
+    pub fn record(&mut self, seconds: f64) {
+        let way = self.next();
+        self.counts[usize::from(way == Way::Caller)] += 1;
+        let sum = &mut self.sums[usize::from(way != self.current)];
+        sum.0 += seconds;
+        sum.1 += 1;
+        self.at += 1;
+        if self.at == WINDOW {
+            let mean = |(s, n): (f64, u32)| s / f64::from(n.max(1));
+            if mean(self.sums[1]) < MARGIN * mean(self.sums[0]) {
+                self.current = self.current.other();
+                self.switches += 1;
+            }
+            self.at = 0;
+            self.sums = [(0.0, 0); 2];
+        }
+    }
+
+    /// Steps run on the pool so far.
+    pub fn pool_steps(&self) -> u64 {
+        self.counts[0]
+    }
+
+    /// Steps run on the calling thread so far.
+    pub fn caller_steps(&self) -> u64 {
+        self.counts[1]
+    }
+
+    /// Times the governor changed its way.
+    pub fn switches(&self) -> u64 {
+        self.switches
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Feeds `windows` windows in which a pool step takes `pool` seconds and a caller step
+    /// `caller` seconds.
+    fn run(g: &mut Governor, windows: u32, pool: f64, caller: f64) {
+        for _ in 0..windows * WINDOW {
+            let t = if g.next() == Way::Pool { pool } else { caller };
+            g.record(t);
+        }
+    }
+
+    #[test]
+    fn stays_on_the_pool_while_it_is_faster_and_probes_the_caller() {
+        let mut g = Governor::new();
+        run(&mut g, 10, 1.0, 1.7);
+        assert_eq!(g.next(), Way::Pool);
+        assert_eq!(g.switches(), 0);
+        assert_eq!(g.caller_steps(), u64::from(10 * PROBES));
+        assert_eq!(g.pool_steps(), u64::from(10 * (WINDOW - PROBES)));
+    }
+
+    #[test]
+    fn leaves_a_slower_pool_after_one_window_and_comes_back_when_it_recovers() {
+        let mut g = Governor::new();
+        run(&mut g, 1, 1.3, 1.0);
+        assert_eq!((g.next(), g.switches()), (Way::Caller, 1));
+        run(&mut g, 5, 1.3, 1.0);
+        assert_eq!((g.next(), g.switches()), (Way::Caller, 1), "stays while the pool is slower");
+        run(&mut g, 1, 0.6, 1.0);
+        assert_eq!((g.next(), g.switches()), (Way::Pool, 2));
+    }
+
+    #[test]
+    fn a_difference_inside_the_margin_does_not_switch() {
+        let mut g = Governor::new();
+        run(&mut g, 20, 1.0, 0.95);
+        assert_eq!((g.next(), g.switches()), (Way::Pool, 0));
+    }
+}
