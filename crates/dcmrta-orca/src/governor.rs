@@ -5,8 +5,10 @@
 //! thread that the operating system deschedules in the middle of a step holds the whole step
 //! up, and the pool becomes slower than one thread. The two ways give bit-identical results,
 //! so the choice changes only the speed. The governor runs its current way and, in the last
-//! [`PROBES`] steps of every [`WINDOW`], the other one; at the end of the window it switches
-//! when the other way's mean step was clearly faster (by [`MARGIN`]).
+//! [`PROBES`] steps of every window, the other one; at the end of the window it switches when
+//! the other way's mean step was clearly faster (by [`MARGIN`]). A window is [`WINDOW`] steps
+//! after a switch and doubles each time the current way is confirmed, up to [`MAX_WINDOW`],
+//! so a steady run spends few steps on the slower way.
 //!
 //! The governor does not read the clock (this crate never does): the caller times each step
 //! and reports it with [`Governor::record`].
@@ -14,8 +16,10 @@
 //! [`Simulator::step_in`]: crate::Simulator::step_in
 //! [`Simulator::step`]: crate::Simulator::step
 
-/// Steps per decision.
+/// Steps per decision after a switch (and at the start).
 pub const WINDOW: u32 = 128;
+/// The longest window.
+pub const MAX_WINDOW: u32 = 1024;
 /// Steps of every window run the other way.
 pub const PROBES: u32 = 4;
 /// The other way must take less than this fraction of the current way's mean step.
@@ -43,7 +47,9 @@ impl Way {
 #[derive(Clone, Debug)]
 pub struct Governor {
     current: Way,
-    /// Step of the window, `0..WINDOW`.
+    /// Steps of the current window.
+    window: u32,
+    /// Step of the window, `0..window`.
     at: u32,
     /// Seconds and steps of the window so far: the current way's, then the other's.
     sums: [(f64, u32); 2],
@@ -61,12 +67,19 @@ impl Default for Governor {
 impl Governor {
     /// A governor that starts on the pool.
     pub fn new() -> Self {
-        Governor { current: Way::Pool, at: 0, sums: [(0.0, 0); 2], counts: [0; 2], switches: 0 }
+        Governor {
+            current: Way::Pool,
+            window: WINDOW,
+            at: 0,
+            sums: [(0.0, 0); 2],
+            counts: [0; 2],
+            switches: 0,
+        }
     }
 
     /// The way to run the next step.
     pub fn next(&self) -> Way {
-        if self.at >= WINDOW - PROBES { self.current.other() } else { self.current }
+        if self.at >= self.window - PROBES { self.current.other() } else { self.current }
     }
 
     /// Records that the step [`next`](Self::next) chose took `seconds`.
@@ -77,11 +90,14 @@ impl Governor {
         sum.0 += seconds;
         sum.1 += 1;
         self.at += 1;
-        if self.at == WINDOW {
+        if self.at == self.window {
             let mean = |(s, n): (f64, u32)| s / f64::from(n.max(1));
             if mean(self.sums[1]) < MARGIN * mean(self.sums[0]) {
                 self.current = self.current.other();
                 self.switches += 1;
+                self.window = WINDOW;
+            } else {
+                self.window = (2 * self.window).min(MAX_WINDOW);
             }
             self.at = 0;
             self.sums = [(0.0, 0); 2];
@@ -108,23 +124,26 @@ impl Governor {
 mod tests {
     use super::*;
 
-    /// Feeds `windows` windows in which a pool step takes `pool` seconds and a caller step
-    /// `caller` seconds.
+    /// Feeds `windows` whole windows in which a pool step takes `pool` seconds and a caller
+    /// step `caller` seconds.
     fn run(g: &mut Governor, windows: u32, pool: f64, caller: f64) {
-        for _ in 0..windows * WINDOW {
-            let t = if g.next() == Way::Pool { pool } else { caller };
-            g.record(t);
+        for _ in 0..windows {
+            for _ in 0..g.window {
+                let t = if g.next() == Way::Pool { pool } else { caller };
+                g.record(t);
+            }
         }
     }
 
     #[test]
-    fn stays_on_the_pool_while_it_is_faster_and_probes_the_caller() {
+    fn stays_on_the_pool_while_it_is_faster_and_probes_the_caller_less_and_less() {
         let mut g = Governor::new();
-        run(&mut g, 10, 1.0, 1.7);
+        run(&mut g, 6, 1.0, 1.7);
         assert_eq!(g.next(), Way::Pool);
         assert_eq!(g.switches(), 0);
-        assert_eq!(g.caller_steps(), u64::from(10 * PROBES));
-        assert_eq!(g.pool_steps(), u64::from(10 * (WINDOW - PROBES)));
+        assert_eq!(g.caller_steps(), u64::from(6 * PROBES));
+        let steps = 128 + 256 + 512 + 3 * 1024;
+        assert_eq!(g.pool_steps() + g.caller_steps(), steps);
     }
 
     #[test]
@@ -136,6 +155,7 @@ mod tests {
         assert_eq!((g.next(), g.switches()), (Way::Caller, 1), "stays while the pool is slower");
         run(&mut g, 1, 0.6, 1.0);
         assert_eq!((g.next(), g.switches()), (Way::Pool, 2));
+        assert_eq!(g.window, WINDOW, "a switch starts short windows again");
     }
 
     #[test]
