@@ -30,26 +30,37 @@ pub fn run(a: &OrcaArgs) -> Result<(), CliError> {
     let mut governor = Governor::new();
     let start = Instant::now();
     let mut reached_at = None;
-    for step in 1..=a.steps {
-        match &pool {
-            Some(pool) => {
-                let t = Instant::now();
-                match governor.next() {
-                    Way::Pool => run.advance_in(pool),
-                    Way::Caller => run.advance(),
+    let mut steps = |pool: Option<&rayon::ThreadPool>| {
+        for step in 1..=a.steps {
+            match pool {
+                Some(pool) => {
+                    let t = Instant::now();
+                    match governor.next() {
+                        Way::Pool => run.advance_in(pool),
+                        Way::Caller => run.advance(),
+                    }
+                    governor.record(t.elapsed().as_secs_f64());
                 }
-                governor.record(t.elapsed().as_secs_f64());
+                None => run.advance(),
             }
-            None => run.advance(),
+            if let Some(out) = csv.as_mut()
+                && (step % every == 0 || step == a.steps)
+            {
+                let _ = write_csv_rows(out, step, run.simulator());
+            }
+            if reached_at.is_none()
+                && at_goal(&run, a.goal_tolerance) == run.simulator().num_agents()
+            {
+                reached_at = Some(step);
+            }
         }
-        if let Some(out) = csv.as_mut()
-            && (step % every == 0 || step == a.steps)
-        {
-            let _ = write_csv_rows(out, step, run.simulator());
-        }
-        if reached_at.is_none() && at_goal(&run, a.goal_tolerance) == run.simulator().num_agents() {
-            reached_at = Some(step);
-        }
+    };
+    // The loop itself runs on one of the pool's threads: each step's visit to the pool is
+    // then a plain call, not a hand-off to the pool and back to this thread (two wake-ups per
+    // step).
+    match &pool {
+        Some(p) => p.install(|| steps(Some(p))),
+        None => steps(None),
     }
     let wall = start.elapsed().as_secs_f64();
     let sim = run.simulator();
