@@ -27,6 +27,8 @@ pub fn run(a: &OrcaArgs) -> Result<(), CliError> {
     // governor runs each step on it or on this thread, whichever recent steps say is faster
     // (a loaded machine can make the pool slower than one thread); results are identical.
     let pool = if a.threads > 1 { Some(parallel::pool(a.threads)?) } else { None };
+    // A crowd too small to share out steps on one thread whatever the way: nothing to govern.
+    let pool = pool.filter(|p| run.simulator().pool_threads(p) > 1);
     let mut governor = Governor::new();
     let start = Instant::now();
     let mut reached_at = None;
@@ -94,7 +96,9 @@ pub fn run(a: &OrcaArgs) -> Result<(), CliError> {
             None => "no".into(),
         },
         100.0 * deepest.max(0.0),
-        if pool.is_some() {
+        if a.threads > 1 && pool.is_none() {
+            format!("{n} agents are too few to share out (512 or more): every step on one thread\n")
+        } else if pool.is_some() {
             format!(
                 "steps on the pool: {}, on one thread: {} ({} switches)\n",
                 governor.pool_steps(),

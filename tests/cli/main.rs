@@ -529,6 +529,13 @@ fn orca_threads_are_governed_and_change_no_position() {
         })
         .collect();
     assert_eq!(dumps[0], dumps[1]);
+
+    // Too few agents to share out: nothing to govern, and the report says so.
+    let blocks = format!("{}/crates/dcmrta-orca/scenarios/blocks.json", env!("CARGO_MANIFEST_DIR"));
+    let o = dcmrta(&["orca", "--scenario", &blocks, "--steps", "2", "--threads", "2"]);
+    let out = stdout(&o);
+    assert!(out.contains("100 agents are too few to share out"), "{out}");
+    assert!(!out.contains("steps on the pool"), "{out}");
 }
 
 /// `dcmrta orca` clamps speeds unless told not to (by the flag or the scenario), and says which.

@@ -183,6 +183,13 @@ impl Simulator {
         self.finish_step();
     }
 
+    /// How many of `pool`'s threads [`step_in`](Self::step_in) shares the
+    /// current crowd among: one thread per 256 agents at most, and 1 means that
+    /// it steps on the calling thread without entering the pool.
+    pub fn pool_threads(&self, pool: &rayon::ThreadPool) -> usize {
+        pool.current_num_threads().min(self.agents.len() / MIN_AGENTS_PER_THREAD).max(1)
+    }
+
     /// Advances the simulation by one time step, building the agent tree and
     /// computing the new velocities on the threads of `pool`. The result is
     /// bit-for-bit the one of [`step`](Self::step): each agent's new velocity depends only on the state
@@ -197,7 +204,7 @@ impl Simulator {
     /// computed on the calling thread without entering the pool.
     pub fn step_in(&mut self, pool: &rayon::ThreadPool) {
         let n = self.agents.len();
-        let threads = pool.current_num_threads().min(n / MIN_AGENTS_PER_THREAD);
+        let threads = self.pool_threads(pool);
         if threads <= 1 {
             self.step();
             return;
