@@ -486,22 +486,17 @@ fn orca_scenario_dump() {
 /// positions as one thread.
 #[test]
 fn orca_threads_are_governed_and_change_no_position() {
-    let scenario = temp("circle600.json");
-    std::fs::write(
-        &scenario,
-        r#"{"time_step": 0.25,
-            "defaults": {"neighbor_dist": 15.0, "max_neighbors": 10, "time_horizon": 10.0, "time_horizon_obst": 10.0, "radius": 1.5, "max_speed": 2.0},
-            "circle": {"n": 600, "radius": 400.0}}"#,
-    )
-    .unwrap();
+    // The shipped 1000-agent circle: a crowd large enough to share out.
+    let scenario =
+        format!("{}/crates/dcmrta-orca/scenarios/circle1000.json", env!("CARGO_MANIFEST_DIR"));
     let dumps: Vec<String> = ["1", "2"]
         .iter()
         .map(|threads| {
-            let dump = temp(&format!("circle600-{threads}.csv"));
+            let dump = temp(&format!("circle1000-{threads}.csv"));
             let o = dcmrta(&[
                 "orca",
                 "--scenario",
-                scenario.to_str().unwrap(),
+                &scenario,
                 "--steps",
                 "300",
                 "--every",
