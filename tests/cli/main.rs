@@ -516,7 +516,7 @@ fn orca_threads_are_governed_and_change_no_position() {
                     .collect();
                 // Pool steps, caller steps, switches: every window probes the other way.
                 assert_eq!(counts[0] + counts[1], 300, "{line}");
-                assert!(counts[1] >= 4 && counts[0] >= 4, "{line}");
+                assert!(counts[1] >= 8 && counts[0] >= 8, "{line}");
             } else {
                 assert!(!out.contains("steps on the pool"), "{out}");
             }

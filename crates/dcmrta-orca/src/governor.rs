@@ -6,9 +6,14 @@
 //! up, and the pool becomes slower than one thread. The two ways give bit-identical results,
 //! so the choice changes only the speed. The governor runs its current way and, in the last
 //! [`PROBES`] steps of every window, the other one; at the end of the window it switches when
-//! the other way's mean step was clearly faster (by [`MARGIN`]). A window is [`WINDOW`] steps
-//! after a switch and doubles each time the current way is confirmed, up to [`MAX_WINDOW`],
-//! so a steady run spends few steps on the slower way.
+//! the other way's steps were clearly faster (by [`MARGIN`]) than the current way's steps just
+//! before them. Only neighbouring steps are compared, because the work of a step drifts over
+//! a run (a crowd that spreads out has fewer neighbours): against the mean of a whole window,
+//! the last few steps of a run that gets lighter would always look faster. The first probe
+//! step is not counted: it pays for the change of way (pool threads that fell asleep, caches
+//! that the other way left cold). A window is [`WINDOW`] steps after a switch and doubles each
+//! time the current way is confirmed, up to [`MAX_WINDOW`], so a steady run spends few steps
+//! on the slower way.
 //!
 //! The governor does not read the clock (this crate never does): the caller times each step
 //! and reports it with [`Governor::record`].
@@ -20,9 +25,10 @@
 pub const WINDOW: u32 = 128;
 /// The longest window.
 pub const MAX_WINDOW: u32 = 1024;
-/// Steps of every window run the other way.
-pub const PROBES: u32 = 4;
-/// The other way must take less than this fraction of the current way's mean step.
+/// Steps of every window run the other way; all but the first are compared with as many steps
+/// of the current way just before them.
+pub const PROBES: u32 = 8;
+/// The other way must take less than this fraction of the current way's time.
 pub const MARGIN: f64 = 0.9;
 
 /// A way of running a step.
@@ -51,8 +57,8 @@ pub struct Governor {
     window: u32,
     /// Step of the window, `0..window`.
     at: u32,
-    /// Seconds and steps of the window so far: the current way's, then the other's.
-    sums: [(f64, u32); 2],
+    /// Seconds of the compared steps of the window: the current way's, then the other's.
+    sums: [f64; 2],
     /// Steps run each way over the whole run: the pool's, then the calling thread's.
     counts: [u64; 2],
     switches: u64,
@@ -71,7 +77,7 @@ impl Governor {
             current: Way::Pool,
             window: WINDOW,
             at: 0,
-            sums: [(0.0, 0); 2],
+            sums: [0.0; 2],
             counts: [0; 2],
             switches: 0,
         }
@@ -86,13 +92,17 @@ impl Governor {
     pub fn record(&mut self, seconds: f64) {
         let way = self.next();
         self.counts[usize::from(way == Way::Caller)] += 1;
-        let sum = &mut self.sums[usize::from(way != self.current)];
-        sum.0 += seconds;
-        sum.1 += 1;
+        // The window ends with `PROBES - 1` compared steps of the current way, one warm-up step
+        // of the other way, then `PROBES - 1` compared steps of the other way.
+        let probes_from = self.window - PROBES;
+        if (probes_from + 1 - PROBES..probes_from).contains(&self.at) {
+            self.sums[0] += seconds;
+        } else if self.at > probes_from {
+            self.sums[1] += seconds;
+        }
         self.at += 1;
         if self.at == self.window {
-            let mean = |(s, n): (f64, u32)| s / f64::from(n.max(1));
-            if mean(self.sums[1]) < MARGIN * mean(self.sums[0]) {
+            if self.sums[1] < MARGIN * self.sums[0] {
                 self.current = self.current.other();
                 self.switches += 1;
                 self.window = WINDOW;
@@ -100,7 +110,7 @@ impl Governor {
                 self.window = (2 * self.window).min(MAX_WINDOW);
             }
             self.at = 0;
-            self.sums = [(0.0, 0); 2];
+            self.sums = [0.0; 2];
         }
     }
 
@@ -156,6 +166,37 @@ mod tests {
         run(&mut g, 1, 0.6, 1.0);
         assert_eq!((g.next(), g.switches()), (Way::Pool, 2));
         assert_eq!(g.window, WINDOW, "a switch starts short windows again");
+    }
+
+    #[test]
+    fn a_run_that_gets_lighter_does_not_make_the_slower_way_look_faster() {
+        // Every step 0.1% lighter than the one before; the calling thread always 15% slower
+        // than the pool. Against a whole window's mean the last steps of a 512-step window
+        // would look 12% faster and switch.
+        let mut g = Governor::new();
+        for step in 0..3000 {
+            let pool = 0.999f64.powi(step);
+            g.record(if g.next() == Way::Pool { pool } else { 1.15 * pool });
+        }
+        assert_eq!((g.next(), g.switches()), (Way::Pool, 0));
+    }
+
+    #[test]
+    fn the_first_step_after_a_change_of_way_is_not_held_against_it() {
+        // On the calling thread after a slow start; then the pool is faster again, but the
+        // first pool step of every probe pays for waking its threads.
+        let mut g = Governor::new();
+        run(&mut g, 1, 1.3, 1.0);
+        assert_eq!(g.next(), Way::Caller);
+        for _ in 0..g.window {
+            let t = match g.next() {
+                Way::Caller => 1.0,
+                Way::Pool if g.at == g.window - PROBES => 3.0,
+                Way::Pool => 0.6,
+            };
+            g.record(t);
+        }
+        assert_eq!((g.next(), g.switches()), (Way::Pool, 2));
     }
 
     #[test]
