@@ -121,14 +121,16 @@ echo "$bin, log mode ${mode:-default}, $connections connections, ${duration} s, 
 rounds="${DCMRTA_CEILING:-0}"
 if [ "$rounds" -gt 0 ]; then
   ceiling_bin="$(cargo build --release --quiet -p dcmrta --bench ceiling --message-format=json 2> /dev/null \
-    | python3 -c 'import json,sys; print([m["executable"] for m in map(json.loads, sys.stdin) if m.get("executable")][-1])')"
+    | python3 -c 'import json,sys; print(*[m["executable"] for m in map(json.loads, sys.stdin) if m.get("executable") and m["target"]["name"] == "ceiling"])')"
+  # By name: the package's `dcmrta` binary is built for the bench too, in no fixed order.
+  [ -x "$ceiling_bin" ] || { echo "the ceiling bench did not build" >&2; exit 1; }
   "$ceiling_bin" 127.0.0.1:0 > "$work/ceiling.out" 2> "$work/ceiling.err" &
   ceiling=$!
   trap 'kill "$server" "$ceiling" 2> /dev/null || true; rm -rf "$work"' EXIT
   for _ in $(seq 100); do grep -q "listening on" "$work/ceiling.out" 2> /dev/null && break; sleep 0.1; done
   ceiling_url="$(sed -n 's/.*listening on \(http:\/\/[^ ]*\).*/\1/p' "$work/ceiling.out" | head -1)"
   curl -sS "$ceiling_url/v1/allocate" -H 'content-type: application/json' -d "$body" | grep -q task_id \
-    || { echo "the ceiling did not answer" >&2; exit 1; }
+    || { echo "the ceiling did not answer; its stderr:" >&2; cat "$work/ceiling.err" >&2; exit 1; }
   : > "$work/runs.txt"
   for round in $(seq "$rounds"); do
     for who in ceiling service; do
