@@ -120,8 +120,8 @@
 //!    [`Simulator::add_agent_with`] for that).
 //! 10. **Parallelism**: RVO2 parallelises both the velocity and the update loop
 //!     with OpenMP; here only the velocity computation is parallel (the update
-//!     is a trivial loop), in contiguous blocks of the agent tree's order
-//!     (RVO2: of agent indices) on a rayon pool the caller passes in; a crowd is shared out as if among one
+//!     is a trivial loop), in contiguous blocks of agent indices on a rayon
+//!     pool the caller passes in; a crowd is shared out as if among one
 //!     thread per 256 agents at most, so below 512 agents it stays on the
 //!     calling thread. The results are identical either way.
 //! 11. **Not ported**: `queryVisibility`, `removeObstacle`/`clearObstacle`, the

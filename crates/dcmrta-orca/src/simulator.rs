@@ -47,9 +47,7 @@ pub struct Simulator {
     obstacles_dirty: bool,
     obstacle_tree: ObstacleTree,
     agent_tree: AgentTree,
-    /// New velocities of the current step (phase one's output), in the agent
-    /// tree's order: agents are worked on in that order, so that consecutive
-    /// agents share their neighbours (and a thread's block, its part of the tree).
+    /// New velocities of the current step (phase one's output).
     new_velocities: Vec<Vector>,
     /// One scratch set per block of agents of `step_in` (index 0 also serves
     /// `step`), kept across steps for the capacity of their buffers.
@@ -179,8 +177,8 @@ impl Simulator {
         self.agent_tree.build(&self.agents);
         let (world, velocities, scratch) = self.parts();
         let scratch = &mut scratch[0];
-        for (a, v) in world.tree.agents().iter().zip(velocities) {
-            *v = compute_new_velocity(&world, a.index, scratch);
+        for (i, v) in velocities.iter_mut().enumerate() {
+            *v = compute_new_velocity(&world, i, scratch);
         }
         self.finish_step();
     }
@@ -198,11 +196,9 @@ impl Simulator {
     /// at the start of the step, so it does not matter which thread computes it
     /// or in which order.
     ///
-    /// The agents, in the agent tree's order (neighbours next to each other, so a
-    /// block reads mostly its own part of the tree), are cut into a few contiguous
-    /// blocks per pool thread, so that rayon's work stealing evens out a thread
-    /// that the operating system has descheduled; each block keeps its own scratch
-    /// buffers across steps. A
+    /// The agents are cut into a few contiguous blocks per pool thread, so that
+    /// rayon's work stealing evens out a thread that the operating system has
+    /// descheduled; each block keeps its own scratch buffers across steps. A
     /// crowd is shared out as if among one thread per 256 agents at most, so a
     /// crowd of fewer than 512 agents, too small to gain from sharing, is
     /// computed on the calling thread without entering the pool.
@@ -224,12 +220,11 @@ impl Simulator {
         pool.install(|| {
             self.agent_tree.build_parallel(&self.agents);
             let (world, velocities, scratch) = self.parts();
-            let tree_agents = world.tree.agents();
             velocities.par_chunks_mut(block_len).zip(scratch.par_iter_mut()).enumerate().for_each(
                 |(k, (out, scratch))| {
-                    let block = &tree_agents[k * block_len..];
-                    for (a, v) in block.iter().zip(out) {
-                        *v = compute_new_velocity(&world, a.index, scratch);
+                    let first = k * block_len;
+                    for (j, v) in out.iter_mut().enumerate() {
+                        *v = compute_new_velocity(&world, first + j, scratch);
                     }
                 },
             );
@@ -262,8 +257,7 @@ impl Simulator {
     /// Phase two (RVO2's `Agent::update` for all agents): apply the new velocities.
     fn finish_step(&mut self) {
         let dt = self.time_step;
-        for (a, &v) in self.agent_tree.agents().iter().zip(&self.new_velocities) {
-            let agent = &mut self.agents[a.index];
+        for (agent, &v) in self.agents.iter_mut().zip(&self.new_velocities) {
             agent.velocity = v;
             agent.position += v * dt;
         }
