@@ -339,7 +339,9 @@ pub struct SimArgs {
     /// same motion without avoidance).
     #[arg(long, default_value = "astar")]
     pub nav: String,
-    /// Threads for the ORCA velocity computation (results are identical for any count).
+    /// Threads for the ORCA velocity computation (results are identical for any count). With
+    /// more than one and at least 512 robots, each step runs on the pool or on this thread,
+    /// whichever has lately been faster; smaller crowds use this thread alone.
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
     /// Simulated-time cap in seconds for the continuous modes (default: scaled to the run).

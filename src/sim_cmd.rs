@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-use dcmrta_sim::{DecisionRecord, Frame, Observer, OracleRollout, Report, SimConfig};
+use dcmrta_sim::{DecisionRecord, Frame, Observer, OracleRollout, Report, SimConfig, StepClock};
 use dcmrta_viz::{ReplayOptions, ReplayRecorder, SnapshotOptions};
 use serde::Serialize;
 
@@ -134,12 +134,19 @@ fn check_picture_args(a: &SimArgs) -> Result<(), CliError> {
     }
 }
 
+/// Seconds since the first call: the clock that times a run's motion steps (`--threads`).
+fn seconds() -> f64 {
+    static START: std::sync::OnceLock<Instant> = std::sync::OnceLock::new();
+    START.get_or_init(Instant::now).elapsed().as_secs_f64()
+}
+
 pub fn run(a: &SimArgs) -> Result<(), CliError> {
     let layout = Arc::new(resolve::layout(&a.layout)?);
     let mut nav = resolve::navigation(&a.nav, &layout)?;
     match &mut nav {
         resolve::Navigation::Motion(_, motion) => {
             motion.threads = a.threads.max(1);
+            motion.clock = Some(StepClock(seconds));
             motion.max_time = a.max_time;
             if let Some(r) = a.radius {
                 motion.agent.radius = r;

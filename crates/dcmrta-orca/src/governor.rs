@@ -73,8 +73,14 @@ impl Default for Governor {
 impl Governor {
     /// A governor that starts on the pool.
     pub fn new() -> Self {
+        Governor::starting_on(Way::Pool)
+    }
+
+    /// A governor that starts on `way`: the pool where it is expected to win (a crowd whose
+    /// steps are all ORCA), the calling thread where the pool's share of a step is small.
+    pub fn starting_on(way: Way) -> Self {
         Governor {
-            current: Way::Pool,
+            current: way,
             window: WINDOW,
             at: 0,
             sums: [0.0; 2],
@@ -166,6 +172,16 @@ mod tests {
         run(&mut g, 1, 0.6, 1.0);
         assert_eq!((g.next(), g.switches()), (Way::Pool, 2));
         assert_eq!(g.window, WINDOW, "a switch starts short windows again");
+    }
+
+    #[test]
+    fn one_that_starts_on_the_caller_moves_to_a_pool_that_is_clearly_faster() {
+        let mut g = Governor::starting_on(Way::Caller);
+        run(&mut g, 2, 0.95, 1.0);
+        assert_eq!((g.next(), g.switches()), (Way::Caller, 0), "5% is within the margin");
+        assert_eq!(g.pool_steps(), u64::from(2 * PROBES));
+        run(&mut g, 1, 0.7, 1.0);
+        assert_eq!((g.next(), g.switches()), (Way::Pool, 1));
     }
 
     #[test]

@@ -58,6 +58,23 @@ impl MotionMode {
 /// per cell. Robots wider than half a cell are a sensitivity check (see [`crate::motion`]).
 pub const MAX_RADIUS: f64 = 0.75;
 
+/// A monotonic clock in seconds from any fixed origin, for [`MotionConfig::clock`]. Every
+/// clock compares equal to every other: it cannot change a run's results.
+#[derive(Clone, Copy)]
+pub struct StepClock(pub fn() -> f64);
+
+impl PartialEq for StepClock {
+    fn eq(&self, _: &StepClock) -> bool {
+        true
+    }
+}
+
+impl std::fmt::Debug for StepClock {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("StepClock")
+    }
+}
+
 /// Parameters of the continuous modes (see [`crate::motion`] for the units).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct MotionConfig {
@@ -79,6 +96,13 @@ pub struct MotionConfig {
     /// Threads for the ORCA velocity computation, on one pool built per run (results are
     /// identical for any count; crowds of fewer than 512 robots use the calling thread alone).
     pub threads: usize,
+    /// The clock that times each motion step, so that with more than one thread a
+    /// [`Governor`](dcmrta_orca::Governor) runs each step on the pool or on the calling
+    /// thread, whichever recent steps say is faster (a loaded machine can make the pool
+    /// slower). `None`: every step on the pool. Given by the caller because this crate never
+    /// reads the clock; it changes only the speed, never the results.
+    #[serde(skip)]
+    pub clock: Option<StepClock>,
     /// Whether ORCA scales velocities that rounding makes a hair faster than the top speed
     /// back onto it (`dcmrta_orca::Simulator::set_speed_clamp`; on by default, off is RVO2's
     /// arithmetic bit for bit).
@@ -106,6 +130,7 @@ impl MotionConfig {
             stuck_after: 30.0,
             max_time: None,
             threads: 1,
+            clock: None,
             speed_clamp: true,
         }
     }

@@ -39,7 +39,7 @@ pub mod tasks;
 pub mod trace;
 pub mod walls;
 
-pub use config::{MotionConfig, MotionMode, SimConfig, SimError};
+pub use config::{MotionConfig, MotionMode, SimConfig, SimError, StepClock};
 pub use motion::simulate_motion;
 pub use nav_kind::NavKind;
 pub use noise::{NoiseError, NoiseModel};

@@ -32,6 +32,7 @@
 //! direction for 2 s. A run that reaches `max_time` ends with `incomplete = true`.
 
 mod collisions;
+mod grid;
 mod mover;
 mod paths;
 mod run;

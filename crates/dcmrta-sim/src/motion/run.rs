@@ -7,6 +7,7 @@ use dcmrta_orca::Simulator;
 use rand_chacha::ChaCha8Rng;
 
 use super::collisions::Collisions;
+use super::grid::CellGrid;
 use super::mover::{Mover, Phase};
 use super::paths::{Site, cell_of};
 use super::stuck::Arrival;
@@ -28,8 +29,9 @@ pub(super) struct Run<'a> {
     frame_every: Option<u64>,
     /// The ORCA simulator, in ORCA mode; its agents are the robots, by index.
     orca: Option<Simulator>,
-    /// The pool of the ORCA velocity phase, with more than one ORCA thread.
-    pool: Option<rayon::ThreadPool>,
+    /// The pool of the ORCA velocity phase, with more than one ORCA thread and a crowd large
+    /// enough to share out.
+    pool: Option<step::OrcaPool>,
     /// The robots, by index.
     movers: Vec<Mover>,
     /// What policies see of the robots, refreshed from `movers` before every decision.
@@ -44,6 +46,9 @@ pub(super) struct Run<'a> {
     wander_rng: ChaCha8Rng,
     /// Overlaps and wall contacts carried from step to step.
     collisions: Collisions,
+    /// The robots by where they are, rebuilt whenever they have moved (positions change only in
+    /// [`step::advance`]).
+    grid: CellGrid,
     /// Collisions, stuck robots and deliveries so far.
     stats: MotionStats,
     /// Sum of the travel delays of the tasks picked up.
@@ -74,7 +79,10 @@ impl<'a> Run<'a> {
         let starts = prepare(layout, tasks, config)?;
         let max_time = site.motion.time_cap(layout, tasks.len(), config.robots);
         let orca = step::orca_for(layout, &starts, site.motion)?;
-        let pool = step::orca_pool(site.motion)?;
+        let pool = step::orca_pool(site.motion, orca.as_ref())?;
+        let movers: Vec<Mover> = starts.iter().map(|&s| Mover::at(s)).collect();
+        let mut grid = CellGrid::new(layout.width(), layout.height(), movers.len());
+        grid.rebuild(movers.iter().map(|m| m.pos));
         let dispatcher =
             Dispatcher::new(site.nav, policy, (layout.width(), layout.height()), tasks, config)?;
         Ok(Run {
@@ -83,13 +91,14 @@ impl<'a> Run<'a> {
             frame_every,
             orca,
             pool,
-            movers: starts.iter().map(|&s| Mover::at(s)).collect(),
+            movers,
             states: initial_states(&starts),
             free: (0..starts.len()).collect(),
             dispatcher,
             noise: config.noise,
             wander_rng: stream(config.seed, Stream::Noise),
             collisions: Collisions::new(starts.len(), frame_every.is_some()),
+            grid,
             stats: MotionStats::new(site.motion),
             ttd: 0.0,
             waits: Vec::with_capacity(tasks.len()),
@@ -187,8 +196,9 @@ impl<'a> Run<'a> {
     /// One time step: robots move, collisions are counted, arrivals and stuck robots handled.
     fn advance(&mut self) -> Result<(), SimError> {
         let site = self.site;
+        let started = self.pool.as_ref().and_then(step::OrcaPool::start);
         self.busy_steps += self.movers.iter().filter(|m| m.phase != Phase::Idle).count() as u64;
-        let prefs = step::preferred_velocities(&mut self.movers, site, self.now);
+        let prefs = step::preferred_velocities(&mut self.movers, &self.grid, site, self.now);
         step::advance(
             &mut self.movers,
             self.orca.as_mut(),
@@ -201,7 +211,11 @@ impl<'a> Run<'a> {
         for m in self.movers.iter_mut() {
             m.cell = cell_of(site.layout, m.pos, m.cell);
         }
-        self.collisions.count(site, &self.movers, &mut self.stats);
+        self.grid.rebuild(self.movers.iter().map(|m| m.pos));
+        self.collisions.count(site, &self.movers, &self.grid, &mut self.stats);
+        if let (Some(pool), Some(start)) = (self.pool.as_mut(), started) {
+            pool.record(start);
+        }
         self.arrivals()
     }
 

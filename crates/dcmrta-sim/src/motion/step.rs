@@ -3,22 +3,61 @@
 //! positions advanced.
 
 use dcmrta_layout::{Cell, Layout};
-use dcmrta_orca::{Simulator, Vector};
+use dcmrta_orca::{Governor, Simulator, Vector, Way};
 
+use super::grid::CellGrid;
 use super::mover::{Mover, Phase};
 use super::paths::{Site, centre, course_clearance, segment_clear};
-use crate::config::{MotionConfig, MotionMode, SimError};
+use crate::config::{MotionConfig, MotionMode, SimError, StepClock};
 use crate::walls::wall_polygons;
 
-/// The thread pool for the ORCA velocity phase, built once per run: `None` (the calling thread)
-/// in free mode or for one thread.
-pub(super) fn orca_pool(motion: &MotionConfig) -> Result<Option<rayon::ThreadPool>, SimError> {
-    if motion.mode == MotionMode::Free || motion.threads <= 1 {
+/// The thread pool of the ORCA velocity phase, and the governor that chooses each step
+/// between it and the calling thread when the run has a clock to time steps with.
+pub(super) struct OrcaPool {
+    pool: rayon::ThreadPool,
+    governor: Option<(Governor, StepClock)>,
+}
+
+impl OrcaPool {
+    /// The clock's reading at the start of a step, if the pool is governed.
+    pub fn start(&self) -> Option<f64> {
+        self.governor.as_ref().map(|(_, StepClock(clock))| clock())
+    }
+
+    /// Tells the governor that the step begun at `start` has ended. The whole motion step is
+    /// timed, not only its ORCA phase, so that whatever the pool costs the rest of the step
+    /// (its threads competing for the cores after the phase) counts against it.
+    pub fn record(&mut self, start: f64) {
+        if let Some((governor, StepClock(clock))) = self.governor.as_mut() {
+            governor.record(clock() - start);
+        }
+    }
+
+    /// The way to run the next step.
+    fn way(&self) -> Way {
+        self.governor.as_ref().map_or(Way::Pool, |(g, _)| g.next())
+    }
+}
+
+/// The pool for `orca`'s velocity phase, built once per run: `None` (the calling thread) in
+/// free mode, for one thread, or for a crowd too small to share out (see
+/// [`Simulator::pool_threads`]).
+pub(super) fn orca_pool(
+    motion: &MotionConfig,
+    orca: Option<&Simulator>,
+) -> Result<Option<OrcaPool>, SimError> {
+    let Some(sim) = orca.filter(|_| motion.threads > 1) else { return Ok(None) };
+    let pool =
+        rayon::ThreadPoolBuilder::new().num_threads(motion.threads).build().map_err(|e| {
+            SimError::Config(format!("ORCA: cannot start {} threads: {e}", motion.threads))
+        })?;
+    if sim.pool_threads(&pool) <= 1 {
         return Ok(None);
     }
-    rayon::ThreadPoolBuilder::new().num_threads(motion.threads).build().map(Some).map_err(|e| {
-        SimError::Config(format!("ORCA: cannot start {} threads: {e}", motion.threads))
-    })
+    Ok(Some(OrcaPool {
+        pool,
+        governor: motion.clock.map(|clock| (Governor::starting_on(Way::Caller), clock)),
+    }))
 }
 
 /// The ORCA simulator for a run in ORCA mode, with the layout's walls as obstacles and one
@@ -56,13 +95,20 @@ pub fn orca_simulator(
     Ok(sim)
 }
 
-/// Every robot's preferred velocity at `now`, by robot index.
-pub(super) fn preferred_velocities(movers: &mut [Mover], site: Site<'_>, now: f64) -> Vec<Vector> {
+/// Every robot's preferred velocity at `now`, by robot index; `grid` holds the robots where
+/// they are.
+pub(super) fn preferred_velocities(
+    movers: &mut [Mover],
+    grid: &CellGrid,
+    site: Site<'_>,
+    now: f64,
+) -> Vec<Vector> {
     let a = site.motion.agent;
     let mut prefs = Vec::with_capacity(movers.len());
+    let mut near = Vec::new();
     for i in 0..movers.len() {
         let v = if movers[i].phase == Phase::Idle {
-            yield_velocity(movers, i, a.radius, a.max_speed)
+            yield_velocity(movers, grid, i, a.radius, a.max_speed, &mut near)
         } else {
             steer(&mut movers[i], site, now)
         };
@@ -117,13 +163,21 @@ pub fn follow_course(
 /// robots that come within three radii, as parked warehouse robots yield. Without this an idle
 /// robot left in an aisle at the end of a run can block a busy one for good (ORCA lets an agent
 /// whose preferred velocity is zero move only as much as reciprocity forces it to).
-fn yield_velocity(movers: &[Mover], i: usize, r: f64, max_speed: f64) -> Vector {
-    let busy = movers
-        .iter()
-        .enumerate()
-        .filter(|&(j, other)| j != i && other.phase != Phase::Idle)
-        .map(|(_, other)| other.pos);
-    make_way(movers[i].pos, busy, r, max_speed)
+fn yield_velocity(
+    movers: &[Mover],
+    grid: &CellGrid,
+    i: usize,
+    r: f64,
+    max_speed: f64,
+    near: &mut Vec<usize>,
+) -> Vector {
+    let me = movers[i].pos;
+    // The busy robots in the cells that three radii reach, in index order: `make_way` adds
+    // their pushes in the order a scan of every robot would, so the sum is the same to the bit.
+    near.clear();
+    near.extend(grid.near(me, 3.0 * r).filter(|&j| j != i && movers[j].phase != Phase::Idle));
+    near.sort_unstable();
+    make_way(me, near.iter().map(|&j| movers[j].pos), r, max_speed)
 }
 
 /// The preferred velocity of an idle robot of radius `r` at `me` among busy robots at `busy`:
@@ -149,11 +203,11 @@ pub fn make_way(
 }
 
 /// Moves every robot one step at the velocity ORCA makes of its preferred one (`orca`, on
-/// `pool` if there is one), or at its preferred velocity (free mode).
+/// `pool` if there is one, as its governor says), or at its preferred velocity (free mode).
 pub(super) fn advance(
     movers: &mut [Mover],
     orca: Option<&mut Simulator>,
-    pool: Option<&rayon::ThreadPool>,
+    pool: Option<&OrcaPool>,
     prefs: &[Vector],
     motion: &MotionConfig,
 ) {
@@ -162,9 +216,9 @@ pub(super) fn advance(
             for (i, v) in prefs.iter().enumerate() {
                 sim.set_pref_velocity(i, *v).expect("agent indices match robots");
             }
-            match pool {
-                Some(pool) => sim.step_in(pool),
-                None => sim.step(),
+            match pool.map(|p| (p.way(), &p.pool)) {
+                Some((Way::Pool, pool)) => sim.step_in(pool),
+                Some((Way::Caller, _)) | None => sim.step(),
             }
             for (i, m) in movers.iter_mut().enumerate() {
                 m.pos = sim.position(i);
