@@ -102,6 +102,9 @@ pub(crate) struct World<'a> {
     pub tree: &'a AgentTree,
     pub obstacles: &'a [Obstacle],
     pub obstacle_tree: &'a ObstacleTree,
+    /// By agent index, the squared reach its neighbour search starts from (a hint; see
+    /// [`compute_new_velocity`]).
+    pub reach_sq: &'a [Real],
     pub time_step: Real,
     /// Pull results that overshoot `max_speed` through rounding back onto the
     /// speed circle (off only to reproduce RVO2's arithmetic exactly in tests).
@@ -109,12 +112,24 @@ pub(crate) struct World<'a> {
 }
 
 /// Computes agent `index`'s new velocity (neighbour search plus ORCA), without
-/// changing any state.
+/// changing any state, and the squared reach its next step's neighbour search should start
+/// from.
+///
+/// The neighbour search is RVO2's, whose result is the `max_neighbors` agents first in the
+/// order (squared distance, order of the tree's traversal) among those closer than
+/// `neighbor_dist`; the traversal's order does not depend on the search's reach. So a search
+/// that starts from a smaller reach `b` and still finds `max_neighbors` agents has found
+/// exactly RVO2's: every agent it could not see is at least `b` away, further than all it
+/// kept. One that finds fewer is run again from `neighbor_dist`. The reach a step starts
+/// from is where the agent's furthest kept neighbour was in the step before, widened by
+/// twice the distance the agent can move in a step (it and that neighbour approaching each
+/// other): in a dense crowd this prunes the tree from the first leaf on. It changes how much
+/// of the tree a search visits, never what it finds.
 pub(crate) fn compute_new_velocity(
     world: &World<'_>,
     index: usize,
     scratch: &mut Scratch,
-) -> Vector {
+) -> (Vector, Real) {
     let agent = &world.agents[index];
     let p = &agent.params;
 
@@ -129,15 +144,24 @@ pub(crate) fn compute_new_velocity(
     );
 
     scratch.agent_neighbors.clear();
+    let mut next_reach_sq = Real::INFINITY;
     if p.max_neighbors > 0 {
-        let mut range_sq = sqr(p.neighbor_dist);
-        world.tree.query(
-            agent.position,
-            index,
-            p.max_neighbors,
-            &mut range_sq,
-            &mut scratch.agent_neighbors,
-        );
+        let full_sq = sqr(p.neighbor_dist);
+        let hint = world.reach_sq.get(index).copied().unwrap_or(Real::INFINITY);
+        let mut range_sq = full_sq.min(hint);
+        let neighbors = &mut scratch.agent_neighbors;
+        world.tree.query(agent.position, index, p.max_neighbors, &mut range_sq, neighbors);
+        if neighbors.len() < p.max_neighbors && hint < full_sq {
+            neighbors.clear();
+            range_sq = full_sq;
+            world.tree.query(agent.position, index, p.max_neighbors, &mut range_sq, neighbors);
+        }
+        if neighbors.len() == p.max_neighbors {
+            let furthest = neighbors[neighbors.len() - 1].0.sqrt();
+            // 1e-6 relative beyond the bound: rounding, and speeds a hair over the limit.
+            let reach = (furthest + 2.0 * p.max_speed * world.time_step) * (1.0 + 1e-6);
+            next_reach_sq = sqr(reach);
+        }
     }
 
     // computeNewVelocity
@@ -167,9 +191,9 @@ pub(crate) fn compute_new_velocity(
         // origin); pull such a result back onto the circle.
         let speed_sq = abs_sq(new_velocity);
         if world.clamp_speed && speed_sq > sqr(p.max_speed) {
-            new_velocity * (p.max_speed / speed_sq.sqrt())
+            (new_velocity * (p.max_speed / speed_sq.sqrt()), next_reach_sq)
         } else {
-            new_velocity
+            (new_velocity, next_reach_sq)
         }
     } else {
         // Deviation 7 from RVO2 (which would propagate the NaN into the position):
@@ -177,7 +201,12 @@ pub(crate) fn compute_new_velocity(
         // this unreachable for validated inputs; it is a last line of defence
         // against overflow with extreme coordinates.
         let speed = abs(agent.velocity);
-        if speed > p.max_speed { agent.velocity * (p.max_speed / speed) } else { agent.velocity }
+        let v = if speed > p.max_speed {
+            agent.velocity * (p.max_speed / speed)
+        } else {
+            agent.velocity
+        };
+        (v, next_reach_sq)
     }
 }
 

@@ -47,8 +47,11 @@ pub struct Simulator {
     obstacles_dirty: bool,
     obstacle_tree: ObstacleTree,
     agent_tree: AgentTree,
-    /// New velocities of the current step (phase one's output).
-    new_velocities: Vec<Vector>,
+    /// New velocities of the current step (phase one's output), each with the squared
+    /// reach its agent's next neighbour search starts from (see [`compute_new_velocity`]).
+    new_velocities: Vec<(Vector, Real)>,
+    /// The squared reach each agent's neighbour search starts from in this step.
+    reach_sq: Vec<Real>,
     /// One scratch set per block of agents of `step_in` (index 0 also serves
     /// `step`), kept across steps for the capacity of their buffers.
     scratch: Vec<Scratch>,
@@ -75,6 +78,7 @@ impl Simulator {
             obstacle_tree: ObstacleTree::default(),
             agent_tree: AgentTree::default(),
             new_velocities: Vec::new(),
+            reach_sq: Vec::new(),
             scratch: vec![Scratch::default()],
             clamp_speed: true,
         })
@@ -98,7 +102,8 @@ impl Simulator {
         check_finite("velocity", velocity)?;
         params.validate()?;
         self.agents.push(Agent::new(position, params, velocity));
-        self.new_velocities.push(velocity);
+        self.new_velocities.push((velocity, Real::INFINITY));
+        self.reach_sq.push(Real::INFINITY);
         Ok(self.agents.len() - 1)
     }
 
@@ -234,12 +239,13 @@ impl Simulator {
 
     /// The read-only view that the velocity computation needs, beside the buffers
     /// it writes: the new velocities and the scratch sets.
-    fn parts(&mut self) -> (World<'_>, &mut [Vector], &mut [Scratch]) {
+    fn parts(&mut self) -> (World<'_>, &mut [(Vector, Real)], &mut [Scratch]) {
         let world = World {
             agents: &self.agents,
             tree: &self.agent_tree,
             obstacles: &self.obstacles,
             obstacle_tree: &self.obstacle_tree,
+            reach_sq: &self.reach_sq,
             time_step: self.time_step,
             clamp_speed: self.clamp_speed,
         };
@@ -257,7 +263,10 @@ impl Simulator {
     /// Phase two (RVO2's `Agent::update` for all agents): apply the new velocities.
     fn finish_step(&mut self) {
         let dt = self.time_step;
-        for (agent, &v) in self.agents.iter_mut().zip(&self.new_velocities) {
+        for ((agent, &(v, reach)), r) in
+            self.agents.iter_mut().zip(&self.new_velocities).zip(&mut self.reach_sq)
+        {
+            *r = reach;
             agent.velocity = v;
             agent.position += v * dt;
         }
@@ -829,6 +838,55 @@ mod tests {
                     sim.step();
                 }
                 assert_sane(&sim, &format!("step {step}"));
+            }
+        }
+
+        /// The reach a neighbour search starts from changes what it visits, never what it
+        /// finds: a crowd stepped with its own reaches, one whose searches all start from
+        /// `neighbor_dist` (RVO2's), and one given arbitrary reaches (zero, too small, huge)
+        /// before every step stay bit-identical, also when agents are moved by hand.
+        #[test]
+        fn the_starting_reach_never_changes_a_step(
+            (agents, boxes, dt) in arb_world(),
+            hints in proptest::collection::vec(
+                prop_oneof![Just(0.0f64), 0.0..4.0f64, 0.0..400.0f64, Just(Real::INFINITY)],
+                14,
+            ),
+        ) {
+            let mut own = Simulator::new(dt, agents[0].2).unwrap();
+            let mut goals = Vec::new();
+            for &(p, g, mut params) in &agents {
+                // Crowded enough that most searches fill their lists.
+                params.max_neighbors = params.max_neighbors.min(4);
+                params.neighbor_dist += 10.0;
+                own.add_agent_with(0.5 * p, params, Vector::zeros()).unwrap();
+                goals.push(g);
+            }
+            for &(c, size) in &boxes {
+                let (x0, y0, x1, y1) = (c.x, c.y, c.x + size.x, c.y + size.y);
+                own.add_obstacle(&[v(x0, y0), v(x1, y0), v(x1, y1), v(x0, y1)]).unwrap();
+            }
+            own.process_obstacles();
+            let (mut plain, mut arbitrary) = (own.clone(), own.clone());
+            let mut rotation = hints.iter().cycle();
+            for step in 0..40 {
+                if step % 11 == 10 {
+                    let jump = v(3.0, -2.0);
+                    for sim in [&mut own, &mut plain, &mut arbitrary] {
+                        let p = sim.position(0) + jump;
+                        sim.set_position(0, p).unwrap();
+                    }
+                }
+                plain.reach_sq.fill(Real::INFINITY);
+                for r in arbitrary.reach_sq.iter_mut() {
+                    *r = *rotation.next().unwrap();
+                }
+                for sim in [&mut own, &mut plain, &mut arbitrary] {
+                    set_prefs(sim, &goals);
+                    sim.step();
+                }
+                prop_assert_eq!(bits(&own), bits(&plain), "step {}", step);
+                prop_assert_eq!(bits(&arbitrary), bits(&plain), "step {}", step);
             }
         }
     }
