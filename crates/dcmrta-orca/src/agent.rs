@@ -102,18 +102,15 @@ pub(crate) struct World<'a> {
     pub tree: &'a AgentTree,
     pub obstacles: &'a [Obstacle],
     pub obstacle_tree: &'a ObstacleTree,
-    /// By agent index, the squared reach its neighbour search starts from (a hint; see
-    /// [`compute_new_velocity`]).
-    pub reach_sq: &'a [Real],
     pub time_step: Real,
     /// Pull results that overshoot `max_speed` through rounding back onto the
     /// speed circle (off only to reproduce RVO2's arithmetic exactly in tests).
     pub clamp_speed: bool,
 }
 
-/// Computes agent `index`'s new velocity (neighbour search plus ORCA), without
-/// changing any state, and the squared reach its next step's neighbour search should start
-/// from.
+/// Computes agent `index`'s new velocity (neighbour search plus ORCA), without changing any
+/// state but `reach_sq`: the squared reach its neighbour search starts from, on return the
+/// one its next step's search should start from.
 ///
 /// The neighbour search is RVO2's, whose result is the `max_neighbors` agents first in the
 /// order (squared distance, order of the tree's traversal) among those closer than
@@ -128,8 +125,9 @@ pub(crate) struct World<'a> {
 pub(crate) fn compute_new_velocity(
     world: &World<'_>,
     index: usize,
+    reach_sq: &mut Real,
     scratch: &mut Scratch,
-) -> (Vector, Real) {
+) -> Vector {
     let agent = &world.agents[index];
     let p = &agent.params;
 
@@ -144,10 +142,9 @@ pub(crate) fn compute_new_velocity(
     );
 
     scratch.agent_neighbors.clear();
-    let mut next_reach_sq = Real::INFINITY;
+    let hint = std::mem::replace(reach_sq, Real::INFINITY);
     if p.max_neighbors > 0 {
         let full_sq = sqr(p.neighbor_dist);
-        let hint = world.reach_sq.get(index).copied().unwrap_or(Real::INFINITY);
         let mut range_sq = full_sq.min(hint);
         let neighbors = &mut scratch.agent_neighbors;
         world.tree.query(agent.position, index, p.max_neighbors, &mut range_sq, neighbors);
@@ -160,7 +157,7 @@ pub(crate) fn compute_new_velocity(
             let furthest = neighbors[neighbors.len() - 1].0.sqrt();
             // 1e-6 relative beyond the bound: rounding, and speeds a hair over the limit.
             let reach = (furthest + 2.0 * p.max_speed * world.time_step) * (1.0 + 1e-6);
-            next_reach_sq = sqr(reach);
+            *reach_sq = sqr(reach);
         }
     }
 
@@ -191,9 +188,9 @@ pub(crate) fn compute_new_velocity(
         // origin); pull such a result back onto the circle.
         let speed_sq = abs_sq(new_velocity);
         if world.clamp_speed && speed_sq > sqr(p.max_speed) {
-            (new_velocity * (p.max_speed / speed_sq.sqrt()), next_reach_sq)
+            new_velocity * (p.max_speed / speed_sq.sqrt())
         } else {
-            (new_velocity, next_reach_sq)
+            new_velocity
         }
     } else {
         // Deviation 7 from RVO2 (which would propagate the NaN into the position):
@@ -201,12 +198,7 @@ pub(crate) fn compute_new_velocity(
         // this unreachable for validated inputs; it is a last line of defence
         // against overflow with extreme coordinates.
         let speed = abs(agent.velocity);
-        let v = if speed > p.max_speed {
-            agent.velocity * (p.max_speed / speed)
-        } else {
-            agent.velocity
-        };
-        (v, next_reach_sq)
+        if speed > p.max_speed { agent.velocity * (p.max_speed / speed) } else { agent.velocity }
     }
 }
 

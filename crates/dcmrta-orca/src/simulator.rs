@@ -47,10 +47,10 @@ pub struct Simulator {
     obstacles_dirty: bool,
     obstacle_tree: ObstacleTree,
     agent_tree: AgentTree,
-    /// New velocities of the current step (phase one's output), each with the squared
-    /// reach its agent's next neighbour search starts from (see [`compute_new_velocity`]).
-    new_velocities: Vec<(Vector, Real)>,
-    /// The squared reach each agent's neighbour search starts from in this step.
+    /// New velocities of the current step (phase one's output).
+    new_velocities: Vec<Vector>,
+    /// By agent, the squared reach its next neighbour search starts from (phase one reads and
+    /// rewrites it; see [`compute_new_velocity`]).
     reach_sq: Vec<Real>,
     /// One scratch set per block of agents of `step_in` (index 0 also serves
     /// `step`), kept across steps for the capacity of their buffers.
@@ -102,7 +102,7 @@ impl Simulator {
         check_finite("velocity", velocity)?;
         params.validate()?;
         self.agents.push(Agent::new(position, params, velocity));
-        self.new_velocities.push((velocity, Real::INFINITY));
+        self.new_velocities.push(velocity);
         self.reach_sq.push(Real::INFINITY);
         Ok(self.agents.len() - 1)
     }
@@ -180,10 +180,10 @@ impl Simulator {
     pub fn step(&mut self) {
         self.refresh_obstacles();
         self.agent_tree.build(&self.agents);
-        let (world, velocities, scratch) = self.parts();
+        let (world, velocities, reach_sq, scratch) = self.parts();
         let scratch = &mut scratch[0];
-        for (i, v) in velocities.iter_mut().enumerate() {
-            *v = compute_new_velocity(&world, i, scratch);
+        for (i, (v, reach_sq)) in velocities.iter_mut().zip(reach_sq).enumerate() {
+            *v = compute_new_velocity(&world, i, reach_sq, scratch);
         }
         self.finish_step();
     }
@@ -224,12 +224,14 @@ impl Simulator {
         // do not fall asleep between the two.
         pool.install(|| {
             self.agent_tree.build_parallel(&self.agents);
-            let (world, velocities, scratch) = self.parts();
-            velocities.par_chunks_mut(block_len).zip(scratch.par_iter_mut()).enumerate().for_each(
-                |(k, (out, scratch))| {
+            let (world, velocities, reach_sq, scratch) = self.parts();
+            let blocks =
+                velocities.par_chunks_mut(block_len).zip(reach_sq.par_chunks_mut(block_len));
+            blocks.zip(scratch.par_iter_mut()).enumerate().for_each(
+                |(k, ((out, reach_sq), scratch))| {
                     let first = k * block_len;
-                    for (j, v) in out.iter_mut().enumerate() {
-                        *v = compute_new_velocity(&world, first + j, scratch);
+                    for (j, (v, reach_sq)) in out.iter_mut().zip(reach_sq).enumerate() {
+                        *v = compute_new_velocity(&world, first + j, reach_sq, scratch);
                     }
                 },
             );
@@ -238,18 +240,17 @@ impl Simulator {
     }
 
     /// The read-only view that the velocity computation needs, beside the buffers
-    /// it writes: the new velocities and the scratch sets.
-    fn parts(&mut self) -> (World<'_>, &mut [(Vector, Real)], &mut [Scratch]) {
+    /// it writes: the new velocities, the reaches and the scratch sets.
+    fn parts(&mut self) -> (World<'_>, &mut [Vector], &mut [Real], &mut [Scratch]) {
         let world = World {
             agents: &self.agents,
             tree: &self.agent_tree,
             obstacles: &self.obstacles,
             obstacle_tree: &self.obstacle_tree,
-            reach_sq: &self.reach_sq,
             time_step: self.time_step,
             clamp_speed: self.clamp_speed,
         };
-        (world, &mut self.new_velocities, &mut self.scratch)
+        (world, &mut self.new_velocities, &mut self.reach_sq, &mut self.scratch)
     }
 
     /// Phase zero, first half: make sure the obstacle tree describes the current obstacles
@@ -263,10 +264,7 @@ impl Simulator {
     /// Phase two (RVO2's `Agent::update` for all agents): apply the new velocities.
     fn finish_step(&mut self) {
         let dt = self.time_step;
-        for ((agent, &(v, reach)), r) in
-            self.agents.iter_mut().zip(&self.new_velocities).zip(&mut self.reach_sq)
-        {
-            *r = reach;
+        for (agent, &v) in self.agents.iter_mut().zip(&self.new_velocities) {
             agent.velocity = v;
             agent.position += v * dt;
         }
