@@ -11,6 +11,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::candidates::{Candidates, Motion};
 use crate::error::OrcaError;
 use crate::kdtree::AgentTree;
 use crate::line::Line;
@@ -103,29 +104,29 @@ pub(crate) struct World<'a> {
     pub obstacles: &'a [Obstacle],
     pub obstacle_tree: &'a ObstacleTree,
     pub time_step: Real,
+    /// How far agents have moved, for the candidate lists.
+    pub motion: Motion,
     /// Pull results that overshoot `max_speed` through rounding back onto the
     /// speed circle (off only to reproduce RVO2's arithmetic exactly in tests).
     pub clamp_speed: bool,
 }
 
 /// Computes agent `index`'s new velocity (neighbour search plus ORCA), without changing any
-/// state but `reach_sq`: the squared reach its neighbour search starts from, on return the
-/// one its next step's search should start from.
+/// state but the agent's [`Candidates`].
 ///
-/// The neighbour search is RVO2's, whose result is the `max_neighbors` agents first in the
-/// order (squared distance, order of the tree's traversal) among those closer than
-/// `neighbor_dist`; the traversal's order does not depend on the search's reach. So a search
-/// that starts from a smaller reach `b` and still finds `max_neighbors` agents has found
-/// exactly RVO2's: every agent it could not see is at least `b` away, further than all it
-/// kept. One that finds fewer is run again from `neighbor_dist`. The reach a step starts
-/// from is where the agent's furthest kept neighbour was in the step before, widened by
-/// twice the distance the agent can move in a step (it and that neighbour approaching each
-/// other): in a dense crowd this prunes the tree from the first leaf on. It changes how much
-/// of the tree a search visits, never what it finds.
+/// The neighbours are RVO2's: the `max_neighbors` agents first in the order (squared
+/// distance, order of the tree's traversal) among those closer than `neighbor_dist`. They
+/// come from the agent's candidate list while it guarantees them (see [`crate::candidates`]).
+/// Otherwise a new list is made, as wide as the agent's neighbours reached in the step before
+/// (the furthest kept one's distance widened by twice a step's travel, it and that neighbour
+/// approaching each other; `neighbor_dist` when fewer were kept) plus the list's margin, and
+/// the neighbours come from it; when even that list cannot guarantee them, from RVO2's search
+/// of the tree, and the list is made as wide as what the search found. The lists change the
+/// work, never what is found.
 pub(crate) fn compute_new_velocity(
     world: &World<'_>,
     index: usize,
-    reach_sq: &mut Real,
+    near: &mut Candidates,
     scratch: &mut Scratch,
 ) -> Vector {
     let agent = &world.agents[index];
@@ -142,23 +143,34 @@ pub(crate) fn compute_new_velocity(
     );
 
     scratch.agent_neighbors.clear();
-    let hint = std::mem::replace(reach_sq, Real::INFINITY);
     if p.max_neighbors > 0 {
         let full_sq = sqr(p.neighbor_dist);
-        let mut range_sq = full_sq.min(hint);
         let neighbors = &mut scratch.agent_neighbors;
-        world.tree.query(agent.position, index, p.max_neighbors, &mut range_sq, neighbors);
-        if neighbors.len() < p.max_neighbors && hint < full_sq {
+        let select = |near: &Candidates, out: &mut Vec<(Real, usize)>| {
+            let position = |j: usize| world.agents[j].position;
+            let (tree, motion) = (world.tree, world.motion);
+            near.select(position, tree, motion, agent.position, p.max_neighbors, full_sq, out)
+        };
+        let longest_step = p.max_speed * world.time_step;
+        if !select(near, neighbors) {
+            let reach_sq = near.reach_sq.min(full_sq);
+            near.make(world.tree, world.motion, agent.position, index, reach_sq, longest_step);
             neighbors.clear();
-            range_sq = full_sq;
-            world.tree.query(agent.position, index, p.max_neighbors, &mut range_sq, neighbors);
+            if !select(near, neighbors) {
+                neighbors.clear();
+                let mut range_sq = full_sq;
+                world.tree.query(agent.position, index, p.max_neighbors, &mut range_sq, neighbors);
+                let reach_sq = if neighbors.len() == p.max_neighbors { range_sq } else { full_sq };
+                near.make(world.tree, world.motion, agent.position, index, reach_sq, longest_step);
+            }
         }
-        if neighbors.len() == p.max_neighbors {
-            let furthest = neighbors[neighbors.len() - 1].0.sqrt();
-            // 1e-6 relative beyond the bound: rounding, and speeds a hair over the limit.
-            let reach = (furthest + 2.0 * p.max_speed * world.time_step) * (1.0 + 1e-6);
-            *reach_sq = sqr(reach);
-        }
+        near.reach_sq = match neighbors.last() {
+            Some(&(furthest_sq, _)) if neighbors.len() == p.max_neighbors => {
+                // 1e-6 relative beyond the bound: rounding, and speeds a hair over the limit.
+                sqr((furthest_sq.sqrt() + 2.0 * longest_step) * (1.0 + 1e-6))
+            }
+            _ => Real::INFINITY,
+        };
     }
 
     // computeNewVelocity

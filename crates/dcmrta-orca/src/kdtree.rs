@@ -47,6 +47,8 @@ struct Node {
 pub(crate) struct AgentTree {
     agents: Vec<TreeAgent>,
     nodes: Vec<Node>,
+    /// By agent index, its slot in `agents`.
+    slots: Vec<usize>,
 }
 
 impl AgentTree {
@@ -91,6 +93,79 @@ impl AgentTree {
         if !self.agents.is_empty() {
             let n = self.agents.len();
             build_range(&mut self.agents, &mut self.nodes[..2 * n - 1], 0, 0, parallel);
+        }
+        self.slots.resize(self.agents.len(), 0);
+        for (slot, a) in self.agents.iter().enumerate() {
+            self.slots[a.index] = slot;
+        }
+    }
+
+    /// The tree slot of agent `index`.
+    #[inline(always)]
+    pub(crate) fn slot_of(&self, index: usize) -> usize {
+        self.slots[index]
+    }
+
+    /// The position of agent `index`.
+    #[inline(always)]
+    pub(crate) fn position_of(&self, index: usize) -> Vector {
+        self.agents[self.slots[index]].position
+    }
+
+    /// Whether a query from `p` visits tree slot `a` before slot `b` (RVO2's order among
+    /// neighbours at equal distances): at the node where their paths part, the query goes
+    /// first to the child whose box is nearer `p`, to the right one when both are as near;
+    /// within a leaf, in slot order.
+    pub(crate) fn visits_first(&self, p: Vector, a: usize, b: usize) -> bool {
+        let mut node = &self.nodes[0];
+        while node.end - node.begin > MAX_LEAF_SIZE {
+            let (left, right) = (&self.nodes[node.left], &self.nodes[node.right]);
+            let (a_left, b_left) = (a < left.end, b < left.end);
+            if a_left == b_left {
+                node = if a_left { left } else { right };
+                continue;
+            }
+            let left_first = box_dist_sq(left, p) < box_dist_sq(right, p);
+            return a_left == left_first;
+        }
+        a < b
+    }
+
+    /// Appends to `out` the index of every agent but `self_index` whose squared distance
+    /// from `p` is below `range_sq`, in no particular order.
+    pub(crate) fn collect_within(
+        &self,
+        p: Vector,
+        self_index: usize,
+        range_sq: Real,
+        out: &mut Vec<usize>,
+    ) {
+        if !self.agents.is_empty() {
+            self.collect_recursive(p, self_index, range_sq, out, 0);
+        }
+    }
+
+    fn collect_recursive(
+        &self,
+        p: Vector,
+        self_index: usize,
+        range_sq: Real,
+        out: &mut Vec<usize>,
+        node: usize,
+    ) {
+        let n = &self.nodes[node];
+        if n.end - n.begin <= MAX_LEAF_SIZE {
+            for other in &self.agents[n.begin..n.end] {
+                if other.index != self_index && abs_sq(p - other.position) < range_sq {
+                    out.push(other.index);
+                }
+            }
+        } else {
+            for child in [n.left, n.right] {
+                if box_dist_sq(&self.nodes[child], p) < range_sq {
+                    self.collect_recursive(p, self_index, range_sq, out, child);
+                }
+            }
         }
     }
 
@@ -139,14 +214,8 @@ impl AgentTree {
             }
         } else {
             let (left, right) = (n.left, n.right);
-            let box_dist_sq = |b: &Node| {
-                sqr((b.min_x - p.x).max(0.0))
-                    + sqr((p.x - b.max_x).max(0.0))
-                    + sqr((b.min_y - p.y).max(0.0))
-                    + sqr((p.y - b.max_y).max(0.0))
-            };
-            let dist_sq_left = box_dist_sq(&self.nodes[left]);
-            let dist_sq_right = box_dist_sq(&self.nodes[right]);
+            let dist_sq_left = box_dist_sq(&self.nodes[left], p);
+            let dist_sq_right = box_dist_sq(&self.nodes[right], p);
 
             // Visit the nearer child first; the range may shrink before the other.
             if dist_sq_left < dist_sq_right {
@@ -164,6 +233,15 @@ impl AgentTree {
             }
         }
     }
+}
+
+/// Squared distance from `p` to the bounding box of `b` (RVO2's `distSqLeft`/`distSqRight`).
+#[inline(always)]
+fn box_dist_sq(b: &Node, p: Vector) -> Real {
+    sqr((b.min_x - p.x).max(0.0))
+        + sqr((p.x - b.max_x).max(0.0))
+        + sqr((b.min_y - p.y).max(0.0))
+        + sqr((p.y - b.max_y).max(0.0))
 }
 
 /// RVO2's `insertAgentNeighbor`: keeps the `max_neighbors` closest candidates
@@ -329,6 +407,88 @@ mod tests {
                     for &(d, slot) in &out {
                         assert_eq!(abs_sq(a.position - tree.agents()[slot].position), d);
                         assert_ne!(tree.agents()[slot].index, i);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Every slot in the order a query visits them when nothing is pruned.
+    fn visit_order(tree: &AgentTree, p: Vector, node: usize, out: &mut Vec<usize>) {
+        let n = &tree.nodes[node];
+        if n.end - n.begin <= MAX_LEAF_SIZE {
+            out.extend(n.begin..n.end);
+        } else {
+            let (l, r) = (n.left, n.right);
+            let left_first = box_dist_sq(&tree.nodes[l], p) < box_dist_sq(&tree.nodes[r], p);
+            let (a, b) = if left_first { (l, r) } else { (r, l) };
+            visit_order(tree, p, a, out);
+            visit_order(tree, p, b, out);
+        }
+    }
+
+    /// Agents on a lattice (many exactly equal distances), some coincident, and a scatter.
+    fn lattice(n: usize) -> Vec<Agent> {
+        (0..n)
+            .map(|i| {
+                let p = Vector::new((i % 9) as Real, (i / 9 % 7) as Real);
+                Agent::new(p, params(), Vector::zeros())
+            })
+            .chain(scatter(40))
+            .collect()
+    }
+
+    #[test]
+    fn visits_first_is_the_order_of_the_query() {
+        for agents in [lattice(63), lattice(130), scatter(200)] {
+            let mut tree = AgentTree::default();
+            tree.build(&agents);
+            for q in agents.iter().map(|a| a.position).chain([Vector::new(4.5, 3.0)]) {
+                let mut order = Vec::new();
+                visit_order(&tree, q, 0, &mut order);
+                assert_eq!(order.len(), agents.len());
+                let mut rank = vec![0; order.len()];
+                for (k, &slot) in order.iter().enumerate() {
+                    rank[slot] = k;
+                }
+                for a in 0..agents.len() {
+                    for b in 0..agents.len() {
+                        if a != b {
+                            let want = rank[a] < rank[b];
+                            assert_eq!(tree.visits_first(q, a, b), want, "{q:?}: {a} {b}");
+                        }
+                    }
+                }
+                // And RVO2's query keeps equal distances in that order.
+                let mut range_sq = Real::INFINITY;
+                let mut out = Vec::new();
+                tree.query(q, usize::MAX, agents.len(), &mut range_sq, &mut out);
+                for w in out.windows(2) {
+                    if w[0].0 == w[1].0 {
+                        assert!(tree.visits_first(q, w[0].1, w[1].1));
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn collect_within_finds_exactly_the_agents_in_range() {
+        for agents in [lattice(130), scatter(200)] {
+            let mut tree = AgentTree::default();
+            tree.build(&agents);
+            for (i, a) in agents.iter().enumerate() {
+                for range in [0.0, 1.0, 2.5, 30.0] {
+                    let mut got = Vec::new();
+                    tree.collect_within(a.position, i, range * range, &mut got);
+                    got.sort_unstable();
+                    let want: Vec<usize> = (0..agents.len())
+                        .filter(|&j| j != i)
+                        .filter(|&j| abs_sq(a.position - agents[j].position) < range * range)
+                        .collect();
+                    assert_eq!(got, want, "agent {i}, range {range}");
+                    for &j in &got {
+                        assert_eq!(tree.position_of(j), agents[j].position);
                     }
                 }
             }

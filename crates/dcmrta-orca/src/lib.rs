@@ -133,12 +133,18 @@
 //! of position, velocity and radius instead of pointers (they are a snapshot of
 //! the start of the step either way), and all buffers (neighbour lists, ORCA
 //! lines, `linearProgram3`'s projected lines) are reused across agents and steps
-//! instead of being allocated.
+//! instead of being allocated. Each agent keeps a candidate list (the agents within a
+//! margin of its neighbour reach when the list was made) and picks its neighbours from it
+//! while the distance every agent has moved since guarantees that they are RVO2's, equal
+//! distances ordered as RVO2's tree traversal visits them; otherwise it searches the tree
+//! and makes a new list (`candidates` module). Either way it finds RVO2's neighbours in
+//! RVO2's order, so the step is the same bit for bit.
 //!
 //! Scenario-level differences from RVO2's example programs are listed in the
 //! [`scenario`] module.
 
 mod agent;
+mod candidates;
 mod error;
 pub mod governor;
 mod kdtree;

@@ -12,9 +12,10 @@
 use rayon::prelude::*;
 
 use crate::agent::{Agent, AgentParams, Scratch, World, compute_new_velocity};
+use crate::candidates::{Candidates, Motion};
 use crate::error::OrcaError;
 use crate::kdtree::AgentTree;
-use crate::math::{Real, Vector, is_finite};
+use crate::math::{Real, Vector, abs_sq, is_finite};
 use crate::obstacle::{Obstacle, push_polygon};
 use crate::obstacle_tree::ObstacleTree;
 
@@ -49,9 +50,11 @@ pub struct Simulator {
     agent_tree: AgentTree,
     /// New velocities of the current step (phase one's output).
     new_velocities: Vec<Vector>,
-    /// By agent, the squared reach its next neighbour search starts from (phase one reads and
-    /// rewrites it; see [`compute_new_velocity`]).
-    reach_sq: Vec<Real>,
+    /// By agent, its candidate list and the squared reach its next tree search starts from
+    /// (phase one reads and rewrites them; see [`compute_new_velocity`]).
+    near: Vec<Candidates>,
+    /// How far the agents have moved, for the candidate lists (see [`crate::candidates`]).
+    motion: Motion,
     /// One scratch set per block of agents of `step_in` (index 0 also serves
     /// `step`), kept across steps for the capacity of their buffers.
     scratch: Vec<Scratch>,
@@ -78,7 +81,8 @@ impl Simulator {
             obstacle_tree: ObstacleTree::default(),
             agent_tree: AgentTree::default(),
             new_velocities: Vec::new(),
-            reach_sq: Vec::new(),
+            near: Vec::new(),
+            motion: Motion { travelled: 0.0, epoch: 0 },
             scratch: vec![Scratch::default()],
             clamp_speed: true,
         })
@@ -103,7 +107,9 @@ impl Simulator {
         params.validate()?;
         self.agents.push(Agent::new(position, params, velocity));
         self.new_velocities.push(velocity);
-        self.reach_sq.push(Real::INFINITY);
+        self.near.push(Candidates::default());
+        // No candidate list holds the new agent.
+        self.motion.epoch += 1;
         Ok(self.agents.len() - 1)
     }
 
@@ -158,6 +164,8 @@ impl Simulator {
     pub fn set_position(&mut self, agent: usize, p: Vector) -> Result<(), OrcaError> {
         check_finite("position", p)?;
         self.agent_mut(agent)?.position = p;
+        // The candidate lists assume that agents move only by their velocities.
+        self.motion.epoch += 1;
         Ok(())
     }
 
@@ -180,10 +188,10 @@ impl Simulator {
     pub fn step(&mut self) {
         self.refresh_obstacles();
         self.agent_tree.build(&self.agents);
-        let (world, velocities, reach_sq, scratch) = self.parts();
+        let (world, velocities, near, scratch) = self.parts();
         let scratch = &mut scratch[0];
-        for (i, (v, reach_sq)) in velocities.iter_mut().zip(reach_sq).enumerate() {
-            *v = compute_new_velocity(&world, i, reach_sq, scratch);
+        for (i, (v, near)) in velocities.iter_mut().zip(near).enumerate() {
+            *v = compute_new_velocity(&world, i, near, scratch);
         }
         self.finish_step();
     }
@@ -224,14 +232,13 @@ impl Simulator {
         // do not fall asleep between the two.
         pool.install(|| {
             self.agent_tree.build_parallel(&self.agents);
-            let (world, velocities, reach_sq, scratch) = self.parts();
-            let blocks =
-                velocities.par_chunks_mut(block_len).zip(reach_sq.par_chunks_mut(block_len));
+            let (world, velocities, near, scratch) = self.parts();
+            let blocks = velocities.par_chunks_mut(block_len).zip(near.par_chunks_mut(block_len));
             blocks.zip(scratch.par_iter_mut()).enumerate().for_each(
-                |(k, ((out, reach_sq), scratch))| {
+                |(k, ((out, near), scratch))| {
                     let first = k * block_len;
-                    for (j, (v, reach_sq)) in out.iter_mut().zip(reach_sq).enumerate() {
-                        *v = compute_new_velocity(&world, first + j, reach_sq, scratch);
+                    for (j, (v, near)) in out.iter_mut().zip(near).enumerate() {
+                        *v = compute_new_velocity(&world, first + j, near, scratch);
                     }
                 },
             );
@@ -240,17 +247,18 @@ impl Simulator {
     }
 
     /// The read-only view that the velocity computation needs, beside the buffers
-    /// it writes: the new velocities, the reaches and the scratch sets.
-    fn parts(&mut self) -> (World<'_>, &mut [Vector], &mut [Real], &mut [Scratch]) {
+    /// it writes: the new velocities, the candidate lists and the scratch sets.
+    fn parts(&mut self) -> (World<'_>, &mut [Vector], &mut [Candidates], &mut [Scratch]) {
         let world = World {
             agents: &self.agents,
             tree: &self.agent_tree,
             obstacles: &self.obstacles,
             obstacle_tree: &self.obstacle_tree,
             time_step: self.time_step,
+            motion: self.motion,
             clamp_speed: self.clamp_speed,
         };
-        (world, &mut self.new_velocities, &mut self.reach_sq, &mut self.scratch)
+        (world, &mut self.new_velocities, &mut self.near, &mut self.scratch)
     }
 
     /// Phase zero, first half: make sure the obstacle tree describes the current obstacles
@@ -264,9 +272,19 @@ impl Simulator {
     /// Phase two (RVO2's `Agent::update` for all agents): apply the new velocities.
     fn finish_step(&mut self) {
         let dt = self.time_step;
+        let (mut fastest_sq, mut furthest): (Real, Real) = (0.0, 0.0);
         for (agent, &v) in self.agents.iter_mut().zip(&self.new_velocities) {
             agent.velocity = v;
             agent.position += v * dt;
+            fastest_sq = fastest_sq.max(abs_sq(v));
+            furthest = furthest.max(agent.position.x.abs()).max(agent.position.y.abs());
+        }
+        // The largest move of the step, from above: `|v| dt`, plus the rounding of `v * dt`
+        // (relative) and of the sum (an ulp or so of the coordinate), generously.
+        let longest = fastest_sq.sqrt() * dt * (1.0 + 1e-9) + 8.0 * Real::EPSILON * furthest;
+        self.motion.travelled += longest;
+        if !longest.is_finite() {
+            self.motion.epoch += 1;
         }
         self.global_time += dt;
     }
@@ -711,6 +729,46 @@ mod tests {
         assert_eq!(bits(&a), bits(&c));
     }
 
+    /// Candidate lists change the work of a step, never its result: a crowd on a lattice
+    /// (exactly equal distances everywhere, so RVO2's order of equal distances decides the
+    /// neighbours) steps bit-identically with its lists and with every list forgotten
+    /// before every step, one agent moved by hand now and then.
+    #[test]
+    fn candidate_lists_never_change_a_step() {
+        let params = AgentParams {
+            neighbor_dist: 3.0,
+            max_neighbors: 6,
+            time_horizon: 2.0,
+            time_horizon_obst: 2.0,
+            radius: 0.3,
+            max_speed: 1.0,
+        };
+        let mut listed = Simulator::new(0.25, params).unwrap();
+        let mut goals = Vec::new();
+        for i in 0..150 {
+            let p = v((i % 15) as Real, (i / 15) as Real);
+            listed.add_agent(p).unwrap();
+            goals.push(v(14.0 - p.x, 9.0 - p.y));
+        }
+        let mut plain = listed.clone();
+        for step in 0..80 {
+            if step % 25 == 24 {
+                for sim in [&mut listed, &mut plain] {
+                    let p = sim.position(7) + v(0.0, 2.0);
+                    sim.set_position(7, p).unwrap();
+                }
+            }
+            for near in plain.near.iter_mut() {
+                near.forget();
+            }
+            for sim in [&mut listed, &mut plain] {
+                set_prefs(sim, &goals);
+                sim.step();
+            }
+            assert_eq!(bits(&listed), bits(&plain), "step {step}");
+        }
+    }
+
     fn pool(threads: usize) -> rayon::ThreadPool {
         rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a thread pool")
     }
@@ -839,10 +897,12 @@ mod tests {
             }
         }
 
-        /// The reach a neighbour search starts from changes what it visits, never what it
-        /// finds: a crowd stepped with its own reaches, one whose searches all start from
-        /// `neighbor_dist` (RVO2's), and one given arbitrary reaches (zero, too small, huge)
-        /// before every step stay bit-identical, also when agents are moved by hand.
+        /// The candidate lists and the reach a neighbour search starts from change what a
+        /// step visits, never what it finds: a crowd stepped with its own lists and reaches,
+        /// one whose lists are forgotten and whose searches all start from `neighbor_dist`
+        /// (RVO2's) before every step, and one given arbitrary reaches (zero, too small,
+        /// huge: its lists are made that wide) before every step stay bit-identical, also
+        /// when agents are moved by hand.
         #[test]
         fn the_starting_reach_never_changes_a_step(
             (agents, boxes, dt) in arb_world(),
@@ -875,9 +935,12 @@ mod tests {
                         sim.set_position(0, p).unwrap();
                     }
                 }
-                plain.reach_sq.fill(Real::INFINITY);
-                for r in arbitrary.reach_sq.iter_mut() {
-                    *r = *rotation.next().unwrap();
+                for near in plain.near.iter_mut() {
+                    near.reach_sq = Real::INFINITY;
+                    near.forget();
+                }
+                for near in arbitrary.near.iter_mut() {
+                    near.reach_sq = *rotation.next().unwrap();
                 }
                 for sim in [&mut own, &mut plain, &mut arbitrary] {
                     set_prefs(sim, &goals);
