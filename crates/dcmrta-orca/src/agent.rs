@@ -147,9 +147,7 @@ pub(crate) fn compute_new_velocity(
         let full_sq = sqr(p.neighbor_dist);
         let neighbors = &mut scratch.agent_neighbors;
         let select = |near: &Candidates, out: &mut Vec<(Real, usize)>| {
-            let position = |j: usize| world.agents[j].position;
-            let (tree, motion) = (world.tree, world.motion);
-            near.select(position, tree, motion, agent.position, p.max_neighbors, full_sq, out)
+            near.select(world.tree, world.motion, agent.position, p.max_neighbors, full_sq, out)
         };
         let longest_step = p.max_speed * world.time_step;
         if !select(near, neighbors) {

@@ -13,7 +13,7 @@
 //! Equal distances are ordered as RVO2's traversal visits them
 //! ([`AgentTree::visits_first`]), so the selection agrees with RVO2 even then.
 
-use crate::kdtree::AgentTree;
+use crate::kdtree::{AgentTree, insert_neighbor};
 use crate::math::{Real, Vector, abs_sq, sqr};
 
 /// A list is made this many of the agent's longest steps (`max_speed · time_step`, it and a
@@ -70,13 +70,11 @@ impl Candidates {
         self.epoch = u64::MAX;
     }
 
-    /// Fills `out` (empty) with RVO2's neighbours of the agent `self_index` at `position` from
-    /// the list, as `(squared distance, tree slot)` sorted as RVO2 sorts them, and returns
-    /// true; or returns false (with `out` in any state) when the list cannot guarantee them.
-    #[allow(clippy::too_many_arguments)]
+    /// Fills `out` (empty) with RVO2's neighbours of the agent at `position` from the list,
+    /// as `(squared distance, tree slot)` sorted as RVO2 sorts them, and returns true; or
+    /// returns false (with `out` in any state) when the list cannot guarantee them.
     pub(crate) fn select(
         &self,
-        positions: impl Fn(usize) -> Vector,
         tree: &AgentTree,
         motion: Motion,
         position: Vector,
@@ -87,37 +85,28 @@ impl Candidates {
         if self.epoch != motion.epoch {
             return false;
         }
+        // NaN or −∞ when a step's move was not finite: the list is then never used.
         let safe = self.radius - 2.0 * (motion.travelled - self.made_at);
         // Far enough from zero that the distances' rounding stays within `SLACK`.
         if safe.is_nan() || safe <= 1e-3 * self.radius {
             return false;
         }
         let safe_sq = sqr(safe) * (1.0 - SLACK);
+        let agents = tree.agents();
         // A selection that is not full reaches `neighbor_dist`: the list must cover it.
         let mut range_sq = full_sq;
         for &j in &self.list {
-            let d = abs_sq(position - positions(j));
+            let slot = tree.slot_of(j);
+            let d = abs_sq(position - agents[slot].position);
             if d > range_sq || (d == range_sq && out.len() < max_neighbors) {
                 continue;
             }
-            let slot = tree.slot_of(j);
             let before =
                 |e: &(Real, usize)| d < e.0 || (d == e.0 && tree.visits_first(position, slot, e.1));
             if out.len() == max_neighbors && !before(&out[out.len() - 1]) {
                 continue;
             }
-            if out.len() < max_neighbors {
-                out.push((d, slot));
-            }
-            let mut i = out.len() - 1;
-            while i != 0 && before(&out[i - 1]) {
-                out[i] = out[i - 1];
-                i -= 1;
-            }
-            out[i] = (d, slot);
-            if out.len() == max_neighbors {
-                range_sq = out[out.len() - 1].0;
-            }
+            insert_neighbor((d, slot), max_neighbors, &mut range_sq, out, before);
         }
         range_sq < safe_sq
     }
@@ -203,8 +192,7 @@ mod tests {
                 tree.query(a.position, i, a.params.max_neighbors, &mut range_sq, &mut want);
                 let mut got = Vec::new();
                 let k = a.params.max_neighbors;
-                let positions = |j: usize| after[j].position;
-                if list.select(positions, &tree, motion, a.position, k, full_sq, &mut got) {
+                if list.select(&tree, motion, a.position, k, full_sq, &mut got) {
                     assert_eq!(got, want, "move {m}, agent {i}");
                     listed += 1;
                 }
@@ -216,14 +204,6 @@ mod tests {
         let motion = Motion { travelled: 0.0, epoch: 2 };
         let mut out = Vec::new();
         let a = &before[0];
-        assert!(!lists[0].select(
-            |j| before[j].position,
-            &tree,
-            motion,
-            a.position,
-            6,
-            9.0,
-            &mut out
-        ));
+        assert!(!lists[0].select(&tree, motion, a.position, 6, 9.0, &mut out));
     }
 }

@@ -255,18 +255,33 @@ fn insert_agent_neighbor(
     out: &mut Vec<(Real, usize)>,
 ) {
     if dist_sq < *range_sq {
-        if out.len() < max_neighbors {
-            out.push((dist_sq, slot));
-        }
-        let mut i = out.len() - 1;
-        while i != 0 && dist_sq < out[i - 1].0 {
-            out[i] = out[i - 1];
-            i -= 1;
-        }
-        out[i] = (dist_sq, slot);
-        if out.len() == max_neighbors {
-            *range_sq = out[out.len() - 1].0;
-        }
+        insert_neighbor((dist_sq, slot), max_neighbors, range_sq, out, |e| dist_sq < e.0);
+    }
+}
+
+/// Inserts `entry` into `out` (at most `max_neighbors` entries, sorted) after every entry it
+/// does not come `before`, dropping the last entry when `out` is full, and sets `range_sq` to
+/// the last entry's squared distance once `out` is full. The caller has checked that `entry`
+/// belongs in `out`: it is in range, and before the last entry when `out` is full.
+#[inline(always)]
+pub(crate) fn insert_neighbor(
+    entry: (Real, usize),
+    max_neighbors: usize,
+    range_sq: &mut Real,
+    out: &mut Vec<(Real, usize)>,
+    before: impl Fn(&(Real, usize)) -> bool,
+) {
+    if out.len() < max_neighbors {
+        out.push(entry);
+    }
+    let mut i = out.len() - 1;
+    while i != 0 && before(&out[i - 1]) {
+        out[i] = out[i - 1];
+        i -= 1;
+    }
+    out[i] = entry;
+    if out.len() == max_neighbors {
+        *range_sq = out[out.len() - 1].0;
     }
 }
 

@@ -50,7 +50,7 @@ pub struct Simulator {
     agent_tree: AgentTree,
     /// New velocities of the current step (phase one's output).
     new_velocities: Vec<Vector>,
-    /// By agent, its candidate list and the squared reach its next tree search starts from
+    /// By agent, its candidate list and how far its neighbours reached in the step before
     /// (phase one reads and rewrites them; see [`compute_new_velocity`]).
     near: Vec<Candidates>,
     /// How far the agents have moved, for the candidate lists (see [`crate::candidates`]).
@@ -280,12 +280,10 @@ impl Simulator {
             furthest = furthest.max(agent.position.x.abs()).max(agent.position.y.abs());
         }
         // The largest move of the step, from above: `|v| dt`, plus the rounding of `v * dt`
-        // (relative) and of the sum (an ulp or so of the coordinate), generously.
+        // (relative) and of the sum (an ulp or so of the coordinate), generously. A move that
+        // is not finite leaves `travelled` so, and no candidate list is used after it.
         let longest = fastest_sq.sqrt() * dt * (1.0 + 1e-9) + 8.0 * Real::EPSILON * furthest;
         self.motion.travelled += longest;
-        if !longest.is_finite() {
-            self.motion.epoch += 1;
-        }
         self.global_time += dt;
     }
 
