@@ -16,7 +16,7 @@
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use dcmrta_api::{AllocateBody, ClientMessage, Point, RobotBody, TaskBody};
+use dcmrta_api::ClientMessage;
 use futures_util::{SinkExt, StreamExt};
 use tokio_tungstenite::tungstenite::Message;
 
@@ -24,44 +24,14 @@ use tokio_tungstenite::tungstenite::Message;
 #[path = "../tests/support/serve.rs"]
 mod serve;
 
-/// Free rows of layout A (the shelves are rows 6–7, 14–15, …, 54–55), as in service_load.sh.
-const ROWS: [u32; 10] = [1, 3, 10, 12, 18, 26, 34, 42, 50, 58];
+// The request, as the message bench of dcmrta-api reads it.
+#[path = "../crates/dcmrta-api/benches/support/scene.rs"]
+mod scene;
 
 /// The allocate message without its `seq`: `{"seq":N,` is prepended (the message is written
 /// once, so the client's own serialisation stays out of the timed round trips).
 fn message_tail(policy: &str, fleet: u32) -> String {
-    let at = |x: u32, y: u32| Point { x, y };
-    let mut robots =
-        vec![RobotBody { id: 1, position: at(1, 1), remaining_time: 0.0, destination: None }];
-    for i in 2..=fleet {
-        robots.push(RobotBody {
-            id: u64::from(i),
-            position: at(i % 64, ROWS[(i % 10) as usize]),
-            remaining_time: f64::from(i % 17) + 0.5,
-            destination: None,
-        });
-    }
-    let mut queue = vec![TaskBody { id: 100, origin: at(5, 1), destination: at(20, 1) }];
-    for i in 1..10u32 {
-        queue.push(TaskBody {
-            id: u64::from(100 + i),
-            origin: at(i * 6 + 3, ROWS[i as usize]),
-            destination: at(60 - i * 5, ROWS[(9 - i) as usize]),
-        });
-    }
-    let body = AllocateBody {
-        layout: "A".to_owned(),
-        width: None,
-        height: None,
-        robots,
-        queue,
-        free_robot: 1,
-        policy: Some(policy.to_owned()),
-        experiment: None,
-        fleet: None,
-        time_s: None,
-        seed: None,
-    };
+    let body = scene::allocate_body(policy, fleet);
     let text = serde_json::to_string(&ClientMessage::Allocate { seq: 0, body: Box::new(body) })
         .expect("a message serialises");
     text.strip_prefix(r#"{"seq":0,"#).expect("seq comes first").to_owned()

@@ -102,6 +102,13 @@ impl<'a> Dispatcher<'a> {
         self.policy.name()
     }
 
+    /// The same dispatcher asking `policy` from now on (the clairvoyant reference's rollouts
+    /// decide by MPDM whatever the run's own policy is).
+    pub fn with_policy(mut self, policy: &'a dyn Policy) -> Self {
+        self.policy = policy;
+        self
+    }
+
     /// How many tasks the visible queue holds.
     pub fn queue_len(&self) -> usize {
         self.queue.len()

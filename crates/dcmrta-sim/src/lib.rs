@@ -45,6 +45,6 @@ pub use nav_kind::NavKind;
 pub use noise::{NoiseError, NoiseModel};
 pub use oracle::OracleRollout;
 pub use report::{DecisionRecord, MotionStats, QueuedTaskRecord, Report};
-pub use sim::{simulate, simulate_oracle};
+pub use sim::{simulate, simulate_oracle, simulate_with_rollouts};
 pub use tasks::{TaskError, TaskMode, generate_tasks, parse_tasks};
 pub use trace::{Frame, FrameRecorder, Observer, RobotFrame, RobotPhase};

@@ -104,7 +104,7 @@ mod tests {
     use dcmrta_nav::Direct;
 
     use super::*;
-    use crate::sim::{simulate, simulate_oracle};
+    use crate::sim::{simulate, simulate_oracle, simulate_with_rollouts};
     use crate::tasks::{TaskMode, generate_tasks};
     use crate::{DecisionRecord, NoiseModel, SimConfig};
 
@@ -165,6 +165,53 @@ mod tests {
         assert_eq!(mpdm.ttd, 8.0);
         let near = [t(0, 3, 4), t(1, 2, 1)];
         assert_eq!(run(&near), (vec![(1, 2.0), (0, 2.0)], 4.0));
+        // The same rollouts as labels, MPDM deciding: T0 first 5, T1 first 8; MPDM takes T1,
+        // and then T0's rollout is its own 6. The run is MPDM's, decision for decision.
+        let mut labels = Vec::new();
+        let mut expert = |totals: &[Option<f64>]| labels.push(totals.to_vec());
+        let told =
+            simulate_with_rollouts(&layout, &Direct, &Mpdm, &oracle, &far, &config, &mut expert)
+                .unwrap();
+        assert_eq!(labels, vec![vec![Some(5.0), Some(8.0)], vec![Some(6.0)]]);
+        assert_eq!(told, mpdm);
+    }
+
+    /// Labels change nothing: on random runs with noise, a run told the rollouts is the run
+    /// without them, for a policy that draws randomness too; and the smallest label of each
+    /// decision is the task the reference takes from the same state (its first decision).
+    #[test]
+    fn rollout_labels_leave_the_run_alone() {
+        let layout = open(40, 30);
+        let oracle = OracleRollout::new(8).unwrap();
+        for seed in 0..4u64 {
+            let tasks = generate_tasks(&layout, TaskMode::Gaussian, 120, 300 + seed).unwrap();
+            let noise = NoiseModel::Exponential { factor: 0.3 };
+            let config = SimConfig { robots: 6, queue: 5, seed: 300 + seed, noise, starts: None };
+            let random = dcmrta_alloc::baseline("random").unwrap();
+            let mut labels = Vec::new();
+            let mut expert = |totals: &[Option<f64>]| labels.push(totals.to_vec());
+            let told = simulate_with_rollouts(
+                &layout,
+                &Direct,
+                random.as_ref(),
+                &oracle,
+                &tasks,
+                &config,
+                &mut expert,
+            )
+            .unwrap();
+            let plain = simulate(&layout, &Direct, random.as_ref(), &tasks, &config, None).unwrap();
+            assert_eq!(told, plain);
+            assert_eq!(labels.len(), 120);
+            let mut first = None;
+            let mut obs = |d: &DecisionRecord| {
+                first.get_or_insert_with(|| d.queue.iter().position(|q| q.id == d.chosen).unwrap());
+            };
+            simulate_oracle(&layout, &Direct, &oracle, &tasks, &config, Some(&mut obs)).unwrap();
+            let totals: Vec<f64> = labels[0].iter().map(|t| t.unwrap()).collect();
+            let best = totals.iter().copied().fold(f64::INFINITY, f64::min);
+            assert_eq!(first, totals.iter().position(|&t| t == best), "{totals:?}");
+        }
     }
 
     /// A rollout of one decision is the nearest pickup, so `oracle-rollout:1` decides as MPDM

@@ -70,7 +70,7 @@ pub fn simulate(
     observer: Option<&mut dyn Observer>,
 ) -> Result<Report, SimError> {
     let state = Events::new(layout, nav, policy, tasks, config, Drawn::new(config), Told::Planned)?;
-    run_events(layout, nav, None, tasks, config, state, observer)
+    run_events(layout, nav, Rollouts::None, tasks, config, state, observer)
 }
 
 /// Runs `tasks` with [`OracleRollout`]'s clairvoyant decisions (see [`crate::oracle`]): the
@@ -85,7 +85,7 @@ pub fn simulate_oracle(
 ) -> Result<Report, SimError> {
     // The rollouts' policy; the run's own decisions are the oracle's.
     let state = Events::new(layout, nav, &Mpdm, tasks, config, Drawn::new(config), Told::Planned)?;
-    run_events(layout, nav, Some(oracle), tasks, config, state, observer)
+    run_events(layout, nav, Rollouts::Decide(oracle), tasks, config, state, observer)
 }
 
 /// What the event loop tells policies a busy robot's remaining time is.
@@ -224,11 +224,9 @@ impl<'a, D: Delays> Events<'a, D> {
     }
 }
 
-/// The queue index [`OracleRollout`] gives `state`'s free robot `robot` at `now`: for each
-/// queued task, a copy of the run given that task and rolled on by its own policy (MPDM) for
-/// `horizon` decisions in all, the true future tasks and delays included; the task whose
-/// rollout adds up the least travel delay wins (ties: the oldest). `None` when the robot
-/// reaches no queued pickup, so that the run's policy reports it as it would.
+/// The queue index [`OracleRollout`] gives `state`'s free robot `robot` at `now`: the task
+/// whose rollout ([`rollout_totals`]) adds up the least travel delay (ties: the oldest). `None`
+/// when the robot reaches no queued pickup, so that the run's policy reports it as it would.
 fn best_rollout<D: Delays>(
     state: &Events<'_, D>,
     now: f64,
@@ -236,30 +234,80 @@ fn best_rollout<D: Delays>(
     horizon: usize,
 ) -> Result<Option<usize>, SimError> {
     let mut best: Option<(f64, usize)> = None;
-    for index in 0..state.dispatcher.queue_len() {
-        let mut copy = state.clone();
-        let mut total = match copy.assign(now, robot, Some(index), &mut None) {
-            Ok(step) => step.assignment.k,
-            Err(SimError::Unreachable { .. }) => continue,
-            Err(e) => return Err(e),
-        };
-        for _ in 1..horizon {
-            let Some((t, r)) = copy.next_free() else { break };
-            total += copy.assign(t, r, None, &mut None)?.assignment.k;
-        }
-        if best.is_none_or(|(b, _)| total < b) {
+    for (index, total) in rollout_totals(state, now, robot, horizon)?.into_iter().enumerate() {
+        if let Some(total) = total
+            && best.is_none_or(|(b, _)| total < b)
+        {
             best = Some((total, index));
         }
     }
     Ok(best.map(|(_, index)| index))
 }
 
+/// For each queued task of `state` (oldest first), the travel delay of a copy of the run given
+/// that task and rolled on by MPDM for `horizon` decisions in all, the true future tasks and
+/// delays included; `None` for a task whose pickup the robot does not reach.
+fn rollout_totals<D: Delays>(
+    state: &Events<'_, D>,
+    now: f64,
+    robot: usize,
+    horizon: usize,
+) -> Result<Vec<Option<f64>>, SimError> {
+    let mut totals = Vec::with_capacity(state.dispatcher.queue_len());
+    for index in 0..state.dispatcher.queue_len() {
+        let mut copy = state.clone();
+        copy.dispatcher = copy.dispatcher.with_policy(&Mpdm);
+        let mut total = match copy.assign(now, robot, Some(index), &mut None) {
+            Ok(step) => step.assignment.k,
+            Err(SimError::Unreachable { .. }) => {
+                totals.push(None);
+                continue;
+            }
+            Err(e) => return Err(e),
+        };
+        for _ in 1..horizon {
+            let Some((t, r)) = copy.next_free() else { break };
+            total += copy.assign(t, r, None, &mut None)?.assignment.k;
+        }
+        totals.push(Some(total));
+    }
+    Ok(totals)
+}
+
+/// Runs `tasks` with `policy` deciding, as [`simulate`] does, and before each of its decisions
+/// hands `expert` what [`OracleRollout`] `oracle` computes there ([`rollout_totals`]: for each
+/// queued task, oldest first, the travel delay of its rollout with the true future, or `None`
+/// when unreachable). The policy never sees them: they are labels for training a policy to
+/// imitate the clairvoyant reference on the states it visits itself.
+pub fn simulate_with_rollouts(
+    layout: &Layout,
+    nav: &dyn DistanceOracle,
+    policy: &dyn Policy,
+    oracle: &OracleRollout,
+    tasks: &[Task],
+    config: &SimConfig,
+    expert: &mut dyn FnMut(&[Option<f64>]),
+) -> Result<Report, SimError> {
+    let state = Events::new(layout, nav, policy, tasks, config, Drawn::new(config), Told::Planned)?;
+    run_events(layout, nav, Rollouts::Tell(oracle, expert), tasks, config, state, None)
+}
+
+/// What the event loop does with the clairvoyant reference's rollouts.
+enum Rollouts<'o, 'e> {
+    /// Nothing: the state's policy decides.
+    None,
+    /// The reference decides.
+    Decide(&'o OracleRollout),
+    /// The state's policy decides; the rollouts' totals are handed to the closure first.
+    Tell(&'o OracleRollout, &'e mut dyn FnMut(&[Option<f64>])),
+}
+
 /// The event loop of [`simulate`] and [`simulate_oracle`] from `state` to the last task: the
-/// state's policy decides, or `oracle` does when given (its rollouts run with that policy).
+/// state's policy decides, or the clairvoyant reference does ([`Rollouts`]).
 fn run_events<D: Delays>(
     layout: &Layout,
     nav: &dyn DistanceOracle,
-    oracle: Option<&OracleRollout>,
+    mut rollouts: Rollouts<'_, '_>,
     tasks: &[Task],
     config: &SimConfig,
     mut state: Events<'_, D>,
@@ -277,9 +325,13 @@ fn run_events<D: Delays>(
         if let (Some(f), Some(obs)) = (frames.as_mut(), observer.as_deref_mut()) {
             f.up_to(now, &state.robots, &state.dispatcher, obs);
         }
-        let index = match oracle {
-            None => None,
-            Some(oracle) => best_rollout(&state, now, robot, oracle.horizon())?,
+        let index = match &mut rollouts {
+            Rollouts::None => None,
+            Rollouts::Decide(oracle) => best_rollout(&state, now, robot, oracle.horizon())?,
+            Rollouts::Tell(oracle, expert) => {
+                expert(&rollout_totals(&state, now, robot, oracle.horizon())?);
+                None
+            }
         };
         let Step { from, assignment, duration } = state.assign(now, robot, index, &mut observer)?;
         let Assignment { task, entered, k, .. } = assignment;
@@ -295,7 +347,10 @@ fn run_events<D: Delays>(
     if let (Some(f), Some(obs)) = (frames, observer) {
         f.finish(makespan, &state.robots, &state.dispatcher, obs);
     }
-    let name = oracle.map_or_else(|| state.dispatcher.policy_name().to_owned(), |o| o.to_string());
+    let name = match rollouts {
+        Rollouts::Decide(oracle) => oracle.to_string(),
+        Rollouts::None | Rollouts::Tell(..) => state.dispatcher.policy_name().to_owned(),
+    };
     Ok(report(
         layout,
         nav.metric_name(),
@@ -683,7 +738,8 @@ mod tests {
             planned.push((d.time, d.ttd + l));
         };
         let state = Events::new(&layout, &Direct, &policy, &tasks, &config, delays, told).unwrap();
-        run_events(&layout, &Direct, None, &tasks, &config, state, Some(&mut obs)).unwrap();
+        run_events(&layout, &Direct, Rollouts::None, &tasks, &config, state, Some(&mut obs))
+            .unwrap();
         let draws = draws.borrow();
         let decisions = planned.iter().zip(draws.iter()).map(|(&(t, p), &d)| (t, p, d)).collect();
         Recorded { seen: policy.seen.into_inner().unwrap(), decisions }

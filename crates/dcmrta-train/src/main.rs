@@ -69,8 +69,10 @@ struct Args {
     /// Passes over each iteration's decisions.
     #[arg(long, default_value_t = 1)]
     epochs: usize,
-    /// `ppo` (clipped surrogate with GAE advantages, the paper's algorithm) or `reinforce`
-    /// (discounted returns minus the critic's value).
+    /// `ppo` (clipped surrogate with GAE advantages, the paper's algorithm), `reinforce`
+    /// (discounted returns minus the critic's value) or `distill` (imitate the clairvoyant
+    /// reference `oracle-rollout:H` on the states the policy visits; its labels see the
+    /// future, the policy's inputs never do).
     #[arg(long, default_value = "ppo")]
     algorithm: String,
     /// GAE's λ (PPO).
@@ -79,6 +81,13 @@ struct Args {
     /// PPO's clip ε.
     #[arg(long, default_value_t = 0.2)]
     clip: f32,
+    /// `distill`: the horizon H of the reference's rollouts, in decisions.
+    #[arg(long, default_value_t = 30)]
+    horizon: usize,
+    /// `distill`: the targets' temperature τ, in seconds of rollout travel delay (0: all the
+    /// weight on the reference's choice).
+    #[arg(long, default_value_t = 2.0)]
+    temperature: f32,
     /// Execution-time noise models, comma-separated (`none`, `paper`, `exp:F`): each training
     /// episode draws one from its seed; validation seed i of every setting runs model i mod
     /// their number, so every model is validated alike.
@@ -232,6 +241,8 @@ fn run(args: &Args) -> Result<(), String> {
         gae_lambda: args.gae_lambda,
         clip: args.clip,
         noise: args.noise.clone(),
+        horizon: args.horizon,
+        temperature: args.temperature,
     };
     config.validate()?;
     let noise = config.noise_models()?;

@@ -4,7 +4,9 @@
 //! seeded policy stream, so an episode is a pure function of the network and its seed. Each
 //! decision is recorded with its inputs and the chosen index; its reward is minus the travel
 //! delay the navigation layer gives it (the normalised `k` of the chosen task), the paper's
-//! coupling of allocation and navigation.
+//! coupling of allocation and navigation. For `distill` ([`expert_episode`]) the network
+//! chooses greedily instead, and each decision is labelled with the clairvoyant reference's
+//! rollouts.
 
 use std::sync::Mutex;
 
@@ -12,7 +14,7 @@ use dcmrta_alloc::{AllocationRequest, Choice, Policy, PolicyError, Task};
 use dcmrta_layout::Layout;
 use dcmrta_nav::DistanceOracle;
 use dcmrta_policy::{Inputs, Network, choice_from_probabilities, encode};
-use dcmrta_sim::{SimConfig, SimError, simulate};
+use dcmrta_sim::{OracleRollout, SimConfig, SimError, simulate, simulate_with_rollouts};
 use rand::{Rng, RngCore};
 
 /// One recorded decision.
@@ -24,6 +26,9 @@ pub struct Step {
     pub action: usize,
     /// The log-probability of that choice under the sampling policy (PPO's old policy).
     pub logp: f32,
+    /// `distill`: the distribution over the queue the policy is trained towards (from the
+    /// clairvoyant reference's rollouts, [`expert_targets`]); empty otherwise.
+    pub expert: Vec<f32>,
 }
 
 impl Step {
@@ -37,12 +42,18 @@ impl Step {
 pub struct Sampler<'a> {
     net: &'a Network,
     steps: Mutex<Vec<Step>>,
+    greedy: bool,
 }
 
 impl<'a> Sampler<'a> {
     /// A sampler over `net`.
     pub fn new(net: &'a Network) -> Self {
-        Self { net, steps: Mutex::new(Vec::new()) }
+        Self { net, steps: Mutex::new(Vec::new()), greedy: false }
+    }
+
+    /// A recorder of `net`'s greedy choices (the most probable task; no draw).
+    pub fn greedy(net: &'a Network) -> Self {
+        Self { net, steps: Mutex::new(Vec::new()), greedy: true }
     }
 
     /// The decisions recorded so far.
@@ -63,6 +74,13 @@ impl Policy for Sampler<'_> {
     ) -> Result<Choice, PolicyError> {
         let inputs = encode(request)?;
         let p = self.net.probabilities(&inputs);
+        if self.greedy {
+            let choice = choice_from_probabilities(&p, &inputs.reachable)?;
+            let logp = p[choice.index].max(f32::MIN_POSITIVE).ln();
+            let step = Step { inputs, action: choice.index, logp, expert: Vec::new() };
+            self.steps.lock().unwrap_or_else(|e| e.into_inner()).push(step);
+            return Ok(choice);
+        }
         let u: f32 = rng.random();
         let mut acc = 0.0;
         let mut action = None;
@@ -82,7 +100,12 @@ impl Policy for Sampler<'_> {
         choice.index = action;
         // A sampled task has p > 0; the floor only keeps a rounding 0 finite.
         let logp = p[action].max(f32::MIN_POSITIVE).ln();
-        self.steps.lock().unwrap_or_else(|e| e.into_inner()).push(Step { inputs, action, logp });
+        self.steps.lock().unwrap_or_else(|e| e.into_inner()).push(Step {
+            inputs,
+            action,
+            logp,
+            expert: Vec::new(),
+        });
         Ok(choice)
     }
 }
@@ -106,6 +129,69 @@ pub fn episode(
     let sampler = Sampler::new(net);
     let report = simulate(layout, nav, &sampler, tasks, config, None)?;
     Ok(Episode { steps: sampler.into_steps(), ttd: report.ttd })
+}
+
+/// Runs one episode with the network's greedy choices and labels every decision with the
+/// clairvoyant reference `oracle`'s view of it ([`expert_targets`] of its rollout totals at
+/// `temperature`): the states are the ones the policy visits itself (DAgger), the labels what
+/// a rollout with the true future says of each queued task. The policy's inputs are what it
+/// always sees; only the labels come from the future.
+pub fn expert_episode(
+    layout: &Layout,
+    nav: &dyn DistanceOracle,
+    net: &Network,
+    tasks: &[Task],
+    config: &SimConfig,
+    oracle: &OracleRollout,
+    temperature: f32,
+) -> Result<Episode, SimError> {
+    let sampler = Sampler::greedy(net);
+    let mut labels = Vec::with_capacity(tasks.len());
+    let mut expert = |totals: &[Option<f64>]| labels.push(expert_targets(totals, temperature));
+    let report = simulate_with_rollouts(layout, nav, &sampler, oracle, tasks, config, &mut expert)?;
+    let mut steps = sampler.into_steps();
+    if steps.len() != labels.len() {
+        return Err(SimError::Config(format!(
+            "{} decisions but {} rollout labels",
+            steps.len(),
+            labels.len()
+        )));
+    }
+    for (step, label) in steps.iter_mut().zip(labels) {
+        step.expert = label;
+    }
+    Ok(Episode { steps, ttd: report.ttd })
+}
+
+/// The distribution a decision is trained towards from the rollout totals of its queued tasks
+/// (seconds of travel delay; `None`: unreachable, probability 0): `exp(−(T_i − T_min) / τ)`,
+/// normalised, with `τ = temperature` seconds; at `τ = 0` all the weight is on the first
+/// smallest total, the reference's own choice.
+pub fn expert_targets(totals: &[Option<f64>], temperature: f32) -> Vec<f32> {
+    let min = totals.iter().flatten().copied().fold(f64::INFINITY, f64::min);
+    let mut out = vec![0.0f32; totals.len()];
+    if !min.is_finite() {
+        return out;
+    }
+    if temperature <= 0.0 {
+        if let Some(i) = totals.iter().position(|t| *t == Some(min)) {
+            out[i] = 1.0;
+        }
+        return out;
+    }
+    let tau = f64::from(temperature);
+    let mut sum = 0.0;
+    for (o, t) in out.iter_mut().zip(totals) {
+        if let Some(t) = t {
+            let w = (-(t - min) / tau).exp();
+            *o = w as f32;
+            sum += w;
+        }
+    }
+    for o in &mut out {
+        *o = (f64::from(*o) / sum) as f32;
+    }
+    out
 }
 
 /// Generalised advantage estimates of an episode (Schulman et al. 2016): with the critic's
@@ -135,4 +221,25 @@ pub fn returns(steps: &[Step], gamma: f32) -> Vec<f32> {
         out[i] = g;
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::expert_targets;
+
+    #[test]
+    fn expert_targets_weigh_by_the_rollout_totals() {
+        let totals = [Some(12.0), None, Some(10.0), Some(10.0 + 2.0 * std::f64::consts::LN_2)];
+        // τ = 0: the reference's own choice, the first smallest total.
+        assert_eq!(expert_targets(&totals, 0.0), vec![0.0, 0.0, 1.0, 0.0]);
+        assert_eq!(expert_targets(&[Some(3.0), Some(3.0)], 0.0), vec![1.0, 0.0]);
+        // τ = 2: weights e^{-1}, 0, 1, 1/2, normalised; unreachable tasks get nothing.
+        let q = expert_targets(&totals, 2.0);
+        let e = (-1.0f64).exp();
+        let sum = e + 1.0 + 0.5;
+        for (got, want) in q.iter().zip([e / sum, 0.0, 1.0 / sum, 0.5 / sum]) {
+            assert!((f64::from(*got) - want).abs() < 1e-6, "{q:?}");
+        }
+        assert_eq!(expert_targets(&[None, None], 2.0), vec![0.0, 0.0]);
+    }
 }

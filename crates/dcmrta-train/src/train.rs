@@ -12,7 +12,13 @@
 //!             loss = −mean(min(ρA, clip(ρ, 1 − ε, 1 + ε)A)) + c_v · mean((V(s) − (A_raw + V_old))²) − β · H
 //! REINFORCE:  A = normalise(G − V(s))
 //!             loss = −mean(A · log π(a|s)) + c_v · mean((V(s) − G)²) − β · H
+//! distill:    q = softmax(−(T − min T) / τ)   (T: the clairvoyant reference's rollout totals)
+//!             loss = −mean(Σ_i q_i · log π(i|s)) + c_v · mean((V(s) − G)²) − β · H
 //! ```
+//!
+//! `distill` imitates the clairvoyant reference `oracle-rollout:H` on the states the policy
+//! itself visits (DAgger: the episodes are sampled from the current policy); its labels use
+//! the future, its inputs never do.
 //!
 //! `V_old` is the critic before the iteration's update; `π_old` the policy that sampled the
 //! episode (the log-probability recorded with each decision).
@@ -30,7 +36,7 @@ use dcmrta_layout::Layout;
 use dcmrta_nav::DistanceOracle;
 use dcmrta_policy::features::{FREE_FEATURES, ROBOT_FEATURES, TASK_FEATURES};
 use dcmrta_policy::{Dense, Init, Network};
-use dcmrta_sim::{NoiseModel, SimConfig, SimError, TaskMode, generate_tasks};
+use dcmrta_sim::{NoiseModel, OracleRollout, SimConfig, SimError, TaskMode, generate_tasks};
 use rand::Rng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
@@ -40,7 +46,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::model::{Batch, Model, critic_init};
-use crate::rollout::{Episode, Step, episode, gae, returns};
+use crate::rollout::{Episode, Step, episode, expert_episode, gae, returns};
 
 /// The smallest training seed: seeds below it are evaluation seeds and never trained on.
 pub const MIN_TRAINING_SEED: u64 = 1_000_000;
@@ -112,6 +118,12 @@ pub struct TrainConfig {
     /// from its seed ([`episode_noise`]).
     #[serde(default = "no_noise")]
     pub noise: Vec<String>,
+    /// `distill`: the horizon `H` of the reference's rollouts.
+    #[serde(default)]
+    pub horizon: usize,
+    /// `distill`: the temperature τ of the targets, in seconds of rollout travel delay.
+    #[serde(default)]
+    pub temperature: f32,
 }
 
 /// What a configuration written before PPO and noise trained with.
@@ -159,6 +171,8 @@ impl Default for TrainConfig {
             gae_lambda: 0.95,
             clip: 0.2,
             noise: no_noise(),
+            horizon: 30,
+            temperature: 2.0,
         }
     }
 }
@@ -192,8 +206,23 @@ impl TrainConfig {
         if let Some(end) = self.lr_end.filter(|e| !(*e >= 0.0 && *e <= self.lr)) {
             return Err(format!("--lr-end {end} must be between 0 and --lr {}", self.lr));
         }
-        if !matches!(self.algorithm.as_str(), "ppo" | "reinforce") {
-            return Err(format!("--algorithm '{}': expected ppo or reinforce", self.algorithm));
+        if !matches!(self.algorithm.as_str(), "ppo" | "reinforce" | "distill") {
+            return Err(format!(
+                "--algorithm '{}': expected ppo, reinforce or distill",
+                self.algorithm
+            ));
+        }
+        if self.algorithm == "distill" {
+            if OracleRollout::new(self.horizon).is_none() {
+                return Err(format!(
+                    "--horizon {} must be from 1 to {}",
+                    self.horizon,
+                    dcmrta_sim::oracle::MAX_HORIZON
+                ));
+            }
+            if !(self.temperature >= 0.0 && self.temperature.is_finite()) {
+                return Err(format!("--temperature {} must be 0 or more", self.temperature));
+            }
         }
         if !(0.0..=1.0).contains(&self.gae_lambda) {
             return Err(format!("--gae-lambda {} is outside [0, 1]", self.gae_lambda));
@@ -358,8 +387,25 @@ impl Trainer {
                 noise: episode_noise(&self.noise, seed),
                 starts: None,
             };
-            episode(&setting.layout, setting.nav.as_ref(), &net, &tasks, &config)
+            let nav = setting.nav.as_ref();
+            match OracleRollout::new(self.config.horizon).filter(|_| self.distills()) {
+                Some(oracle) => expert_episode(
+                    &setting.layout,
+                    nav,
+                    &net,
+                    &tasks,
+                    &config,
+                    &oracle,
+                    self.config.temperature,
+                ),
+                None => episode(&setting.layout, nav, &net, &tasks, &config),
+            }
         })
+    }
+
+    /// Whether the policy learns by imitating the clairvoyant reference.
+    fn distills(&self) -> bool {
+        self.config.algorithm == "distill"
     }
 
     /// One policy-gradient update from `episodes` (normally [`Trainer::rollouts`]'s).
@@ -451,20 +497,29 @@ impl Trainer {
     fn step(&mut self, items: &[Item<'_>]) -> (f64, f64, f64) {
         let b = items.len();
         let n = items[0].step.inputs.n();
-        let mut onehot = vec![0.0f32; b * n];
+        let distill = self.distills();
+        // Each decision's weight on each task: the chosen one (policy gradient), or the
+        // targets' distribution (`distill`, whose loss is then their cross-entropy).
+        let mut weights = vec![0.0f32; b * n];
         for (i, item) in items.iter().enumerate() {
-            onehot[i * n + item.step.action] = 1.0;
+            if distill {
+                weights[i * n..(i + 1) * n].copy_from_slice(&item.step.expert);
+            } else {
+                weights[i * n + item.step.action] = 1.0;
+            }
         }
         let d = &self.device;
         let steps: Vec<&Step> = items.iter().map(|i| i.step).collect();
         let batch = batch(&steps, d);
         let vector = |v: Vec<f32>| Tensor::<1>::from_data(TensorData::new(v, [b]), d);
-        let onehot = Tensor::<2>::from_data(TensorData::new(onehot, [b, n]), d);
+        let weights = Tensor::<2>::from_data(TensorData::new(weights, [b, n]), d);
         let target = vector(items.iter().map(|i| i.target).collect());
 
         let out = self.model.forward(&batch);
-        let logp = (out.log_probs.clone() * onehot).sum_dim(1).reshape([b]);
-        let policy_loss = if self.config.algorithm == "ppo" {
+        let logp = (out.log_probs.clone() * weights).sum_dim(1).reshape([b]);
+        let policy_loss = if distill {
+            logp.mean().neg()
+        } else if self.config.algorithm == "ppo" {
             let adv = normalise(vector(items.iter().map(|i| i.adv).collect()));
             let old = vector(items.iter().map(|i| i.step.logp).collect());
             let ratio = (logp - old).exp();
@@ -619,7 +674,7 @@ mod tests {
     fn training_improves_on_the_random_start() {
         // A toy warehouse: 4 robots, queue 5, 40 tasks, direct metric. Evaluated greedily on
         // seeds the training never saw (training-side seeds, not evaluation seeds).
-        for algorithm in ["ppo", "reinforce"] {
+        for algorithm in ["ppo", "reinforce", "distill"] {
             let config = TrainConfig {
                 iterations: 30,
                 episodes: 4,
@@ -723,5 +778,12 @@ mod tests {
             bad(TrainConfig { algorithm: "sac".into(), ..tiny(MIN_TRAINING_SEED) })
                 .contains("--algorithm")
         );
+        let distill = TrainConfig { algorithm: "distill".into(), ..tiny(MIN_TRAINING_SEED) };
+        assert!(bad(TrainConfig { horizon: 0, ..distill.clone() }).contains("--horizon 0"));
+        assert!(bad(TrainConfig { horizon: 1001, ..distill.clone() }).contains("--horizon"));
+        assert!(
+            bad(TrainConfig { temperature: -1.0, ..distill.clone() }).contains("--temperature")
+        );
+        assert!(bad(TrainConfig { temperature: f32::NAN, ..distill }).contains("--temperature"));
     }
 }
