@@ -86,7 +86,7 @@ struct Args {
     horizon: usize,
     /// `distill`: the targets' temperature τ, in seconds of rollout travel delay (0: all the
     /// weight on the reference's choice).
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 0.5)]
     temperature: f32,
     /// Execution-time noise models, comma-separated (`none`, `paper`, `exp:F`): each training
     /// episode draws one from its seed; validation seed i of every setting runs model i mod

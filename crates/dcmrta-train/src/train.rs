@@ -172,7 +172,7 @@ impl Default for TrainConfig {
             clip: 0.2,
             noise: no_noise(),
             horizon: 30,
-            temperature: 2.0,
+            temperature: 0.5,
         }
     }
 }
