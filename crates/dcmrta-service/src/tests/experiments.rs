@@ -244,14 +244,17 @@ async fn outcomes_are_idempotent_and_reports_compare_the_arms() {
     let r: Report = r.json();
     assert!(r.verdict.starts_with("No verdict yet"), "{r:?}");
     assert!(r.warning.as_deref().unwrap().starts_with("Biased under interference"), "{r:?}");
-    // mpdm outcomes around 10 s, rbts around 5 s: a clear winner once both have 5.
+    // mpdm outcomes around 10 s, rbts around 5 s: a clear winner once both have 5. Each arm
+    // cycles through +0, +1, +2 s on its own, so an arm of n decisions has a mean within 1/n s
+    // of base + 1 however the (random) routing splits the 60 decisions.
     let mut counts = HashMap::new();
     let mut first = None;
-    for i in 0..60 {
+    for _ in 0..60 {
         let d: Decision = post(&app, "/v1/allocate", &experiment_body("rep", 1)).await.json();
         let arm = d.arm.unwrap();
-        *counts.entry(arm.clone()).or_insert(0u64) += 1;
-        let ttd = if arm == "mpdm" { 10.0 } else { 5.0 } + f64::from(i % 3);
+        let count = counts.entry(arm.clone()).or_insert(0u64);
+        let ttd = if arm == "mpdm" { 10.0 } else { 5.0 } + (*count % 3) as f64;
+        *count += 1;
         let uri = format!("/v1/decisions/{}/outcome", d.decision_id);
         let r = post(&app, &uri, &OutcomeBody { ttd, completion_s: Some(30.0) }).await;
         assert_eq!(r.status, StatusCode::CREATED, "{r}");
