@@ -74,38 +74,33 @@ impl Policy for Sampler<'_> {
     ) -> Result<Choice, PolicyError> {
         let inputs = encode(request)?;
         let p = self.net.probabilities(&inputs);
-        if self.greedy {
-            let choice = choice_from_probabilities(&p, &inputs.reachable)?;
-            let logp = p[choice.index].max(f32::MIN_POSITIVE).ln();
-            let step = Step { inputs, action: choice.index, logp, expert: Vec::new() };
-            self.steps.lock().unwrap_or_else(|e| e.into_inner()).push(step);
-            return Ok(choice);
-        }
-        let u: f32 = rng.random();
-        let mut acc = 0.0;
-        let mut action = None;
-        for (i, (&pi, &r)) in p.iter().zip(&inputs.reachable).enumerate() {
-            if !r {
-                continue;
+        let choice = if self.greedy {
+            choice_from_probabilities(&p, &inputs.reachable)?
+        } else {
+            let u: f32 = rng.random();
+            let mut acc = 0.0;
+            let mut action = None;
+            for (i, (&pi, &r)) in p.iter().zip(&inputs.reachable).enumerate() {
+                if !r {
+                    continue;
+                }
+                acc += pi;
+                action = Some(i);
+                if u < acc {
+                    break;
+                }
             }
-            acc += pi;
-            action = Some(i);
-            if u < acc {
-                break;
-            }
-        }
-        let action =
-            action.ok_or(PolicyError::NoReachableTask { from: request.free()?.position })?;
-        let mut choice = choice_from_probabilities(&p, &inputs.reachable)?;
-        choice.index = action;
-        // A sampled task has p > 0; the floor only keeps a rounding 0 finite.
+            let action =
+                action.ok_or(PolicyError::NoReachableTask { from: request.free()?.position })?;
+            let mut choice = choice_from_probabilities(&p, &inputs.reachable)?;
+            choice.index = action;
+            choice
+        };
+        let action = choice.index;
+        // A chosen task has p > 0; the floor only keeps a rounding 0 finite.
         let logp = p[action].max(f32::MIN_POSITIVE).ln();
-        self.steps.lock().unwrap_or_else(|e| e.into_inner()).push(Step {
-            inputs,
-            action,
-            logp,
-            expert: Vec::new(),
-        });
+        let step = Step { inputs, action, logp, expert: Vec::new() };
+        self.steps.lock().unwrap_or_else(|e| e.into_inner()).push(step);
         Ok(choice)
     }
 }

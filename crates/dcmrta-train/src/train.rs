@@ -17,8 +17,8 @@
 //! ```
 //!
 //! `distill` imitates the clairvoyant reference `oracle-rollout:H` on the states the policy
-//! itself visits (DAgger: the episodes are sampled from the current policy); its labels use
-//! the future, its inputs never do.
+//! itself visits (DAgger: the episodes run the current policy's greedy choices); its labels
+//! use the future, its inputs never do.
 //!
 //! `V_old` is the critic before the iteration's update; `π_old` the policy that sampled the
 //! episode (the log-probability recorded with each decision).
