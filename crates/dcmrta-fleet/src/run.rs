@@ -5,8 +5,13 @@
 //! `state` or `connection`, a new transport order, a question from the API) reaches it through
 //! one channel, in arrival order, so the fleet's state has one writer and needs no lock. A
 //! policy answered over the network blocks that thread, not the async runtime. After each
-//! burst of events it gives every free vehicle a task; every 250 ms it runs its timers. What it
-//! publishes goes to the MQTT task, what it stores to the writer task, which writes in order.
+//! burst of events it gives every free vehicle a task; every 250 ms it runs its timers.
+//!
+//! What it stores and what it publishes go, in the order it decided them, to one writer task
+//! (write-ahead): a message is handed to the MQTT link only once every status decided before it
+//! is committed. So a vehicle never holds an order the database does not know it was given,
+//! and an adapter killed at any moment resumes each order with the vehicle that has it instead
+//! of sending it to a second one.
 
 use std::collections::HashSet;
 use std::sync::Arc;
@@ -130,7 +135,7 @@ pub async fn run(
     let active = Arc::new(AtomicUsize::new(0));
     let (events_tx, events_rx) = mpsc::channel::<Event>();
     let (publish_tx, publish_rx) = tokio_mpsc::unbounded_channel::<Outgoing>();
-    let (save_tx, save_rx) = tokio_mpsc::unbounded_channel::<Stored>();
+    let (handoff_tx, handoff_rx) = tokio_mpsc::unbounded_channel::<Handoff>();
 
     let started = now_ms();
     let mut fleet = Fleet::new(
@@ -155,13 +160,11 @@ pub async fn run(
         let seed = config.seed;
         std::thread::Builder::new()
             .name("fleet-manager".into())
-            .spawn(move || {
-                manage(fleet, policy, seed, events_rx, publish_tx, save_tx, &metrics, &active)
-            })
+            .spawn(move || manage(fleet, policy, seed, events_rx, handoff_tx, &metrics, &active))
             .map_err(|e| FleetError::Setting(format!("cannot start the manager thread: {e}")))?
     };
 
-    let writer = tokio::spawn(write_orders(store.clone(), save_rx));
+    let writer = tokio::spawn(write_ahead(store.clone(), handoff_rx, publish_tx));
     let link = mqtt::Link::start(
         mqtt_options,
         mqtt::Topics::new(
@@ -201,22 +204,67 @@ pub async fn run(
     Ok(())
 }
 
-/// Writes every status change, in order; a failed write is retried (the manager's state stays
-/// right, and a row that lags is brought up to date by its next change).
-async fn write_orders(store: Store, mut saves: tokio_mpsc::UnboundedReceiver<Stored>) {
-    while let Some(stored) = saves.recv().await {
-        let mut delay = Duration::from_millis(100);
-        for attempt in 1..=5 {
-            match store.save(&stored).await {
-                Ok(()) => break,
-                Err(e) => {
-                    tracing::warn!(order = %stored.order.id, attempt, error = %e, "cannot store the order's status; retrying");
-                    tokio::time::sleep(delay).await;
-                    delay *= 2;
-                }
+/// What the manager hands to the writer, in the order it decided it.
+pub(crate) enum Handoff {
+    /// An order's new status, to commit.
+    Save(Stored),
+    /// A message, to publish once everything handed before it is committed.
+    Publish(Outgoing),
+}
+
+/// Most hand-offs taken at once: their statuses are committed in one transaction, then their
+/// messages published.
+const WRITE_BATCH: usize = 256;
+
+/// The writer task: commits each batch of statuses, in order, in one transaction, then hands
+/// the batch's messages to the MQTT link, until the manager has stopped and everything is
+/// written. A failed commit is retried five times (0.1 s, doubling); a batch that still cannot
+/// be committed is dropped with an error, messages included: the manager's state stays right,
+/// it sends an order the vehicle does not show again, and a row that lags is brought up to date
+/// by its next change.
+pub(crate) async fn write_ahead(
+    store: Store,
+    mut handoffs: tokio_mpsc::UnboundedReceiver<Handoff>,
+    publish: tokio_mpsc::UnboundedSender<Outgoing>,
+) {
+    let mut batch = Vec::with_capacity(WRITE_BATCH);
+    while handoffs.recv_many(&mut batch, WRITE_BATCH).await > 0 {
+        let mut saves = Vec::new();
+        let mut messages = Vec::new();
+        for handoff in batch.drain(..) {
+            match handoff {
+                Handoff::Save(stored) => saves.push(stored),
+                Handoff::Publish(out) => messages.push(out),
+            }
+        }
+        if !saves.is_empty() && !commit(&store, &saves).await {
+            tracing::error!(
+                statuses = saves.len(),
+                messages = messages.len(),
+                "cannot store the orders' statuses; their messages are not published"
+            );
+            continue;
+        }
+        for out in messages {
+            let _ = publish.send(out);
+        }
+    }
+}
+
+/// Commits `saves`, retrying; whether it succeeded.
+async fn commit(store: &Store, saves: &[Stored]) -> bool {
+    let mut delay = Duration::from_millis(100);
+    for attempt in 1..=5 {
+        match store.save_all(saves).await {
+            Ok(()) => return true,
+            Err(e) => {
+                tracing::warn!(first = %saves[0].order.id, statuses = saves.len(), attempt, error = %e, "cannot store the orders' statuses; retrying");
+                tokio::time::sleep(delay).await;
+                delay *= 2;
             }
         }
     }
+    false
 }
 
 /// The manager's thread: events in, effects out, until [`Event::Stop`] or every sender is gone.
@@ -226,8 +274,7 @@ fn manage(
     policy: Box<dyn Policy>,
     seed: u64,
     events: mpsc::Receiver<Event>,
-    publish: tokio_mpsc::UnboundedSender<Outgoing>,
-    save: tokio_mpsc::UnboundedSender<Stored>,
+    handoff: tokio_mpsc::UnboundedSender<Handoff>,
     metrics: &Metrics,
     active: &AtomicUsize,
 ) {
@@ -239,10 +286,10 @@ fn manage(
             match effect {
                 Effect::Publish(out) => {
                     metrics.published(out.subtopic.as_str());
-                    let _ = publish.send(out);
+                    let _ = handoff.send(Handoff::Publish(out));
                 }
                 Effect::Save(stored) => {
-                    let _ = save.send(stored);
+                    let _ = handoff.send(Handoff::Save(stored));
                 }
                 Effect::Notice(notice) => log(&notice, metrics),
             }
@@ -367,5 +414,90 @@ fn log(notice: &Notice, metrics: &Metrics) {
         Notice::NoDecision { vehicle, reason } => {
             tracing::warn!(vehicle = %vehicle, "no task for the free vehicle: {reason}");
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use dcmrta_api::{Point, TransportStatus};
+    use dcmrta_vda5050::Subtopic;
+
+    use super::*;
+
+    fn queued(id: &str) -> TransportOrder {
+        TransportOrder {
+            id: id.to_owned(),
+            pickup: Point { x: 1, y: 1 },
+            drop: Point { x: 2, y: 2 },
+            status: TransportStatus::Queued,
+            vehicle: None,
+            vda_order_id: None,
+            attempts: 0,
+            failure: None,
+            submitted_at_ms: 0,
+            assigned_at_ms: None,
+            picked_at_ms: None,
+            delivered_at_ms: None,
+            ttd_s: None,
+        }
+    }
+
+    fn assigned(id: &str, seq: u64) -> Handoff {
+        let mut order = queued(id);
+        order.status = TransportStatus::Assigned;
+        order.vehicle = Some("agv-1".to_owned());
+        order.vda_order_id = Some(format!("{id}-1"));
+        order.attempts = 1;
+        order.assigned_at_ms = Some(5);
+        Handoff::Save(Stored { order, seq, vda_order: Some("{}".to_owned()) })
+    }
+
+    fn message(id: &str) -> Handoff {
+        Handoff::Publish(Outgoing {
+            topic: format!("uagv/v2/m/agv-1/order#{id}"),
+            payload: "{}".to_owned(),
+            subtopic: Subtopic::Order,
+        })
+    }
+
+    /// The failure it prevents: an adapter killed after publishing an order but before storing
+    /// the assignment restored the order as queued and sent it to a second vehicle.
+    #[tokio::test]
+    async fn a_message_is_published_only_once_the_statuses_decided_before_it_are_committed() {
+        let store = Store::connect("sqlite::memory:", 1).await.unwrap();
+        for (seq, id) in ["t1", "t2", "t3"].into_iter().enumerate() {
+            store.insert(&queued(id), seq as u64 + 1, id).await.unwrap();
+        }
+        let (handoff, handoffs) = tokio_mpsc::unbounded_channel();
+        let (publish, mut published) = tokio_mpsc::unbounded_channel();
+        let writer = tokio::spawn(write_ahead(store.clone(), handoffs, publish));
+        let status = |id: &'static str| {
+            let store = store.clone();
+            async move { store.get(id).await.unwrap().unwrap().status }
+        };
+
+        handoff.send(assigned("t1", 1)).ok().unwrap();
+        handoff.send(message("t1")).ok().unwrap();
+        let out = published.recv().await.unwrap();
+        assert!(out.topic.ends_with("#t1"));
+        assert_eq!(status("t1").await, TransportStatus::Assigned);
+        assert_eq!(status("t2").await, TransportStatus::Queued);
+
+        // Several at once, one batch: the messages keep their order, after every status.
+        handoff.send(assigned("t2", 2)).ok().unwrap();
+        handoff.send(message("t2")).ok().unwrap();
+        handoff.send(assigned("t3", 3)).ok().unwrap();
+        handoff.send(message("t3")).ok().unwrap();
+        assert!(published.recv().await.unwrap().topic.ends_with("#t2"));
+        assert_eq!(status("t2").await, TransportStatus::Assigned);
+        assert_eq!(status("t3").await, TransportStatus::Assigned);
+        assert!(published.recv().await.unwrap().topic.ends_with("#t3"));
+
+        // The manager gone: the writer ends once everything is handed on.
+        drop(handoff);
+        writer.await.unwrap();
+        assert!(published.recv().await.is_none());
+        let row = store.active().await.unwrap().into_iter().find(|s| s.order.id == "t3").unwrap();
+        assert_eq!(row.vda_order.as_deref(), Some("{}"));
     }
 }

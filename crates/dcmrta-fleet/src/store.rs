@@ -125,29 +125,33 @@ impl Store {
         }
     }
 
-    /// Writes the order's new status (the VDA 5050 order is kept unless a new one is given).
-    pub async fn save(&self, stored: &Stored) -> Result<(), sqlx::Error> {
-        let o = &stored.order;
-        sqlx::query(
-            "UPDATE transport_orders SET status = $2, vehicle = $3, vda_order_id = $4, \
-             vda_order = COALESCE($5, vda_order), attempts = $6, failure = $7, \
-             assigned_at_ms = $8, picked_at_ms = $9, delivered_at_ms = $10, ttd_s = $11 \
-             WHERE id = $1",
-        )
-        .bind(&o.id)
-        .bind(o.status.as_str())
-        .bind(o.vehicle.as_deref())
-        .bind(o.vda_order_id.as_deref())
-        .bind(stored.vda_order.as_deref())
-        .bind(i64::from(o.attempts))
-        .bind(o.failure.as_deref())
-        .bind(o.assigned_at_ms)
-        .bind(o.picked_at_ms)
-        .bind(o.delivered_at_ms)
-        .bind(o.ttd_s)
-        .execute(&self.pool)
-        .await?;
-        Ok(())
+    /// Writes the orders' new statuses, in order, in one transaction: all or none (a VDA 5050
+    /// order is kept unless a new one is given).
+    pub async fn save_all(&self, batch: &[Stored]) -> Result<(), sqlx::Error> {
+        let mut tx = self.pool.begin().await?;
+        for stored in batch {
+            let o = &stored.order;
+            sqlx::query(
+                "UPDATE transport_orders SET status = $2, vehicle = $3, vda_order_id = $4, \
+                 vda_order = COALESCE($5, vda_order), attempts = $6, failure = $7, \
+                 assigned_at_ms = $8, picked_at_ms = $9, delivered_at_ms = $10, ttd_s = $11 \
+                 WHERE id = $1",
+            )
+            .bind(&o.id)
+            .bind(o.status.as_str())
+            .bind(o.vehicle.as_deref())
+            .bind(o.vda_order_id.as_deref())
+            .bind(stored.vda_order.as_deref())
+            .bind(i64::from(o.attempts))
+            .bind(o.failure.as_deref())
+            .bind(o.assigned_at_ms)
+            .bind(o.picked_at_ms)
+            .bind(o.delivered_at_ms)
+            .bind(o.ttd_s)
+            .execute(&mut *tx)
+            .await?;
+        }
+        tx.commit().await
     }
 
     /// The order `id`, if stored.
