@@ -1,7 +1,8 @@
 //! The ceiling of the service's stack: what axum 0.8, hyper and serde_json on this machine
 //! give a request that does the least the service's must. `POST /v1/allocate` reads the same
 //! typed body (`dcmrta_api::AllocateBody`) and answers the queued task whose pickup is nearest
-//! the free robot by straight-line distance; `GET /v1/ws` echoes every text message. No
+//! the free robot by straight-line distance; `GET /v1/ws` (and `/v1/ws/scene`) echoes every
+//! text message. No
 //! layout, no distance fields, no policy registry, no decision log, no middleware.
 //!
 //! It is the anchor of `benches/service_load.sh` (`DCMRTA_CEILING=1`, which runs it and the
@@ -82,8 +83,10 @@ fn main() {
         };
         let addr = listener.local_addr().map_or_else(|_| listen.clone(), |a| a.to_string());
         println!("ceiling listening on http://{addr}");
-        let app =
-            axum::Router::new().route("/v1/allocate", post(allocate)).route("/v1/ws", get(ws));
+        let app = axum::Router::new()
+            .route("/v1/allocate", post(allocate))
+            .route("/v1/ws", get(ws))
+            .route("/v1/ws/scene", get(ws));
         if let Err(e) = axum::serve(listener, app).await {
             eprintln!("ceiling: {e}");
         }

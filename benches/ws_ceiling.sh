@@ -4,12 +4,16 @@
 # WebSocket stack answering every message with itself), alternately, ROUNDS times each.
 # Prints every run, then the medians and the ratios service / echo.
 #
-#   benches/ws_ceiling.sh [ROUNDS] [POLICY] [ROUND_TRIPS]      (default: 3 mpdm 20000)
+#   benches/ws_ceiling.sh [ROUNDS] [POLICY] [ROUND_TRIPS] [MESSAGES]
+#
+# (default: 3 mpdm 20000 full). MESSAGES `scene` sends scene updates on /v1/ws/scene
+# (benches/ws_roundtrip.rs says what they hold); the echo gets the same messages.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 rounds="${1:-3}"
 policy="${2:-mpdm}"
 trips="${3:-20000}"
+messages="${4:-full}"
 executables() {
   cargo build --release --quiet -p dcmrta --bench ws_roundtrip --bench ceiling --message-format=json 2> /dev/null \
     | python3 -c 'import json,sys
@@ -28,9 +32,9 @@ echo_url="$(sed -n 's/.*listening on http:\/\/\([^ ]*\).*/ws:\/\/\1\/v1\/ws/p' "
 : > "$work/runs.txt"
 for round in $(seq "$rounds"); do
   echo "round $round echo:"
-  DCMRTA_WS_URL="$echo_url" DCMRTA_WS_ECHO=1 "${exe[ws_roundtrip]}" "$policy" "$trips" | sed 's/^/  /' | tee -a "$work/echo.txt"
+  DCMRTA_WS_URL="$echo_url" DCMRTA_WS_ECHO=1 "${exe[ws_roundtrip]}" "$policy" "$trips" "$messages" | sed 's/^/  /' | tee -a "$work/echo.txt"
   echo "round $round service:"
-  "${exe[ws_roundtrip]}" "$policy" "$trips" | sed 's/^/  /' | tee -a "$work/service.txt"
+  "${exe[ws_roundtrip]}" "$policy" "$trips" "$messages" | sed 's/^/  /' | tee -a "$work/service.txt"
 done
 python3 - "$work/echo.txt" "$work/service.txt" <<'PY'
 import re, statistics, sys

@@ -5,7 +5,12 @@
 //! robots): first one message at a time (each round trip timed from send to answer), then
 //! with 16 in flight (answers per second). Every answer must be a decision.
 //!
-//!   cargo bench --bench ws_roundtrip [-- POLICY [ROUND_TRIPS]]      (default: mpdm 20000)
+//!   cargo bench --bench ws_roundtrip [-- POLICY [ROUND_TRIPS [MESSAGES]]]
+//!
+//! (default: mpdm 20000 full). MESSAGES `full` sends the whole scene in every `allocate`
+//! message on `/v1/ws`; `scene` opens the same scene once on `/v1/ws/scene` and then sends
+//! `update` messages as a simulator would: the clock one second on, the free robot (the next
+//! of the 100 in turn) at its cell, and one new task (the queue stays at 10 tasks).
 //!
 //! With `DCMRTA_WS_URL=ws://HOST:PORT/v1/ws` it measures that running service instead; with
 //! `DCMRTA_WS_ECHO=1` as well, any text answer counts (the ceiling's echo, benches/ceiling.rs).
@@ -46,6 +51,46 @@ fn is_answer(text: &str) -> bool {
     text.contains("\"type\":\"decision\"") || std::env::var_os("DCMRTA_WS_ECHO").is_some()
 }
 
+/// The `update` message numbered `seq` of the scene stream (see the module documentation),
+/// as the client writes it before sending: `{"seq":…}` and a few numbers into a template.
+fn scene_update(seq: u64, body: &dcmrta_api::AllocateBody) -> String {
+    let robot = &body.robots[(seq % body.robots.len() as u64) as usize];
+    let task = &body.queue[(seq % body.queue.len() as u64) as usize];
+    format!(
+        r#"{{"seq":{seq},"type":"update","time_s":{seq}.0,"robots":[{{"id":{},"position":{{"x":{},"y":{}}},"remaining_time":0.0}}],"queue":[{{"id":{},"origin":{{"x":{},"y":{}}},"destination":{{"x":{},"y":{}}}}}],"free_robot":{}}}"#,
+        robot.id,
+        robot.position.x,
+        robot.position.y,
+        1000 + seq,
+        task.origin.x,
+        task.origin.y,
+        task.destination.x,
+        task.destination.y,
+        robot.id
+    )
+}
+
+/// The update that opens the scene of `body` at time 0.
+fn scene_opening(seq: u64, body: dcmrta_api::AllocateBody) -> String {
+    let update = dcmrta_api::UpdateBody {
+        layout: Some(body.layout),
+        width: body.width,
+        height: body.height,
+        policy: body.policy,
+        experiment: None,
+        fleet: None,
+        seed: None,
+        time_s: 0.0,
+        robots: body.robots,
+        queue: body.queue,
+        removed_robots: Vec::new(),
+        removed_tasks: Vec::new(),
+        free_robot: body.free_robot,
+    };
+    serde_json::to_string(&ClientMessage::Update { seq, body: Box::new(update) })
+        .expect("a message serialises")
+}
+
 /// Sends `text` and waits for its answer, which must be a decision.
 async fn round_trip(socket: &mut Socket, text: String) -> Duration {
     let started = Instant::now();
@@ -75,6 +120,11 @@ fn main() {
     let args: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with("--")).collect();
     let policy = args.first().cloned().unwrap_or_else(|| "mpdm".to_owned());
     let rounds: usize = args.get(1).map_or(20_000, |r| r.parse().expect("ROUND_TRIPS is a number"));
+    let scene = match args.get(2).map_or("full", String::as_str) {
+        "full" => false,
+        "scene" => true,
+        other => panic!("MESSAGES is `full` or `scene`, not `{other}`"),
+    };
     // DCMRTA_WS_URL=ws://host:port/v1/ws measures a service that is already running.
     let external = std::env::var("DCMRTA_WS_URL").ok().filter(|u| !u.is_empty());
     let work = std::env::temp_dir().join(format!("dcmrta-ws-bench-{}", std::process::id()));
@@ -94,26 +144,37 @@ fn main() {
             format!("ws://{addr}/v1/ws")
         }
     };
+    let url = if scene { format!("{url}/scene") } else { url };
     let tail = message_tail(&policy, 100);
+    let body = scene::allocate_body(&policy, 100);
+    // The next message to send: the whole scene, or what changed in it.
+    let next = |seq: u64| {
+        if scene { scene_update(seq, &body) } else { format!("{{\"seq\":{seq},{tail}") }
+    };
+    let what = if scene { "scene updates" } else { "whole scenes" };
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
     runtime.block_on(async {
         let (mut socket, _) =
             tokio_tungstenite::connect_async(url).await.unwrap();
         let mut seq = 0u64;
+        if scene {
+            seq += 1;
+            round_trip(&mut socket, scene_opening(seq, scene::allocate_body(&policy, 100))).await;
+        }
         for _ in 0..500 {
             seq += 1;
-            round_trip(&mut socket, format!("{{\"seq\":{seq},{tail}")).await;
+            round_trip(&mut socket, next(seq)).await;
         }
         let mut times = Vec::with_capacity(rounds);
         let started = Instant::now();
         for _ in 0..rounds {
             seq += 1;
-            times.push(round_trip(&mut socket, format!("{{\"seq\":{seq},{tail}")).await);
+            times.push(round_trip(&mut socket, next(seq)).await);
         }
         let wall = started.elapsed();
         times.sort_unstable();
         println!(
-            "ws round trip, {policy}, layout A, 100 robots, 10 tasks, one at a time, {rounds} round trips: \
+            "ws round trip, {policy}, layout A, 100 robots, 10 tasks, {what}, one at a time, {rounds} round trips: \
              p50 {:.0} µs, p90 {:.0} µs, p99 {:.0} µs, max {:.0} µs, {:.0} round trips/s",
             micros(percentile(&times, 50.0)),
             micros(percentile(&times, 90.0)),
@@ -129,7 +190,7 @@ fn main() {
         let (mut sent, mut answered) = (0u64, 0u64);
         while sent < window {
             seq += 1;
-            sink.send(Message::text(format!("{{\"seq\":{seq},{tail}"))).await.unwrap();
+            sink.send(Message::text(next(seq))).await.unwrap();
             sent += 1;
         }
         while answered < sent {
@@ -138,12 +199,12 @@ fn main() {
             answered += 1;
             if Instant::now() < deadline {
                 seq += 1;
-                sink.send(Message::text(format!("{{\"seq\":{seq},{tail}"))).await.unwrap();
+                sink.send(Message::text(next(seq))).await.unwrap();
                 sent += 1;
             }
         }
         println!(
-            "ws pipelined, {policy}, {window} in flight: {answered} answers in {:.1} s, {:.0} answers/s",
+            "ws pipelined, {policy}, {what}, {window} in flight: {answered} answers in {:.1} s, {:.0} answers/s",
             started.elapsed().as_secs_f64(),
             answered as f64 / started.elapsed().as_secs_f64()
         );

@@ -1,20 +1,24 @@
 //! `dcmrta sim --server ws://…`: a [`Policy`] that asks a running `dcmrta serve` over its
 //! WebSocket instead of deciding in-process.
 //!
-//! Each decision is one `allocate` message with the free robot, every robot's position,
-//! remaining time and destination, and the queue; the service computes the same distances the
-//! simulator would (Euclidean on `direct`, 4-connected A* on a grid layout) and answers with
-//! the chosen task. So for the deterministic policies (`mpdm`, `rbts`, `lookahead`) a run over
-//! the network gives exactly the in-process report. `random` draws its seed for each decision
-//! from the run's policy stream and sends it, so remote runs are reproducible too, but they are
-//! a different random sequence than in-process ones.
+//! It talks to the service's scene socket (`/v1/ws/scene`, next to the `/v1/ws` URL it is
+//! given): the first decision sends the free robot, every robot's position, remaining time and
+//! destination, and the queue; each later one only what the scene's rules
+//! ([`dcmrta_api::SceneState`], which the client runs too) do not predict bit for bit — the
+//! robot now free, the new tasks — and the whole scene again whenever no delta reproduces the
+//! request exactly. The service computes the same distances the simulator would (Euclidean on
+//! `direct`, 4-connected A* on a grid layout) and answers with the chosen task. So for the
+//! deterministic policies (`mpdm`, `rbts`, `lookahead`) a run over the network gives exactly
+//! the in-process report. `random` draws its seed for each decision from the run's policy
+//! stream and sends it (with the whole scene, which a seed opens), so remote runs are
+//! reproducible too, but they are a different random sequence than in-process ones.
 
 use std::sync::Mutex;
 
 use dcmrta_alloc::{AllocationRequest, Choice, Policy, PolicyError};
 use dcmrta_api::{
-    AllocateBody, ClientMessage, Decision, OutcomeBody, Point, Reply, RobotBody, ServerMessage,
-    TaskBody,
+    ClientMessage, Decision, OutcomeBody, Point, Reply, RobotBody, SceneState, ServerMessage,
+    TaskBody, UpdateBody,
 };
 use dcmrta_layout::{Cell, Layout};
 use futures_util::{SinkExt, StreamExt};
@@ -34,9 +38,8 @@ pub struct RemotePolicy {
     /// The `layout` field of every request, and for `direct` its width and height.
     layout: (String, Option<u32>, Option<u32>),
     runtime: tokio::runtime::Runtime,
-    /// The connection and the next sequence number. Decisions are sequential; the lock only
-    /// satisfies `Policy: Sync`.
-    socket: Mutex<(Socket, u64)>,
+    /// The connection. Decisions are sequential; the lock only satisfies `Policy: Sync`.
+    connection: Mutex<Connection>,
     /// With `dcmrta ab`: the experiment every request names instead of a policy.
     experiment: Option<String>,
     /// With `dcmrta ab`: the fleet id every request carries (the unit of `fleet` experiments).
@@ -46,6 +49,25 @@ pub struct RemotePolicy {
     /// Whether every request carries a seed from the run's policy stream: for a policy that
     /// draws randomness, and for every experiment (whose arms may).
     sends_seed: bool,
+}
+
+/// The socket, the next sequence number, and the scene the service holds as of the last
+/// decision (`None` before the first, or after an error).
+struct Connection {
+    socket: Socket,
+    next_seq: u64,
+    scene: Option<SceneState>,
+    /// Decisions asked for, and how many sent the whole scene.
+    asked: u64,
+    whole: u64,
+}
+
+/// The scene socket next to a `/v1/ws` URL; any other URL as given.
+fn scene_url(url: &str) -> String {
+    match url.strip_suffix('/').unwrap_or(url) {
+        u if u.ends_with("/v1/ws") => format!("{u}/scene"),
+        _ => url.to_owned(),
+    }
 }
 
 /// One decision the service made, as `dcmrta ab` needs it to report the outcome.
@@ -60,7 +82,8 @@ pub struct RemoteDecision {
 }
 
 impl RemotePolicy {
-    /// Connects to `url` (e.g. `ws://127.0.0.1:8080/v1/ws`) for policy `name` on `layout`.
+    /// Connects to the scene socket of `url` (e.g. `ws://127.0.0.1:8080/v1/ws`, which means
+    /// `…/v1/ws/scene`) for policy `name` on `layout`.
     /// `nav` must be what the service uses for that layout; `token` is sent as
     /// `Authorization: Bearer <token>` (for a service with a client token).
     pub fn connect(
@@ -97,7 +120,7 @@ impl RemotePolicy {
             .enable_all()
             .build()
             .map_err(|e| CliError::Usage(format!("cannot start the network runtime: {e}")))?;
-        let mut request = url
+        let mut request = scene_url(url)
             .into_client_request()
             .map_err(|e| CliError::Usage(format!("--server {url}: {e}")))?;
         if let Some(token) = token {
@@ -124,7 +147,13 @@ impl RemotePolicy {
             name: name.to_string(),
             layout: layout_field,
             runtime,
-            socket: Mutex::new((socket, 1)),
+            connection: Mutex::new(Connection {
+                socket,
+                next_seq: 1,
+                scene: None,
+                asked: 0,
+                whole: 0,
+            }),
             experiment: None,
             fleet: None,
             decisions: Mutex::new(Vec::new()),
@@ -151,6 +180,13 @@ impl RemotePolicy {
         Ok(policy)
     }
 
+    /// How many decisions were asked for, and how many of them sent the whole scene (the
+    /// others only what changed).
+    pub fn messages(&self) -> (u64, u64) {
+        let c = self.connection.lock().unwrap_or_else(|p| p.into_inner());
+        (c.asked, c.whole)
+    }
+
     /// The decisions made so far, in order.
     pub fn decisions(&self) -> Vec<RemoteDecision> {
         self.decisions.lock().unwrap_or_else(|p| p.into_inner()).clone()
@@ -164,8 +200,8 @@ impl RemotePolicy {
         outcomes: &[(String, f64)],
         window: usize,
     ) -> Result<(usize, usize), String> {
-        let mut guard = self.socket.lock().unwrap_or_else(|p| p.into_inner());
-        let (socket, next_seq) = &mut *guard;
+        let mut guard = self.connection.lock().unwrap_or_else(|p| p.into_inner());
+        let Connection { socket, next_seq, .. } = &mut *guard;
         let first_seq = *next_seq;
         *next_seq += outcomes.len() as u64;
         self.runtime.block_on(async {
@@ -270,7 +306,7 @@ impl Policy for RemotePolicy {
             return Err(PolicyError::EmptyQueue);
         }
         let free = request.free()?;
-        let robots = request
+        let robots: Vec<RobotBody> = request
             .robots
             .iter()
             .map(|r| RobotBody {
@@ -280,7 +316,7 @@ impl Policy for RemotePolicy {
                 destination: r.destination.map(point),
             })
             .collect();
-        let queue = request
+        let queue: Vec<TaskBody> = request
             .queue
             .iter()
             .map(|t| TaskBody {
@@ -289,46 +325,98 @@ impl Policy for RemotePolicy {
                 destination: point(t.destination),
             })
             .collect();
-        let mut guard = self.socket.lock().unwrap_or_else(|p| p.into_inner());
-        let (socket, next_seq) = &mut *guard;
-        let seq = *next_seq;
-        *next_seq += 1;
-        let (layout, width, height) = self.layout.clone();
-        let body = AllocateBody {
-            layout,
-            width,
-            height,
-            robots,
-            queue,
-            free_robot: free.id.into(),
-            policy: self.experiment.is_none().then(|| self.name.clone()),
-            experiment: self.experiment.clone(),
-            fleet: self.fleet.clone(),
-            // The simulator's clock: switchback experiments cut their windows from it.
-            time_s: Some(request.time),
-            // JSON numbers above 2^53 lose precision; keep the seed exact.
-            seed: self.sends_seed.then(|| rng.next_u64() >> 11),
+        let mut guard = self.connection.lock().unwrap_or_else(|p| p.into_inner());
+        let connection = &mut *guard;
+        let seq = connection.next_seq;
+        connection.next_seq += 1;
+        let time_s = request.time;
+        // JSON numbers above 2^53 lose precision; keep the seed exact.
+        let seed = self.sends_seed.then(|| rng.next_u64() >> 11);
+        // What changed, when the scene's rules reproduce the rest; else the whole scene (a
+        // seed always opens one: the scene's first decision draws from it).
+        let delta = match (&connection.scene, seed) {
+            (Some(scene), None) => scene.delta(time_s, &robots, &queue).and_then(|d| {
+                let next = scene.apply(time_s, d.as_ref()).ok()?;
+                Some((d, next))
+            }),
+            _ => None,
         };
-        let message = ClientMessage::Allocate { seq, body: Box::new(body) };
-        let decision = match self.ask(&message, socket).map_err(PolicyError::Failed)? {
-            Reply::Decision(d) => d,
-            Reply::Error { problem } => {
-                return Err(PolicyError::Failed(format!(
-                    "the service refused the decision: {}",
-                    problem.detail
-                )));
-            }
-            Reply::Outcome(_) => {
-                return Err(PolicyError::Failed(
-                    "the service answered a decision with an outcome".to_owned(),
-                ));
+        let (body, before) = match delta {
+            Some((d, next)) => (
+                UpdateBody {
+                    layout: None,
+                    width: None,
+                    height: None,
+                    policy: None,
+                    experiment: None,
+                    fleet: None,
+                    seed: None,
+                    time_s,
+                    robots: d.robots,
+                    queue: d.queue,
+                    removed_robots: d.removed_robots,
+                    removed_tasks: d.removed_tasks,
+                    free_robot: free.id.into(),
+                },
+                next,
+            ),
+            None => {
+                connection.whole += 1;
+                let (layout, width, height) = self.layout.clone();
+                let before = SceneState::open(time_s, &robots, &queue);
+                let body = UpdateBody {
+                    layout: Some(layout),
+                    width,
+                    height,
+                    policy: self.experiment.is_none().then(|| self.name.clone()),
+                    experiment: self.experiment.clone(),
+                    fleet: self.fleet.clone(),
+                    seed,
+                    // The simulator's clock: switchback experiments cut their windows from it.
+                    time_s,
+                    robots,
+                    queue,
+                    removed_robots: Vec::new(),
+                    removed_tasks: Vec::new(),
+                    free_robot: free.id.into(),
+                };
+                (body, before)
             }
         };
+        connection.scene = None;
+        connection.asked += 1;
+        let message = ClientMessage::Update { seq, body: Box::new(body) };
+        let decision =
+            match self.ask(&message, &mut connection.socket).map_err(PolicyError::Failed)? {
+                Reply::Decision(d) => d,
+                Reply::Error { problem } => {
+                    return Err(PolicyError::Failed(format!(
+                        "the service refused the decision: {}",
+                        problem.detail
+                    )));
+                }
+                Reply::Outcome(_) => {
+                    return Err(PolicyError::Failed(
+                        "the service answered a decision with an outcome".to_owned(),
+                    ));
+                }
+            };
         let task_id = decision.task_id;
         let index = request.queue.iter().position(|t| t.id == task_id).ok_or_else(|| {
             PolicyError::Failed(format!("the service chose task {task_id}, which is not queued"))
         })?;
         let scores = scores(request, &decision);
+        // The scene the service now holds: the decision's robot busy at the drop for k + l.
+        if let Some(d) = decision.distances.iter().find(|d| d.task_id == task_id) {
+            let mut after = before;
+            after.decided(
+                request.free_robot,
+                task_id,
+                point(request.queue[index].destination),
+                d.k + d.l,
+            );
+            connection.scene = Some(after);
+        }
         let arm = decision.arm.unwrap_or(decision.policy);
         self.decisions.lock().unwrap_or_else(|p| p.into_inner()).push(RemoteDecision {
             id: decision.decision_id,

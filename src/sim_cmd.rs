@@ -162,6 +162,7 @@ pub fn run(a: &SimArgs) -> Result<(), CliError> {
         }
         resolve::Navigation::Metric(_) => {}
     }
+    let mut remote = None;
     let allocator = match &a.server {
         Some(_) if OracleRollout::is_named(&a.policy) => {
             return Err(CliError::Usage(format!(
@@ -173,13 +174,15 @@ pub fn run(a: &SimArgs) -> Result<(), CliError> {
         // Check the name here too, so a typo fails before connecting.
         Some(url) => {
             resolve::policy(&a.policy)?;
-            resolve::Allocator::Policy(Arc::new(crate::remote::RemotePolicy::connect(
+            let policy = Arc::new(crate::remote::RemotePolicy::connect(
                 url,
                 a.token.as_deref(),
                 &a.policy,
                 &layout,
                 &a.nav,
-            )?))
+            )?);
+            remote = Some(Arc::clone(&policy));
+            resolve::Allocator::Policy(policy)
         }
         None => resolve::allocator(&a.policy)?,
     };
@@ -214,6 +217,13 @@ pub fn run(a: &SimArgs) -> Result<(), CliError> {
     let start = Instant::now();
     let report = nav.run(&layout, &allocator, &tasks, &config, Some(&mut watch))?;
     let wall_time_s = start.elapsed().as_secs_f64();
+    if let Some(remote) = &remote {
+        let (decisions, whole) = remote.messages();
+        eprintln!(
+            "over the service's scene socket: {decisions} decisions, {whole} of them sent with \
+             the whole scene"
+        );
+    }
     if let (Some(path), Some(mut w)) = (&a.decisions, watch.log.take()) {
         if let Some(e) = watch.log_error.take() {
             return Err(CliError::io(path)(e));

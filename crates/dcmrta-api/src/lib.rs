@@ -22,6 +22,7 @@ pub mod layout;
 pub mod outcome;
 pub mod policy;
 pub mod problem;
+pub mod scene;
 pub mod ws;
 
 pub use allocate::{
@@ -40,4 +41,5 @@ pub use layout::{LayoutDetail, LayoutInfo, LayoutList};
 pub use outcome::{Outcome, OutcomeBody, RecordedOutcome};
 pub use policy::{OnnxModel, PolicyInfo, PolicyList, PolicyUpload, PolicyVersion};
 pub use problem::{PROBLEM_JSON, PROBLEM_PATH, Problem, ProblemKind, ProblemType};
-pub use ws::{ClientMessage, MessageError, Reply, ServerMessage};
+pub use scene::{DeltaRef, SceneDelta, SceneError, SceneState};
+pub use ws::{ClientMessage, MessageError, Reply, ServerMessage, UpdateBody};

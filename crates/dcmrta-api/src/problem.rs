@@ -78,6 +78,10 @@ pub enum ProblemKind {
     NotEnoughTasks,
     /// The free robot is not among the request's robots.
     UnknownRobot,
+    /// A scene update removes a task that is not in the session's queue.
+    UnknownTask,
+    /// A scene update continues a scene the WebSocket session has not opened.
+    NoScene,
     /// A robot or task id appears more than once in a request.
     DuplicateId,
     /// An id is out of range: robot ids fit in 32 bits, task ids in 2^53 - 1.
@@ -149,7 +153,7 @@ pub enum ProblemKind {
 
 impl ProblemKind {
     /// Every kind, by status.
-    pub const ALL: [ProblemKind; 48] = [
+    pub const ALL: [ProblemKind; 50] = [
         ProblemKind::MalformedJson,
         ProblemKind::LayoutSyntax,
         ProblemKind::Unauthorized,
@@ -165,6 +169,8 @@ impl ProblemKind {
         ProblemKind::NoFreeRobot,
         ProblemKind::NotEnoughTasks,
         ProblemKind::UnknownRobot,
+        ProblemKind::UnknownTask,
+        ProblemKind::NoScene,
         ProblemKind::DuplicateId,
         ProblemKind::InvalidId,
         ProblemKind::InvalidNumber,
@@ -218,6 +224,8 @@ impl ProblemKind {
             ProblemKind::NoFreeRobot => "no-free-robot",
             ProblemKind::NotEnoughTasks => "not-enough-tasks",
             ProblemKind::UnknownRobot => "unknown-robot",
+            ProblemKind::UnknownTask => "unknown-task",
+            ProblemKind::NoScene => "no-scene",
             ProblemKind::DuplicateId => "duplicate-id",
             ProblemKind::InvalidId => "invalid-id",
             ProblemKind::InvalidNumber => "invalid-number",
@@ -272,6 +280,8 @@ impl ProblemKind {
             ProblemKind::NoFreeRobot => 422,
             ProblemKind::NotEnoughTasks => 422,
             ProblemKind::UnknownRobot => 422,
+            ProblemKind::UnknownTask => 422,
+            ProblemKind::NoScene => 422,
             ProblemKind::DuplicateId => 422,
             ProblemKind::InvalidId => 422,
             ProblemKind::InvalidNumber => 422,
@@ -326,6 +336,8 @@ impl ProblemKind {
             ProblemKind::NoFreeRobot => "No free robot",
             ProblemKind::NotEnoughTasks => "Not enough tasks",
             ProblemKind::UnknownRobot => "Unknown robot",
+            ProblemKind::UnknownTask => "Unknown task",
+            ProblemKind::NoScene => "No scene",
             ProblemKind::DuplicateId => "Duplicate id",
             ProblemKind::InvalidId => "Invalid id",
             ProblemKind::InvalidNumber => "Invalid number",
@@ -400,6 +412,14 @@ impl ProblemKind {
                 "A batch request has more free robots than queued tasks; a task is never assigned twice."
             }
             ProblemKind::UnknownRobot => "The free robot is not among the request's robots.",
+            ProblemKind::UnknownTask => {
+                "A scene update removes a task that is not in the session's queue."
+            }
+            ProblemKind::NoScene => {
+                "A scene update (`GET /v1/ws/scene`) continues a scene the session has not \
+                 opened: the first update names the layout and a policy or experiment and \
+                 carries the whole fleet and queue."
+            }
             ProblemKind::DuplicateId => "A robot or task id appears more than once in a request.",
             ProblemKind::InvalidId => {
                 "An id is out of range: robot ids fit in 32 bits, task ids in 2^53 - 1."

@@ -4,7 +4,9 @@
 //!
 //! - `{"seq": n, "type": "allocate", ...AllocateBody}`: one decision, as `POST /v1/allocate`;
 //! - `{"seq": n, "type": "outcome", "decision_id": id, ...OutcomeBody}`: an outcome, as
-//!   `POST /v1/decisions/{id}/outcome`.
+//!   `POST /v1/decisions/{id}/outcome`;
+//! - `{"seq": n, "type": "update", ...UpdateBody}` (only on `GET /v1/ws/scene`): what changed
+//!   in the session's scene since its last decision, and the robot now free.
 //!
 //! The server answers each with a [`ServerMessage`] carrying the same `seq`:
 //! `{"seq": n, "type": "decision", ...Decision}`, `{"seq": n, "type": "outcome", ...Outcome,
@@ -12,6 +14,8 @@
 //! the message was too broken to read it).
 
 use serde::{Deserialize, Serialize, Serializer};
+
+use utoipa::ToSchema;
 
 use crate::allocate::{AllocateBody, Decision, RobotBody, TaskBody};
 use crate::outcome::{OutcomeBody, RecordedOutcome};
@@ -27,6 +31,13 @@ pub enum ClientMessage {
         /// The allocation request.
         body: Box<AllocateBody>,
     },
+    /// `{"seq": n, "type": "update", ...UpdateBody}`.
+    Update {
+        /// Sequence number, echoed in the answer.
+        seq: u64,
+        /// What changed, and the free robot.
+        body: Box<UpdateBody>,
+    },
     /// `{"seq": n, "type": "outcome", "decision_id": id, ...OutcomeBody}`.
     Outcome {
         /// Sequence number, echoed in the answer.
@@ -36,6 +47,64 @@ pub enum ClientMessage {
         /// The outcome.
         body: OutcomeBody,
     },
+}
+
+/// `{"type": "update"}` on `GET /v1/ws/scene`: the session keeps a scene (layout, policy or
+/// experiment, robots and queue) between messages, so each decision sends only what changed.
+///
+/// The update that names a `layout` opens the scene (or replaces it): it carries the whole fleet
+/// and queue and the scene's `policy` or `experiment`, `fleet` and `seed`. Later updates carry
+/// none of these; they name the robots whose state the client knows to differ from the scene's
+/// (added or replaced by id), the tasks newly queued (added, or replaced by id), and the ids that
+/// left. Between updates the scene follows its own plan: every robot's remaining time falls by
+/// the time elapsed (`time_s` is required and never decreases; not below 0), and a decision
+/// takes its task out of the queue and marks its robot busy at the task's drop for the travel
+/// it takes (as the simulator's dispatcher does). An update answered with an error changes
+/// nothing.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct UpdateBody {
+    /// Opens the scene: `direct`, a built-in layout or a registered layout.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub layout: Option<String>,
+    /// Width of the `direct` layout; only with `layout`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub width: Option<u32>,
+    /// Height of the `direct` layout; only with `layout`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub height: Option<u32>,
+    /// The scene's policy; only with `layout` (exactly one of `policy` and `experiment`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub policy: Option<String>,
+    /// The scene's experiment; only with `layout`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub experiment: Option<String>,
+    /// The scene's fleet id; only with `layout`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fleet: Option<String>,
+    /// Seed of the `random` policy; only with `layout`. The scene's k-th decision (from 0)
+    /// draws from `seed + k`; without it a fresh seed is drawn when the scene opens.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    /// The fleet's clock at this event, seconds: finite, 0 to 10^11, never less than the
+    /// previous update's.
+    pub time_s: f64,
+    /// Robots added or replaced (by id), remaining times counted from `time_s`; with
+    /// `layout`, every robot.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub robots: Vec<RobotBody>,
+    /// Tasks added to the queue or replaced (by id; new ones at the end); with `layout`, the
+    /// whole queue, oldest first.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub queue: Vec<TaskBody>,
+    /// Ids of robots that left the fleet.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub removed_robots: Vec<u64>,
+    /// Ids of tasks that left the queue without a decision of this scene.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub removed_tasks: Vec<u64>,
+    /// Id of the free robot to decide for.
+    pub free_robot: u64,
 }
 
 /// A message that cannot be read, with the `seq` to answer it under (when it could be found).
@@ -54,6 +123,7 @@ pub struct MessageError {
 #[serde(rename_all = "lowercase")]
 enum ClientType {
     Allocate,
+    Update,
     Outcome,
 }
 
@@ -78,6 +148,8 @@ struct RawMessage {
     fleet: Option<String>,
     time_s: Option<f64>,
     seed: Option<u64>,
+    removed_robots: Option<Vec<u64>>,
+    removed_tasks: Option<Vec<u64>>,
     decision_id: Option<String>,
     ttd: Option<f64>,
     completion_s: Option<f64>,
@@ -133,6 +205,8 @@ impl ClientMessage {
             None => Err(missing(seq, "type")),
             Some(ClientType::Allocate) => {
                 let extra = [
+                    ("removed_robots", raw.removed_robots.is_some()),
+                    ("removed_tasks", raw.removed_tasks.is_some()),
                     ("decision_id", raw.decision_id.is_some()),
                     ("ttd", raw.ttd.is_some()),
                     ("completion_s", raw.completion_s.is_some()),
@@ -155,6 +229,32 @@ impl ClientMessage {
                 };
                 Ok(ClientMessage::Allocate { seq, body: Box::new(body) })
             }
+            Some(ClientType::Update) => {
+                let extra = [
+                    ("decision_id", raw.decision_id.is_some()),
+                    ("ttd", raw.ttd.is_some()),
+                    ("completion_s", raw.completion_s.is_some()),
+                ];
+                if let Some(e) = misplaced(&extra, "update") {
+                    return Err(e);
+                }
+                let body = UpdateBody {
+                    layout: raw.layout,
+                    width: raw.width,
+                    height: raw.height,
+                    policy: raw.policy,
+                    experiment: raw.experiment,
+                    fleet: raw.fleet,
+                    seed: raw.seed,
+                    time_s: raw.time_s.ok_or_else(|| missing(seq, "time_s"))?,
+                    robots: raw.robots.unwrap_or_default(),
+                    queue: raw.queue.unwrap_or_default(),
+                    removed_robots: raw.removed_robots.unwrap_or_default(),
+                    removed_tasks: raw.removed_tasks.unwrap_or_default(),
+                    free_robot: raw.free_robot.ok_or_else(|| missing(seq, "free_robot"))?,
+                };
+                Ok(ClientMessage::Update { seq, body: Box::new(body) })
+            }
             Some(ClientType::Outcome) => {
                 let extra = [
                     ("layout", raw.layout.is_some()),
@@ -168,6 +268,8 @@ impl ClientMessage {
                     ("fleet", raw.fleet.is_some()),
                     ("time_s", raw.time_s.is_some()),
                     ("seed", raw.seed.is_some()),
+                    ("removed_robots", raw.removed_robots.is_some()),
+                    ("removed_tasks", raw.removed_tasks.is_some()),
                 ];
                 if let Some(e) = misplaced(&extra, "outcome") {
                     return Err(e);
@@ -187,7 +289,9 @@ impl ClientMessage {
     /// The message's sequence number.
     pub fn seq(&self) -> u64 {
         match self {
-            ClientMessage::Allocate { seq, .. } | ClientMessage::Outcome { seq, .. } => *seq,
+            ClientMessage::Allocate { seq, .. }
+            | ClientMessage::Update { seq, .. }
+            | ClientMessage::Outcome { seq, .. } => *seq,
         }
     }
 }
@@ -209,6 +313,10 @@ impl Serialize for ClientMessage {
         match self {
             ClientMessage::Allocate { seq, body } => {
                 Tagged { seq: *seq, kind: "allocate", decision_id: None, body: body.as_ref() }
+                    .serialize(serializer)
+            }
+            ClientMessage::Update { seq, body } => {
+                Tagged { seq: *seq, kind: "update", decision_id: None, body: body.as_ref() }
                     .serialize(serializer)
             }
             ClientMessage::Outcome { seq, decision_id, body } => {
@@ -278,6 +386,24 @@ mod tests {
     fn client_messages_round_trip() {
         let messages = [
             ClientMessage::Allocate { seq: 4, body: Box::new(body()) },
+            ClientMessage::Update {
+                seq: 6,
+                body: Box::new(UpdateBody {
+                    layout: None,
+                    width: None,
+                    height: None,
+                    policy: None,
+                    experiment: None,
+                    fleet: None,
+                    seed: None,
+                    time_s: 4.0,
+                    robots: body().robots,
+                    queue: Vec::new(),
+                    removed_robots: vec![2],
+                    removed_tasks: vec![8, 9],
+                    free_robot: 1,
+                }),
+            },
             ClientMessage::Outcome {
                 seq: 5,
                 decision_id: "d".to_owned(),
@@ -312,6 +438,30 @@ mod tests {
                 "`layout` in an `outcome`",
             ),
             (r#"{"seq":1,"seq":2}"#, None, ProblemKind::InvalidBody, "duplicate field"),
+            (
+                r#"{"seq":4,"type":"update","free_robot":1}"#,
+                Some(4),
+                ProblemKind::InvalidBody,
+                "time_s",
+            ),
+            (
+                r#"{"seq":4,"type":"update","time_s":1}"#,
+                Some(4),
+                ProblemKind::InvalidBody,
+                "free_robot",
+            ),
+            (
+                r#"{"seq":4,"type":"update","time_s":1,"free_robot":1,"ttd":2}"#,
+                Some(4),
+                ProblemKind::InvalidBody,
+                "`ttd` in an `update`",
+            ),
+            (
+                r#"{"seq":4,"type":"allocate","removed_tasks":[1]}"#,
+                Some(4),
+                ProblemKind::InvalidBody,
+                "`removed_tasks` in an `allocate`",
+            ),
         ];
         for (text, seq, kind, words) in cases {
             let e = ClientMessage::parse(text).unwrap_err();

@@ -49,7 +49,7 @@ pub struct Scene {
 }
 
 /// A seed from the operating system's randomness (through a v4 UUID).
-fn fresh_seed() -> u64 {
+pub(crate) fn fresh_seed() -> u64 {
     let bytes = uuid::Uuid::new_v4().into_bytes();
     u64::from_le_bytes([
         bytes[0], bytes[1], bytes[2], bytes[3], bytes[4], bytes[5], bytes[6], bytes[7],
@@ -418,7 +418,7 @@ fn unreachable_input<T>() -> Result<T, ApiError> {
 /// service sheds load rather than queueing it. Taken before the request is parsed, so
 /// everything a request costs (building a generated layout, distance fields, the policy)
 /// counts against `--max-in-flight`.
-fn permit(state: &AppState) -> Result<tokio::sync::OwnedSemaphorePermit, ApiError> {
+pub(crate) fn permit(state: &AppState) -> Result<tokio::sync::OwnedSemaphorePermit, ApiError> {
     Arc::clone(&state.in_flight).try_acquire_owned().map_err(|_| {
         ApiError::Overloaded(format!(
             "{} decisions are already in flight; retry shortly",
@@ -432,24 +432,40 @@ pub async fn allocate_one(state: &AppState, body: &AllocateBody) -> Result<Decis
     let permit = permit(state)?;
     let scene = Scene::parse(state, body.scene(), 1).await?;
     let free = scene.robot_index(body.free_robot)?;
-    let mut decisions = decide_blocking(state, permit, scene, vec![free]).await?;
-    decisions.pop().ok_or_else(|| ApiError::Internal("no decision was made".to_owned()))
+    decide_one(state, permit, scene, free).await.map(|(decision, _)| decision)
+}
+
+/// The decision for the robot at `free`, logged, and the scene after it (its task taken, its
+/// robot busy).
+pub(crate) async fn decide_one(
+    state: &AppState,
+    permit: tokio::sync::OwnedSemaphorePermit,
+    scene: Scene,
+    free: usize,
+) -> Result<(Decision, Scene), ApiError> {
+    let (mut decisions, scene) = decide_blocking(state, permit, scene, vec![free]).await?;
+    let decision =
+        decisions.pop().ok_or_else(|| ApiError::Internal("no decision was made".to_owned()))?;
+    Ok((decision, scene))
 }
 
 /// Makes the decisions for the robots at `order`, in order ([`decide_all`]), and logs them
-/// before they are answered.
+/// before they are answered; the scene after them.
 async fn decide_blocking(
     state: &AppState,
     permit: tokio::sync::OwnedSemaphorePermit,
     scene: Scene,
     order: Vec<usize>,
-) -> Result<Vec<Decision>, ApiError> {
-    let made = decide_all(state, permit, scene, order).await?;
+) -> Result<(Vec<Decision>, Scene), ApiError> {
+    let (made, scene) = decide_all(state, permit, scene, order).await?;
     let (decisions, rows): (Vec<Decision>, Vec<DecisionRow>) = made.into_iter().unzip();
     // Answered only once logged as the log's mode promises (buffered, or committed).
     state.log.commit(rows).await?;
-    Ok(decisions)
+    Ok((decisions, scene))
 }
+
+/// Decisions with their log records, and the scene after them.
+type Made = (Vec<(Decision, DecisionRow)>, Scene);
 
 /// The decisions for the robots at `order` with their log records, not yet logged. Cheap ones
 /// ([`Scene::is_cheap`]) are made here; the others on the blocking pool: a distance field not
@@ -465,16 +481,17 @@ async fn decide_all(
     permit: tokio::sync::OwnedSemaphorePermit,
     mut scene: Scene,
     order: Vec<usize>,
-) -> Result<Vec<(Decision, DecisionRow)>, ApiError> {
+) -> Result<Made, ApiError> {
     if scene.is_cheap() {
         // Every distance is a cache lookup: microseconds, cheaper than the two thread
         // hand-offs of the blocking pool (which dominate a round trip on a small VM).
         let _permit = permit;
         let mut rng = ChaCha8Rng::seed_from_u64(scene.seed.unwrap_or(0));
-        return order
+        let made = order
             .into_iter()
             .map(|free| scene.decide(state, free, &mut rng, &|| false))
-            .collect();
+            .collect::<Result<_, _>>()?;
+        return Ok((made, scene));
     }
     let timeout = state.limits.decision_timeout;
     let cancelled = Arc::new(AtomicBool::new(false));
@@ -505,7 +522,7 @@ async fn decide_all(
                 }
                 decisions.push(scene.decide(&state, free, &mut rng, &stop)?);
             }
-            Ok(decisions)
+            Ok((decisions, scene))
         })
     };
     // Set on every way out of here, a timeout or the client going away (the future dropped).
@@ -567,7 +584,7 @@ pub async fn allocate_batch(state: &AppState, body: &BatchBody) -> Result<BatchD
             ),
         ));
     }
-    let decisions = decide_blocking(state, permit, scene, order).await?;
+    let (decisions, _) = decide_blocking(state, permit, scene, order).await?;
     Ok(BatchDecision { decisions })
 }
 

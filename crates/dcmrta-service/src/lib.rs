@@ -28,6 +28,7 @@ pub mod server;
 pub mod state;
 pub mod telemetry;
 pub mod ws;
+pub mod ws_scene;
 
 #[cfg(test)]
 mod tests;

@@ -12,7 +12,7 @@ use dcmrta_api::{
     Experiment, ExperimentList, Health, LayoutDetail, LayoutInfo, LayoutList, LogStats,
     NewExperiment, OnnxModel, Outcome, OutcomeBody, PROBLEM_JSON, Point, PolicyInfo, PolicyList,
     PolicyUpload, PolicyVersion, Problem, ProblemType, Ready, Report, RobotBody, Score, TaskBody,
-    Unit,
+    Unit, UpdateBody,
 };
 
 /// The API description.
@@ -35,6 +35,7 @@ use dcmrta_api::{
         super::policy_routes::put,
         super::policy_routes::delete,
         super::ws::handler,
+        super::ws::scene_handler,
         super::experiment_routes::create,
         super::experiment_routes::list,
         super::experiment_routes::get,
@@ -51,7 +52,7 @@ use dcmrta_api::{
         AllocateBody, BatchBody, Decision, BatchDecision, Score, Distance, Point, RobotBody,
         TaskBody, Problem, LayoutInfo, LayoutDetail, LayoutList, Health, LogStats, Ready,
         NewExperiment, Arm, Unit, Experiment, ExperimentList, Report, ArmReport, Comparison,
-        OutcomeBody, Outcome, PolicyList, PolicyInfo, PolicyVersion, PolicyUpload, OnnxModel, ProblemType
+        UpdateBody, OutcomeBody, Outcome, PolicyList, PolicyInfo, PolicyVersion, PolicyUpload, OnnxModel, ProblemType
     )),
     modifiers(&BearerTokens, &BodyTimeouts, &ProblemResponses)
 )]
@@ -80,6 +81,7 @@ pub const PROBLEMS: &[(&str, &[&[ProblemKind]])] = &[
     ("allocate", &[ALLOCATE]),
     ("allocateBatch", &[ALLOCATE, BATCH_ONLY]),
     ("websocket", &[&[Unauthorized, TooManySessions]]),
+    ("websocketScene", &[&[Unauthorized, TooManySessions]]),
     (
         "postOutcome",
         &[&[

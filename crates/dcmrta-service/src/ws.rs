@@ -18,6 +18,11 @@
 //! `max_ws_sessions` sessions are open at once; an upgrade beyond that is answered 503
 //! (`too-many-sessions`) without upgrading.
 //!
+//! `GET /v1/ws/scene` is the same session keeping a scene ([`super::ws_scene`]): it also
+//! takes `update` messages, which carry only what changed since the last decision. Its
+//! messages are answered one at a time, in order (each update builds on the scene the one
+//! before it left).
+//!
 //! [`session`] is written over any `Sink`/`Stream` of [`Frame`]s, so it is unit-tested with
 //! channels; [`handler`] adapts axum's WebSocket to it.
 
@@ -38,7 +43,28 @@ use dcmrta_api::{ClientMessage, RecordedOutcome, Reply, ServerMessage};
 use super::allocate::allocate_one;
 use super::outcomes;
 use super::problem::ApiError;
+use super::ws_scene::{self, SessionScene};
 use crate::state::AppState;
+
+/// The scene of a `/v1/ws/scene` session. Its messages are answered one at a time, so the
+/// lock is never contended; it is held only to take the scene out and put it back.
+type SceneSlot = Arc<std::sync::Mutex<Option<SessionScene>>>;
+
+/// Where a session's `update` messages go.
+#[derive(Clone)]
+pub enum Mode {
+    /// `GET /v1/ws`: no scene; up to the window of messages at once.
+    Stateless,
+    /// `GET /v1/ws/scene`: the session's scene; one message at a time.
+    Scene(SceneSlot),
+}
+
+impl Mode {
+    /// A scene session with no scene yet.
+    pub fn scene() -> Mode {
+        Mode::Scene(SceneSlot::default())
+    }
+}
 
 /// A WebSocket frame, as far as the session cares.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -59,10 +85,32 @@ pub enum Frame {
 
 /// Answers one text message: parsed in one typed pass ([`ClientMessage::parse`]), answered
 /// with a [`ServerMessage`].
-pub async fn answer(state: &AppState, text: &str) -> String {
+pub async fn answer(state: &AppState, text: &str, mode: &Mode) -> String {
     let (seq, reply) = match ClientMessage::parse(text) {
         Ok(ClientMessage::Allocate { seq, body }) => {
             (Some(seq), allocate_one(state, &body).await.map(Reply::Decision))
+        }
+        Ok(ClientMessage::Update { seq, body }) => {
+            let reply = match mode {
+                Mode::Stateless => Err(ApiError::InvalidBody(
+                    "`update` messages edit a session's scene: open the WebSocket at \
+                     /v1/ws/scene"
+                        .to_owned(),
+                )),
+                Mode::Scene(slot) => {
+                    let current = slot.lock().map(|mut s| s.take()).unwrap_or_default();
+                    let made = ws_scene::update(state, current.as_ref(), &body).await;
+                    let (reply, kept) = match made {
+                        Ok((decision, next)) => (Ok(Reply::Decision(decision)), Some(next)),
+                        Err(e) => (Err(e), current),
+                    };
+                    if let Ok(mut s) = slot.lock() {
+                        *s = kept;
+                    }
+                    reply
+                }
+            };
+            (Some(seq), reply)
         }
         Ok(ClientMessage::Outcome { seq, decision_id, body }) => (
             Some(seq),
@@ -92,11 +140,12 @@ type Answering = Pin<Box<dyn Future<Output = String> + Send>>;
 /// The answer to `text`: worked on inline when nothing else is in flight, else on a task of
 /// its own (another core may take it). A spawned answer that panics is answered with a
 /// problem, without the message's `seq` (it is not known here), and the session goes on.
-fn answering(state: AppState, text: String, inline: bool) -> Answering {
+fn answering(state: AppState, text: String, inline: bool, mode: &Mode) -> Answering {
+    let mode = mode.clone();
     if inline {
-        return Box::pin(async move { answer(&state, &text).await });
+        return Box::pin(async move { answer(&state, &text, &mode).await });
     }
-    let task = tokio::spawn(async move { answer(&state, &text).await });
+    let task = tokio::spawn(async move { answer(&state, &text, &mode).await });
     Box::pin(async move {
         task.await.unwrap_or_else(|e| {
             let problem = ApiError::Internal(format!("the answer failed: {e}")).problem();
@@ -105,11 +154,13 @@ fn answering(state: AppState, text: String, inline: bool) -> Answering {
     })
 }
 
-/// Runs one session until the peer closes, the stream ends, or a ping goes unanswered.
+/// Runs one session until the peer closes, the stream ends, or a ping goes unanswered. A
+/// scene session works on one message at a time whatever `window` says.
 pub async fn session<S, R, E>(
     state: AppState,
     mut sink: S,
     mut stream: R,
+    mode: Mode,
     window: usize,
     ping_interval: Duration,
 ) where
@@ -117,6 +168,10 @@ pub async fn session<S, R, E>(
     R: Stream<Item = Result<Frame, E>> + Unpin,
 {
     let (_open, mut stopping) = state.drain.session();
+    let window = match mode {
+        Mode::Stateless => window.max(1),
+        Mode::Scene(_) => 1,
+    };
     let mut in_flight = FuturesUnordered::<Answering>::new();
     let mut ping = tokio::time::interval(ping_interval);
     ping.reset();
@@ -138,11 +193,11 @@ pub async fn session<S, R, E>(
                     return;
                 }
             }
-            frame = stream.next(), if reading && in_flight.len() < window.max(1) => {
+            frame = stream.next(), if reading && in_flight.len() < window => {
                 match frame {
                     Some(Ok(Frame::Text(text))) => {
                         let inline = in_flight.is_empty();
-                        in_flight.push(answering(state.clone(), text, inline));
+                        in_flight.push(answering(state.clone(), text, inline, &mode));
                     }
                     Some(Ok(Frame::Binary(_))) => {
                         let e = ApiError::InvalidBody("binary messages are not accepted; send JSON text".to_owned());
@@ -174,7 +229,10 @@ pub async fn session<S, R, E>(
 /// The routes of this module: the client token when the server has one.
 pub fn router(state: &AppState) -> axum::Router<AppState> {
     let client = axum::middleware::from_fn_with_state(state.clone(), super::auth::client);
-    axum::Router::new().route("/v1/ws", axum::routing::get(handler)).layer(client)
+    axum::Router::new()
+        .route("/v1/ws", axum::routing::get(handler))
+        .route("/v1/ws/scene", axum::routing::get(scene_handler))
+        .layer(client)
 }
 
 /// Allocation over a WebSocket (see the module documentation for the messages).
@@ -188,6 +246,24 @@ pub fn router(state: &AppState) -> axum::Router<AppState> {
     )
 )]
 pub async fn handler(State(state): State<AppState>, upgrade: WebSocketUpgrade) -> Response {
+    upgrade_to(state, upgrade, Mode::Stateless)
+}
+
+/// Allocation over a WebSocket that keeps a scene (see the module documentation).
+#[utoipa::path(
+    get, path = "/v1/ws/scene", operation_id = "websocketScene", tag = "allocation",
+    description = "Upgrade to a WebSocket that keeps a scene between messages, answered one at a time and in order. Besides the messages of /v1/ws it takes {\"seq\": n, \"type\": \"update\", ...UpdateBody}: the first update names the layout and the policy or experiment and carries every robot and the whole queue; later ones carry only the robots and tasks that changed or left, the clock time_s and the free robot. Between updates every robot's remaining time falls by the time elapsed, and each decision takes its task out of the queue and marks its robot busy at the drop. Each update is answered like an allocate message; one answered with an error changes nothing.",
+    security((), ("client_token" = [])),
+    responses(
+        (status = 101, description = "Switching to the WebSocket protocol"),
+        (status = 400, description = "Not a WebSocket upgrade request"),
+    )
+)]
+pub async fn scene_handler(State(state): State<AppState>, upgrade: WebSocketUpgrade) -> Response {
+    upgrade_to(state, upgrade, Mode::scene())
+}
+
+fn upgrade_to(state: AppState, upgrade: WebSocketUpgrade, mode: Mode) -> Response {
     // The slot is taken before upgrading, so a burst of upgrades cannot overshoot the limit;
     // it is given back when the session ends (or when the upgrade never completes).
     let Ok(slot) = Arc::clone(&state.ws_sessions).try_acquire_owned() else {
@@ -208,7 +284,7 @@ pub async fn handler(State(state): State<AppState>, upgrade: WebSocketUpgrade) -
         .read_buffer_size(WS_BUFFER_BYTES)
         .write_buffer_size(WS_BUFFER_BYTES)
         .on_upgrade(move |socket| async move {
-            run(state, socket, window, ping).await;
+            run(state, socket, mode, window, ping).await;
             drop(slot);
         })
 }
@@ -217,7 +293,7 @@ pub async fn handler(State(state): State<AppState>, upgrade: WebSocketUpgrade) -
 /// and tasks) fits in one read.
 const WS_BUFFER_BYTES: usize = 8 << 10;
 
-async fn run(state: AppState, socket: WebSocket, window: usize, ping: Duration) {
+async fn run(state: AppState, socket: WebSocket, mode: Mode, window: usize, ping: Duration) {
     let metrics = Arc::clone(&state.metrics);
     let _open = metrics.ws_session();
     let (sink, stream) = socket.split();
@@ -243,5 +319,5 @@ async fn run(state: AppState, socket: WebSocket, window: usize, ping: Duration) 
             Message::Close(_) => Frame::Close,
         })
     });
-    session(state, Box::pin(sink), stream, window, ping).await;
+    session(state, Box::pin(sink), stream, mode, window, ping).await;
 }

@@ -69,10 +69,10 @@ fn sim_over_websocket_equals_in_process() {
     let dir = temp_dir("sim-parity");
     let server = Server::start(&sqlite_url(&dir), &[]);
     let url = server.ws_url();
-    let run = |args: &[&str]| -> Value {
+    let run = |args: &[&str]| -> (Value, String) {
         let o = Command::new(env!("CARGO_BIN_EXE_dcmrta")).args(args).output().unwrap();
         assert!(o.status.success(), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
-        report(&o)
+        (report(&o), String::from_utf8_lossy(&o.stderr).into_owned())
     };
     let cases: [&[&str]; 7] = [
         &["--layout", "A", "--nav", "astar", "--policy", "mpdm"],
@@ -88,9 +88,14 @@ fn sim_over_websocket_equals_in_process() {
         local.extend_from_slice(case);
         let mut remote = local.clone();
         remote.extend(["--server", url.as_str()]);
-        let (a, b) = (run(&local), run(&remote));
+        let ((a, _), (b, said)) = (run(&local), run(&remote));
         assert_eq!(a, b, "{case:?}");
         assert_eq!(a["decisions"], 80);
+        // On a grid with A* or the direct metric the simulator follows the scene's plan, so
+        // only the first decision sends the whole scene; ORCA's robots free at other times
+        // than planned are sent as they are.
+        let whole = if case.contains(&"orca") { "" } else { "80 decisions, 1 of them" };
+        assert!(said.contains(whole) && said.contains("decisions,"), "{case:?}: {said}");
     }
     // Combinations the service cannot answer are refused before the run.
     let o = Command::new(env!("CARGO_BIN_EXE_dcmrta"))

@@ -333,6 +333,20 @@ pub fn spawn_session(
     tokio::sync::mpsc::Receiver<Frame>,
     tokio::task::JoinHandle<()>,
 ) {
+    spawn_session_in(state, crate::ws::Mode::Stateless, window, ping)
+}
+
+/// [`spawn_session`] in `mode`.
+pub fn spawn_session_in(
+    state: AppState,
+    mode: crate::ws::Mode,
+    window: usize,
+    ping: Duration,
+) -> (
+    tokio::sync::mpsc::Sender<Result<Frame, ()>>,
+    tokio::sync::mpsc::Receiver<Frame>,
+    tokio::task::JoinHandle<()>,
+) {
     let (in_tx, in_rx) = tokio::sync::mpsc::channel::<Result<Frame, ()>>(16);
     let (out_tx, out_rx) = tokio::sync::mpsc::channel::<Frame>(64);
     let stream =
@@ -341,7 +355,7 @@ pub fn spawn_session(
         tx.send(frame).await.map_err(|_| ())?;
         Ok::<_, ()>(tx)
     });
-    let task = tokio::spawn(session(state, Box::pin(sink), Box::pin(stream), window, ping));
+    let task = tokio::spawn(session(state, Box::pin(sink), Box::pin(stream), mode, window, ping));
     (in_tx, out_rx, task)
 }
 

@@ -5,7 +5,8 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use dcmrta_api::{
-    AllocateBody, ClientMessage, Decision, OutcomeBody, ProblemKind, Reply, ServerMessage,
+    AllocateBody, ClientMessage, Decision, OutcomeBody, ProblemKind, Reply, RobotBody,
+    ServerMessage,
 };
 use serde_json::json;
 
@@ -198,7 +199,7 @@ async fn websocket_messages_carry_every_field_and_answer_as_http() {
     let answer = |text: String| {
         let state = state.clone();
         async move {
-            let reply = crate::ws::answer(&state, &text).await;
+            let reply = crate::ws::answer(&state, &text, &crate::ws::Mode::Stateless).await;
             serde_json::from_str::<dcmrta_api::ServerMessage>(&reply)
                 .unwrap_or_else(|e| panic!("{reply}: {e}"))
         }
@@ -218,4 +219,157 @@ async fn websocket_messages_carry_every_field_and_answer_as_http() {
     let reply = answer(text.replacen("\"free_robot\":1", "\"free_robot\":77", 1)).await;
     assert_eq!(reply.seq, Some(9));
     assert_eq!(problem_of(&reply).status, 422, "{reply:?}");
+}
+
+/// An `update` message.
+fn update(seq: u64, body: dcmrta_api::UpdateBody) -> Frame {
+    text_frame(&ClientMessage::Update { seq, body: Box::new(body) })
+}
+
+/// An update that continues a scene: the clock and the free robot, nothing changed.
+fn tick(time_s: f64, free_robot: u64) -> dcmrta_api::UpdateBody {
+    dcmrta_api::UpdateBody {
+        layout: None,
+        width: None,
+        height: None,
+        policy: None,
+        experiment: None,
+        fleet: None,
+        seed: None,
+        time_s,
+        robots: Vec::new(),
+        queue: Vec::new(),
+        removed_robots: Vec::new(),
+        removed_tasks: Vec::new(),
+        free_robot,
+    }
+}
+
+/// The update that opens [`direct_body`]'s scene at time 0.
+fn opening() -> dcmrta_api::UpdateBody {
+    let b = direct_body();
+    dcmrta_api::UpdateBody {
+        layout: Some(b.layout),
+        width: b.width,
+        height: b.height,
+        policy: b.policy,
+        robots: b.robots,
+        queue: b.queue,
+        ..tick(0.0, 1)
+    }
+}
+
+/// Each update of a scene session is decided as the stateless request with the fleet and
+/// queue the scene should hold (worked out here by hand from the rules); errors change nothing.
+#[tokio::test]
+async fn a_scene_session_decides_each_update_as_the_full_request_it_stands_for() {
+    let (state, _writer) = state(Limits::default()).await;
+    let app = crate::app(state.clone());
+    let (tx, mut rx, session) =
+        spawn_session_in(state.clone(), crate::ws::Mode::scene(), 4, Duration::from_secs(60));
+    let mut ask = async |frame: Frame| {
+        tx.send(Ok(frame)).await.unwrap();
+        loop {
+            match rx.recv().await.unwrap() {
+                Frame::Text(t) => return serde_json::from_str::<ServerMessage>(&t).unwrap(),
+                Frame::Ping(_) => {}
+                other => panic!("{other:?}"),
+            }
+        }
+    };
+    let kind = |m: &ServerMessage| problem_of(m).problem_kind();
+    let same = |scene: &Decision, full: &Decision| {
+        assert_eq!(
+            (scene.task_id, &scene.scores, &scene.distances),
+            (full.task_id, &full.scores, &full.distances)
+        );
+    };
+
+    // Nothing to continue yet.
+    assert_eq!(kind(&ask(update(1, tick(0.0, 1))).await), Some(ProblemKind::NoScene));
+    // Opened: robot 1 at (0, 0) takes task 8 (pickup 1 away), 1 + 3 long.
+    let first = ask(update(2, opening())).await;
+    assert_eq!(first.seq, Some(2));
+    let d1 = decision_of(&first).clone();
+    same(&d1, &post(&app, "/v1/allocate", &direct_body()).await.json());
+    assert_eq!(d1.task_id, 8);
+
+    // Refused, and nothing applied: an unknown removal, a scene field, the clock going back.
+    let unknown = dcmrta_api::UpdateBody { removed_tasks: vec![8], ..tick(1.0, 2) };
+    assert_eq!(kind(&ask(update(3, unknown)).await), Some(ProblemKind::UnknownTask));
+    let policy = dcmrta_api::UpdateBody { policy: Some("rbts".to_owned()), ..tick(1.0, 2) };
+    let refused = ask(update(4, policy)).await;
+    assert_eq!(kind(&refused), Some(ProblemKind::InvalidBody));
+    assert!(problem_of(&refused).detail.contains("`policy` belongs to the update that opens"));
+    let twice = dcmrta_api::UpdateBody {
+        robots: vec![robot(2, 9, 9, 0.0), robot(2, 9, 8, 0.0)],
+        ..tick(1.0, 2)
+    };
+    assert_eq!(kind(&ask(update(5, twice)).await), Some(ProblemKind::DuplicateId));
+    let blocked = dcmrta_api::UpdateBody { queue: vec![task(9, (10, 0), (1, 1))], ..tick(1.0, 2) };
+    assert_eq!(kind(&ask(update(6, blocked)).await), Some(ProblemKind::OffGrid));
+    let negative = dcmrta_api::UpdateBody { robots: vec![robot(2, 9, 9, -1.0)], ..tick(1.0, 2) };
+    assert_eq!(kind(&ask(update(6, negative)).await), Some(ProblemKind::InvalidNumber));
+
+    // At 2 s robot 2 reports it is free; a task arrives. The scene: robot 1 busy for 4 - 2 s
+    // more at (1, 3), robot 2 free at (9, 9), tasks 7 and 9.
+    let second = dcmrta_api::UpdateBody {
+        robots: vec![robot(2, 9, 9, 0.0)],
+        queue: vec![task(9, (8, 8), (0, 9))],
+        ..tick(2.0, 2)
+    };
+    let d2 = decision_of(&ask(update(7, second)).await).clone();
+    let busy_1 =
+        RobotBody { destination: Some(dcmrta_api::Point { x: 1, y: 3 }), ..robot(1, 1, 3, 2.0) };
+    let full = AllocateBody {
+        robots: vec![busy_1.clone(), robot(2, 9, 9, 0.0)],
+        queue: vec![task(7, (3, 4), (3, 0)), task(9, (8, 8), (0, 9))],
+        free_robot: 2,
+        time_s: Some(2.0),
+        ..direct_body()
+    };
+    same(&d2, &post(&app, "/v1/allocate", &full).await.json());
+    assert_eq!(d2.task_id, 9);
+    assert_eq!(kind(&ask(update(8, tick(1.5, 1))).await), Some(ProblemKind::InvalidNumber));
+
+    // At 10 s, nothing reported: robot 1 is free by the plan, robot 2 still on task 9.
+    let d3 = decision_of(&ask(update(9, tick(10.0, 1))).await).clone();
+    let travel = d2.distances.iter().find(|d| d.task_id == 9).map(|d| d.k + d.l).unwrap();
+    let full = AllocateBody {
+        robots: vec![
+            RobotBody { remaining_time: 0.0, ..busy_1 },
+            RobotBody {
+                destination: Some(dcmrta_api::Point { x: 0, y: 9 }),
+                ..robot(2, 0, 9, (travel - 8.0).max(0.0))
+            },
+        ],
+        queue: vec![task(7, (3, 4), (3, 0))],
+        free_robot: 1,
+        time_s: Some(10.0),
+        ..direct_body()
+    };
+    same(&d3, &post(&app, "/v1/allocate", &full).await.json());
+    // The queue is empty now; robot 2 leaves, and an update that opens a scene again starts
+    // from what it carries.
+    assert_eq!(kind(&ask(update(10, tick(11.0, 2))).await), Some(ProblemKind::EmptyQueue));
+    let gone = dcmrta_api::UpdateBody {
+        removed_robots: vec![2],
+        queue: vec![task(9, (8, 8), (0, 9))],
+        ..tick(11.0, 2)
+    };
+    assert_eq!(kind(&ask(update(11, gone)).await), Some(ProblemKind::UnknownRobot));
+    let again = ask(update(12, opening())).await;
+    same(decision_of(&again), &d1);
+    drop(tx);
+    session.await.unwrap();
+}
+
+#[tokio::test]
+async fn update_messages_need_the_scene_socket() {
+    let (state, _writer) = state(Limits::default()).await;
+    let out = ws_run(state, vec![update(1, opening())], 4).await;
+    let replies = server_messages(&out);
+    let problem = problem_of(&replies[0]);
+    assert_eq!(problem.problem_kind(), Some(ProblemKind::InvalidBody));
+    assert!(problem.detail.contains("/v1/ws/scene"), "{}", problem.detail);
 }
