@@ -36,7 +36,7 @@ use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::http::header;
 use axum::response::{IntoResponse, Response};
 use futures_util::stream::FuturesUnordered;
-use futures_util::{Sink, SinkExt, Stream, StreamExt};
+use futures_util::{FutureExt, Sink, SinkExt, Stream, StreamExt};
 
 use dcmrta_api::{ClientMessage, RecordedOutcome, Reply, ServerMessage};
 
@@ -154,8 +154,48 @@ fn answering(state: AppState, text: String, inline: bool, mode: &Mode) -> Answer
     })
 }
 
+/// What a frame read means for the session.
+enum Read {
+    /// A text message to answer.
+    Answer(String),
+    /// A frame refused at once, with this answer.
+    Refuse(String),
+    /// The peer's pong.
+    Pong,
+    /// Nothing to do (a ping, which the WebSocket layer answers).
+    Nothing,
+    /// The peer closed, the stream failed or ended: finish what was read, then stop.
+    Stop,
+}
+
+fn read<E>(frame: Option<Result<Frame, E>>) -> Read {
+    match frame {
+        Some(Ok(Frame::Text(text))) => Read::Answer(text),
+        Some(Ok(Frame::Binary(_))) => {
+            let e = ApiError::InvalidBody(
+                "binary messages are not accepted; send JSON text".to_owned(),
+            );
+            Read::Refuse(message(ServerMessage {
+                seq: None,
+                reply: Reply::Error { problem: e.problem() },
+            }))
+        }
+        Some(Ok(Frame::Pong(_))) => Read::Pong,
+        Some(Ok(Frame::Ping(_))) => Read::Nothing,
+        Some(Ok(Frame::Close | Frame::GoingAway)) | Some(Err(_)) | None => Read::Stop,
+    }
+}
+
+/// Most answers written together before a flush.
+const WRITE_BATCH: usize = 64;
+
 /// Runs one session until the peer closes, the stream ends, or a ping goes unanswered. A
 /// scene session works on one message at a time whatever `window` says.
+///
+/// An answer is written at once unless more are ready: after each answer, the answers already
+/// made and the messages already received (answered in turn when that takes no waiting) go
+/// into the same write, up to [`WRITE_BATCH`]. A client that pipelines gets its answers in
+/// fewer writes and wake-ups; one that waits for each answer gets it as soon as it is made.
 pub async fn session<S, R, E>(
     state: AppState,
     mut sink: S,
@@ -189,27 +229,57 @@ pub async fn session<S, R, E>(
                 reading = false;
             }
             Some(reply) = in_flight.next(), if !in_flight.is_empty() => {
-                if sink.send(Frame::Text(reply)).await.is_err() {
+                if sink.feed(Frame::Text(reply)).await.is_err() {
+                    return;
+                }
+                // Polled without waiting: whatever is not ready is polled again, with this
+                // task's waker, by the next `select!`.
+                for _ in 1..WRITE_BATCH {
+                    if !in_flight.is_empty()
+                        && let Some(Some(reply)) = in_flight.next().now_or_never()
+                    {
+                        if sink.feed(Frame::Text(reply)).await.is_err() {
+                            return;
+                        }
+                        continue;
+                    }
+                    if !(reading && in_flight.len() < window) {
+                        break;
+                    }
+                    let Some(frame) = stream.next().now_or_never() else { break };
+                    match read(frame) {
+                        Read::Answer(text) => {
+                            let inline = in_flight.is_empty();
+                            in_flight.push(answering(state.clone(), text, inline, &mode));
+                        }
+                        Read::Refuse(reply) => {
+                            if sink.feed(Frame::Text(reply)).await.is_err() {
+                                return;
+                            }
+                        }
+                        Read::Pong => awaiting_pong = false,
+                        Read::Nothing => {}
+                        Read::Stop => reading = false,
+                    }
+                }
+                if sink.flush().await.is_err() {
                     return;
                 }
             }
             frame = stream.next(), if reading && in_flight.len() < window => {
-                match frame {
-                    Some(Ok(Frame::Text(text))) => {
+                match read(frame) {
+                    Read::Answer(text) => {
                         let inline = in_flight.is_empty();
                         in_flight.push(answering(state.clone(), text, inline, &mode));
                     }
-                    Some(Ok(Frame::Binary(_))) => {
-                        let e = ApiError::InvalidBody("binary messages are not accepted; send JSON text".to_owned());
-                        let reply = message(ServerMessage { seq: None, reply: Reply::Error { problem: e.problem() } });
+                    Read::Refuse(reply) => {
                         if sink.send(Frame::Text(reply)).await.is_err() {
                             return;
                         }
                     }
-                    Some(Ok(Frame::Pong(_))) => awaiting_pong = false,
-                    Some(Ok(Frame::Ping(_))) => {}
-                    // Finish the requests already received, then stop.
-                    Some(Ok(Frame::Close | Frame::GoingAway)) | Some(Err(_)) | None => reading = false,
+                    Read::Pong => awaiting_pong = false,
+                    Read::Nothing => {}
+                    Read::Stop => reading = false,
                 }
             }
             _ = ping.tick() => {

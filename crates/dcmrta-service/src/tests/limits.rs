@@ -245,3 +245,85 @@ async fn fuzzed_websocket_frames_are_answered_with_errors() {
         "{replies:?}"
     );
 }
+
+/// Mutated scene updates are refused without a 5xx and change nothing: the updates that were
+/// decided, sent alone to a fresh scene session, get the same decisions.
+#[tokio::test]
+async fn fuzzed_scene_updates_change_nothing_unless_decided() {
+    use rand::{Rng, SeedableRng};
+    let (state, _writer) = state(Limits::default()).await;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let b = direct_body();
+    let none = dcmrta_api::UpdateBody {
+        layout: None,
+        width: None,
+        height: None,
+        policy: None,
+        experiment: None,
+        fleet: None,
+        seed: None,
+        time_s: 0.0,
+        robots: Vec::new(),
+        queue: Vec::new(),
+        removed_robots: Vec::new(),
+        removed_tasks: Vec::new(),
+        free_robot: 1,
+    };
+    let opening = dcmrta_api::UpdateBody {
+        layout: Some(b.layout.clone()),
+        width: b.width,
+        height: b.height,
+        policy: b.policy.clone(),
+        robots: b.robots.clone(),
+        queue: b.queue.clone(),
+        ..none.clone()
+    };
+    let step = |k: u64| {
+        let c = |m: u64| ((k * m) % 10) as u32;
+        dcmrta_api::UpdateBody {
+            time_s: k as f64,
+            robots: vec![robot(1 + k % 2, c(1), c(3), 0.0)],
+            queue: vec![task(100 + k, (c(7), c(5)), (c(3), c(9)))],
+            free_robot: 1 + k % 2,
+            ..none.clone()
+        }
+    };
+    let message = |seq, body| ClientMessage::Update { seq, body: Box::new(body) };
+    let mut frames = vec![text_frame(&message(0, opening))];
+    for k in 1..=60 {
+        let good = message(k, step(k));
+        if rng.random_bool(0.5) {
+            let mut m = tree(&good);
+            mutate(&mut m, &mut rng);
+            frames.push(Frame::Text(m.to_string()));
+        } else {
+            frames.push(text_frame(&good));
+        }
+    }
+    // At the clock's limit: a mutation may have moved the scene's clock far on.
+    let last = dcmrta_api::UpdateBody { time_s: dcmrta_api::MAX_CLOCK_S, ..step(61) };
+    frames.push(text_frame(&message(999, last)));
+    let scene = || crate::ws::Mode::scene();
+    let replies = server_messages(&ws_run_in(state.clone(), scene(), frames.clone(), 4).await);
+    // One answer per message, in order: the scene socket answers one at a time.
+    assert_eq!(replies.len(), frames.len());
+    let mut refused = 0;
+    for r in &replies {
+        if let Reply::Error { problem } = &r.reply {
+            assert!(problem.status < 500, "{r:?}");
+            refused += 1;
+        }
+    }
+    assert!(refused >= 20, "the mutations were refused: {refused}");
+    let decided: Vec<usize> =
+        (0..frames.len()).filter(|&i| matches!(replies[i].reply, Reply::Decision(_))).collect();
+    assert_eq!(replies.last().map(|r| r.seq), Some(Some(999)));
+    assert!(matches!(replies.last().unwrap().reply, Reply::Decision(_)), "{replies:?}");
+    let kept = decided.iter().map(|&i| frames[i].clone()).collect();
+    let again = server_messages(&ws_run_in(state, scene(), kept, 4).await);
+    assert_eq!(again.len(), decided.len());
+    for (&i, r) in decided.iter().zip(&again) {
+        let (a, b) = (decision_of(&replies[i]), decision_of(r));
+        assert_eq!((a.task_id, &a.scores, &a.distances), (b.task_id, &b.scores, &b.distances));
+    }
+}

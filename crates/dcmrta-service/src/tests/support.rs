@@ -362,7 +362,17 @@ pub fn spawn_session_in(
 /// Drives a WebSocket session over channels: sends `messages` and a close, returns every
 /// frame the session sent.
 pub async fn ws_run(state: AppState, messages: Vec<Frame>, window: usize) -> Vec<Frame> {
-    let (in_tx, mut out_rx, task) = spawn_session(state, window, Duration::from_secs(60));
+    ws_run_in(state, crate::ws::Mode::Stateless, messages, window).await
+}
+
+/// [`ws_run`] in `mode`.
+pub async fn ws_run_in(
+    state: AppState,
+    mode: crate::ws::Mode,
+    messages: Vec<Frame>,
+    window: usize,
+) -> Vec<Frame> {
+    let (in_tx, mut out_rx, task) = spawn_session_in(state, mode, window, Duration::from_secs(60));
     for m in messages {
         in_tx.send(Ok(m)).await.unwrap();
     }

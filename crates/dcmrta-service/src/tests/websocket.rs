@@ -373,3 +373,64 @@ async fn update_messages_need_the_scene_socket() {
     assert_eq!(problem.problem_kind(), Some(ProblemKind::InvalidBody));
     assert!(problem.detail.contains("/v1/ws/scene"), "{}", problem.detail);
 }
+
+/// A sink that keeps the frames and counts the flushes (one per write to the socket).
+#[derive(Clone, Default)]
+struct Recorder(Arc<std::sync::Mutex<(Vec<Frame>, usize)>>);
+
+impl futures_util::Sink<Frame> for Recorder {
+    type Error = ();
+
+    fn poll_ready(
+        self: std::pin::Pin<&mut Self>,
+        _: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<Result<(), ()>> {
+        std::task::Poll::Ready(Ok(()))
+    }
+
+    fn start_send(self: std::pin::Pin<&mut Self>, frame: Frame) -> Result<(), ()> {
+        self.0.lock().unwrap().0.push(frame);
+        Ok(())
+    }
+
+    fn poll_flush(
+        self: std::pin::Pin<&mut Self>,
+        _: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<Result<(), ()>> {
+        self.0.lock().unwrap().1 += 1;
+        std::task::Poll::Ready(Ok(()))
+    }
+
+    fn poll_close(
+        self: std::pin::Pin<&mut Self>,
+        _: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<Result<(), ()>> {
+        std::task::Poll::Ready(Ok(()))
+    }
+}
+
+/// Messages that are already there when an answer is ready are answered into the same write:
+/// twenty pipelined updates come back in order, in far fewer than twenty writes.
+#[tokio::test]
+async fn pipelined_messages_are_answered_in_order_in_few_writes() {
+    let (state, _writer) = state(Limits::default()).await;
+    let mut frames = vec![update(0, opening())];
+    for k in 1..20u64 {
+        let next = dcmrta_api::UpdateBody {
+            queue: vec![task(100 + k, (k as u32 % 10, 2), (3, 3))],
+            ..tick(k as f64, 1 + k % 2)
+        };
+        frames.push(update(k, next));
+    }
+    frames.push(Frame::Close);
+    let stream = futures_util::stream::iter(frames.into_iter().map(Ok::<_, ()>));
+    let recorder = Recorder::default();
+    let mode = crate::ws::Mode::scene();
+    crate::ws::session(state, recorder.clone(), stream, mode, 4, Duration::from_secs(60)).await;
+    let (out, flushes) = recorder.0.lock().unwrap().clone();
+    let replies = server_messages(&out);
+    let seqs: Vec<Option<u64>> = replies.iter().map(|r| r.seq).collect();
+    assert_eq!(seqs, (0..20).map(Some).collect::<Vec<_>>());
+    assert!(replies.iter().all(|r| matches!(r.reply, Reply::Decision(_))), "{replies:?}");
+    assert!(flushes <= 4, "{flushes} writes for 20 answers");
+}
