@@ -72,21 +72,7 @@ fn scene_update(seq: u64, body: &dcmrta_api::AllocateBody) -> String {
 
 /// The update that opens the scene of `body` at time 0.
 fn scene_opening(seq: u64, body: dcmrta_api::AllocateBody) -> String {
-    let update = dcmrta_api::UpdateBody {
-        layout: Some(body.layout),
-        width: body.width,
-        height: body.height,
-        policy: body.policy,
-        experiment: None,
-        fleet: None,
-        seed: None,
-        time_s: 0.0,
-        robots: body.robots,
-        queue: body.queue,
-        removed_robots: Vec::new(),
-        removed_tasks: Vec::new(),
-        free_robot: body.free_robot,
-    };
+    let update = dcmrta_api::UpdateBody::opening(body, 0.0);
     serde_json::to_string(&ClientMessage::Update { seq, body: Box::new(update) })
         .expect("a message serialises")
 }

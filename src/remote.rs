@@ -17,8 +17,8 @@ use std::sync::Mutex;
 
 use dcmrta_alloc::{AllocationRequest, Choice, Policy, PolicyError};
 use dcmrta_api::{
-    ClientMessage, Decision, OutcomeBody, Point, Reply, RobotBody, SceneState, ServerMessage,
-    TaskBody, UpdateBody,
+    AllocateBody, ClientMessage, Decision, OutcomeBody, Point, Reply, RobotBody, SceneState,
+    ServerMessage, TaskBody, UpdateBody,
 };
 use dcmrta_layout::{Cell, Layout};
 use futures_util::{SinkExt, StreamExt};
@@ -344,19 +344,11 @@ impl Policy for RemotePolicy {
         let (body, before) = match delta {
             Some((d, next)) => (
                 UpdateBody {
-                    layout: None,
-                    width: None,
-                    height: None,
-                    policy: None,
-                    experiment: None,
-                    fleet: None,
-                    seed: None,
-                    time_s,
                     robots: d.robots,
                     queue: d.queue,
                     removed_robots: d.removed_robots,
                     removed_tasks: d.removed_tasks,
-                    free_robot: free.id.into(),
+                    ..UpdateBody::at(time_s, free.id.into())
                 },
                 next,
             ),
@@ -364,23 +356,21 @@ impl Policy for RemotePolicy {
                 connection.whole += 1;
                 let (layout, width, height) = self.layout.clone();
                 let before = SceneState::open(time_s, &robots, &queue);
-                let body = UpdateBody {
-                    layout: Some(layout),
+                let body = AllocateBody {
+                    layout,
                     width,
                     height,
+                    robots,
+                    queue,
+                    free_robot: free.id.into(),
                     policy: self.experiment.is_none().then(|| self.name.clone()),
                     experiment: self.experiment.clone(),
                     fleet: self.fleet.clone(),
+                    time_s: None,
                     seed,
-                    // The simulator's clock: switchback experiments cut their windows from it.
-                    time_s,
-                    robots,
-                    queue,
-                    removed_robots: Vec::new(),
-                    removed_tasks: Vec::new(),
-                    free_robot: free.id.into(),
                 };
-                (body, before)
+                // The simulator's clock: switchback experiments cut their windows from it.
+                (UpdateBody::opening(body, time_s), before)
             }
         };
         connection.scene = None;

@@ -107,6 +107,45 @@ pub struct UpdateBody {
     pub free_robot: u64,
 }
 
+impl UpdateBody {
+    /// An update that continues a scene at `time_s` for `free_robot`, with nothing changed (add
+    /// what did).
+    pub fn at(time_s: f64, free_robot: u64) -> UpdateBody {
+        UpdateBody {
+            layout: None,
+            width: None,
+            height: None,
+            policy: None,
+            experiment: None,
+            fleet: None,
+            seed: None,
+            time_s,
+            robots: Vec::new(),
+            queue: Vec::new(),
+            removed_robots: Vec::new(),
+            removed_tasks: Vec::new(),
+            free_robot,
+        }
+    }
+
+    /// The update that opens the scene of `body` at `time_s`: its layout, policy or experiment,
+    /// fleet id, seed, fleet, queue and free robot.
+    pub fn opening(body: AllocateBody, time_s: f64) -> UpdateBody {
+        UpdateBody {
+            layout: Some(body.layout),
+            width: body.width,
+            height: body.height,
+            policy: body.policy,
+            experiment: body.experiment,
+            fleet: body.fleet,
+            seed: body.seed,
+            robots: body.robots,
+            queue: body.queue,
+            ..UpdateBody::at(time_s, body.free_robot)
+        }
+    }
+}
+
 /// A message that cannot be read, with the `seq` to answer it under (when it could be found).
 #[derive(Debug, Clone, PartialEq)]
 pub struct MessageError {
@@ -389,21 +428,13 @@ mod tests {
             ClientMessage::Update {
                 seq: 6,
                 body: Box::new(UpdateBody {
-                    layout: None,
-                    width: None,
-                    height: None,
-                    policy: None,
-                    experiment: None,
-                    fleet: None,
-                    seed: None,
-                    time_s: 4.0,
                     robots: body().robots,
-                    queue: Vec::new(),
                     removed_robots: vec![2],
                     removed_tasks: vec![8, 9],
-                    free_robot: 1,
+                    ..UpdateBody::at(4.0, 1)
                 }),
             },
+            ClientMessage::Update { seq: 7, body: Box::new(UpdateBody::opening(body(), 2.0)) },
             ClientMessage::Outcome {
                 seq: 5,
                 decision_id: "d".to_owned(),

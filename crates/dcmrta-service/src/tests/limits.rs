@@ -253,39 +253,13 @@ async fn fuzzed_scene_updates_change_nothing_unless_decided() {
     use rand::{Rng, SeedableRng};
     let (state, _writer) = state(Limits::default()).await;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
-    let b = direct_body();
-    let none = dcmrta_api::UpdateBody {
-        layout: None,
-        width: None,
-        height: None,
-        policy: None,
-        experiment: None,
-        fleet: None,
-        seed: None,
-        time_s: 0.0,
-        robots: Vec::new(),
-        queue: Vec::new(),
-        removed_robots: Vec::new(),
-        removed_tasks: Vec::new(),
-        free_robot: 1,
-    };
-    let opening = dcmrta_api::UpdateBody {
-        layout: Some(b.layout.clone()),
-        width: b.width,
-        height: b.height,
-        policy: b.policy.clone(),
-        robots: b.robots.clone(),
-        queue: b.queue.clone(),
-        ..none.clone()
-    };
+    let opening = dcmrta_api::UpdateBody::opening(direct_body(), 0.0);
     let step = |k: u64| {
         let c = |m: u64| ((k * m) % 10) as u32;
         dcmrta_api::UpdateBody {
-            time_s: k as f64,
             robots: vec![robot(1 + k % 2, c(1), c(3), 0.0)],
             queue: vec![task(100 + k, (c(7), c(5)), (c(3), c(9)))],
-            free_robot: 1 + k % 2,
-            ..none.clone()
+            ..dcmrta_api::UpdateBody::at(k as f64, 1 + k % 2)
         }
     };
     let message = |seq, body| ClientMessage::Update { seq, body: Box::new(body) };

@@ -228,35 +228,12 @@ fn update(seq: u64, body: dcmrta_api::UpdateBody) -> Frame {
 
 /// An update that continues a scene: the clock and the free robot, nothing changed.
 fn tick(time_s: f64, free_robot: u64) -> dcmrta_api::UpdateBody {
-    dcmrta_api::UpdateBody {
-        layout: None,
-        width: None,
-        height: None,
-        policy: None,
-        experiment: None,
-        fleet: None,
-        seed: None,
-        time_s,
-        robots: Vec::new(),
-        queue: Vec::new(),
-        removed_robots: Vec::new(),
-        removed_tasks: Vec::new(),
-        free_robot,
-    }
+    dcmrta_api::UpdateBody::at(time_s, free_robot)
 }
 
 /// The update that opens [`direct_body`]'s scene at time 0.
 fn opening() -> dcmrta_api::UpdateBody {
-    let b = direct_body();
-    dcmrta_api::UpdateBody {
-        layout: Some(b.layout),
-        width: b.width,
-        height: b.height,
-        policy: b.policy,
-        robots: b.robots,
-        queue: b.queue,
-        ..tick(0.0, 1)
-    }
+    dcmrta_api::UpdateBody::opening(direct_body(), 0.0)
 }
 
 /// Each update of a scene session is decided as the stateless request with the fleet and
