@@ -186,6 +186,29 @@ fn read<E>(frame: Option<Result<Frame, E>>) -> Read {
     }
 }
 
+/// Acts on a frame read: a message to answer joins `in_flight` (on the session's task when
+/// nothing else is in flight); a refusal comes back, to be written.
+fn take(
+    read: Read,
+    in_flight: &mut FuturesUnordered<Answering>,
+    state: &AppState,
+    mode: &Mode,
+    awaiting_pong: &mut bool,
+    reading: &mut bool,
+) -> Option<String> {
+    match read {
+        Read::Answer(text) => {
+            let inline = in_flight.is_empty();
+            in_flight.push(answering(state.clone(), text, inline, mode));
+        }
+        Read::Refuse(reply) => return Some(reply),
+        Read::Pong => *awaiting_pong = false,
+        Read::Nothing => {}
+        Read::Stop => *reading = false,
+    }
+    None
+}
+
 /// Most answers written together before a flush.
 const WRITE_BATCH: usize = 64;
 
@@ -247,19 +270,11 @@ pub async fn session<S, R, E>(
                         break;
                     }
                     let Some(frame) = stream.next().now_or_never() else { break };
-                    match read(frame) {
-                        Read::Answer(text) => {
-                            let inline = in_flight.is_empty();
-                            in_flight.push(answering(state.clone(), text, inline, &mode));
-                        }
-                        Read::Refuse(reply) => {
-                            if sink.feed(Frame::Text(reply)).await.is_err() {
-                                return;
-                            }
-                        }
-                        Read::Pong => awaiting_pong = false,
-                        Read::Nothing => {}
-                        Read::Stop => reading = false,
+                    let read = read(frame);
+                    if let Some(reply) = take(read, &mut in_flight, &state, &mode, &mut awaiting_pong, &mut reading)
+                        && sink.feed(Frame::Text(reply)).await.is_err()
+                    {
+                        return;
                     }
                 }
                 if sink.flush().await.is_err() {
@@ -267,19 +282,11 @@ pub async fn session<S, R, E>(
                 }
             }
             frame = stream.next(), if reading && in_flight.len() < window => {
-                match read(frame) {
-                    Read::Answer(text) => {
-                        let inline = in_flight.is_empty();
-                        in_flight.push(answering(state.clone(), text, inline, &mode));
-                    }
-                    Read::Refuse(reply) => {
-                        if sink.send(Frame::Text(reply)).await.is_err() {
-                            return;
-                        }
-                    }
-                    Read::Pong => awaiting_pong = false,
-                    Read::Nothing => {}
-                    Read::Stop => reading = false,
+                let read = read(frame);
+                if let Some(reply) = take(read, &mut in_flight, &state, &mode, &mut awaiting_pong, &mut reading)
+                    && sink.send(Frame::Text(reply)).await.is_err()
+                {
+                    return;
                 }
             }
             _ = ping.tick() => {
