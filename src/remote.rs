@@ -335,10 +335,7 @@ impl Policy for RemotePolicy {
         // What changed, when the scene's rules reproduce the rest; else the whole scene (a
         // seed always opens one: the scene's first decision draws from it).
         let delta = match (&connection.scene, seed) {
-            (Some(scene), None) => scene.delta(time_s, &robots, &queue).and_then(|d| {
-                let next = scene.apply(time_s, d.as_ref()).ok()?;
-                Some((d, next))
-            }),
+            (Some(scene), None) => scene.delta(time_s, &robots, &queue),
             _ => None,
         };
         let (body, before) = match delta {

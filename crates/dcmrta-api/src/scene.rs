@@ -168,14 +168,15 @@ impl SceneState {
     }
 
     /// The delta that brings this scene to exactly `robots` and `queue` at `time_s` (the same
-    /// ids in the same order, every number bit for bit), or `None` when no delta can (the
-    /// clock went back, or the order differs from what additions at the end give).
+    /// ids in the same order, every number bit for bit), with the scene it gives; `None` when
+    /// no delta can (the clock went back, or the order differs from what additions at the end
+    /// give).
     pub fn delta(
         &self,
         time_s: f64,
         robots: &[RobotBody],
         queue: &[TaskBody],
-    ) -> Option<SceneDelta> {
+    ) -> Option<(SceneDelta, SceneState)> {
         let ids: HashSet<u64> = robots.iter().map(|r| r.id).collect();
         let tasks: HashSet<u64> = queue.iter().map(|t| t.id).collect();
         let mine: HashMap<u64, RobotBody> =
@@ -209,7 +210,7 @@ impl SceneState {
         let exact = next.queue == queue
             && next.robots.len() == robots.len()
             && next.robots().iter().zip(robots).all(|(a, b)| same_robot(a, b));
-        exact.then_some(delta)
+        exact.then_some((delta, next))
     }
 }
 
@@ -372,12 +373,13 @@ mod tests {
             })
             .collect();
         let queue = [task(10)];
-        let delta = scene.delta(now, &told, &queue).expect("a delta reproduces the request");
+        let (delta, next) =
+            scene.delta(now, &told, &queue).expect("a delta reproduces the request");
         // Robot 2 is the free one (no destination); the rest is predicted.
         assert_eq!(delta.robots, [told[1].clone()]);
         assert_eq!(delta.queue, [task(10)]);
         assert!(delta.removed_robots.is_empty() && delta.removed_tasks.is_empty());
-        let next = scene.apply(now, delta.as_ref()).unwrap();
+        assert_eq!(next, scene.apply(now, delta.as_ref()).unwrap());
         assert_eq!((next.robots(), next.queue()), (told.clone(), &queue[..]));
         // An order that additions at the end cannot give: no delta.
         let swapped = [told[1].clone(), told[0].clone(), told[2].clone()];
