@@ -145,7 +145,7 @@ fn main() {
         let mut seq = 0u64;
         if scene {
             seq += 1;
-            round_trip(&mut socket, scene_opening(seq, scene::allocate_body(&policy, 100))).await;
+            round_trip(&mut socket, scene_opening(seq, body.clone())).await;
         }
         for _ in 0..500 {
             seq += 1;

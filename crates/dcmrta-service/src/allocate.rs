@@ -17,7 +17,7 @@ use rand_chacha::ChaCha8Rng;
 
 use dcmrta_api::{
     AllocateBody, BatchBody, BatchDecision, Decision, Distance, MAX_CLOCK_S, MAX_ID,
-    MAX_REMAINING_TIME, Point, SceneRef, Score,
+    MAX_REMAINING_TIME, Point, RobotBody, SceneRef, Score,
 };
 
 use super::db::DecisionRow;
@@ -58,6 +58,31 @@ pub(crate) fn fresh_seed() -> u64 {
 
 fn cell(p: Point) -> Cell {
     Cell::new(p.x, p.y)
+}
+
+/// A robot's remaining time lies in 0 ..= [`MAX_REMAINING_TIME`] seconds.
+pub(crate) fn check_remaining_time(r: &RobotBody) -> Result<(), ApiError> {
+    if (0.0..=MAX_REMAINING_TIME).contains(&r.remaining_time) {
+        return Ok(());
+    }
+    Err(ApiError::unprocessable(
+        ProblemKind::InvalidNumber,
+        format!(
+            "robot {}: remaining_time {} is not a number in 0 ..= {MAX_REMAINING_TIME} seconds",
+            r.id, r.remaining_time
+        ),
+    ))
+}
+
+/// A request's clock lies in 0 ..= [`MAX_CLOCK_S`] seconds.
+pub(crate) fn check_clock(time_s: f64) -> Result<(), ApiError> {
+    if (0.0..=MAX_CLOCK_S).contains(&time_s) {
+        return Ok(());
+    }
+    Err(ApiError::unprocessable(
+        ProblemKind::InvalidNumber,
+        format!("time_s {time_s} is not a number in 0 ..= {MAX_CLOCK_S} seconds"),
+    ))
 }
 
 fn check_id(id: u64, what: &str) -> Result<(), ApiError> {
@@ -158,24 +183,10 @@ impl Scene {
                     format!("robot id {} appears more than once", r.id),
                 ));
             }
-            if !(0.0..=MAX_REMAINING_TIME).contains(&r.remaining_time) {
-                return Err(ApiError::unprocessable(
-                    ProblemKind::InvalidNumber,
-                    format!(
-                        "robot {}: remaining_time {} is not a number in 0 ..= {MAX_REMAINING_TIME} \
-                         seconds",
-                        r.id, r.remaining_time
-                    ),
-                ));
-            }
+            check_remaining_time(r)?;
         }
-        if let Some(t) = input.time_s
-            && !(0.0..=MAX_CLOCK_S).contains(&t)
-        {
-            return Err(ApiError::unprocessable(
-                ProblemKind::InvalidNumber,
-                format!("time_s {t} is not a number in 0 ..= {MAX_CLOCK_S} seconds"),
-            ));
+        if let Some(t) = input.time_s {
+            check_clock(t)?;
         }
         seen.clear();
         for t in input.queue {

@@ -10,11 +10,10 @@
 //! it was.
 
 use dcmrta_api::{
-    Decision, DeltaRef, MAX_CLOCK_S, MAX_REMAINING_TIME, Point, ProblemKind, SceneError, SceneRef,
-    SceneState, UpdateBody,
+    Decision, DeltaRef, Point, ProblemKind, SceneError, SceneRef, SceneState, UpdateBody,
 };
 
-use super::allocate::{Scene, decide_one, fresh_seed, permit};
+use super::allocate::{Scene, check_clock, check_remaining_time, decide_one, fresh_seed, permit};
 use super::problem::ApiError;
 use crate::state::AppState;
 
@@ -22,17 +21,23 @@ use crate::state::AppState;
 /// decision.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SessionScene {
+    named: Named,
+    /// The `random` policy's seed of the first decision; the k-th draws from `seed + k`.
+    seed: u64,
+    /// Decisions made in this scene.
+    decisions: u64,
+    state: SceneState,
+}
+
+/// What the opening update named; later updates keep it.
+#[derive(Debug, Clone, PartialEq)]
+struct Named {
     layout: String,
     width: Option<u32>,
     height: Option<u32>,
     policy: Option<String>,
     experiment: Option<String>,
     fleet: Option<String>,
-    /// The `random` policy's seed of the first decision; the k-th draws from `seed + k`.
-    seed: u64,
-    /// Decisions made in this scene.
-    decisions: u64,
-    state: SceneState,
 }
 
 fn invalid(detail: String) -> ApiError {
@@ -64,24 +69,11 @@ pub async fn update(
             limits.max_tasks
         )));
     }
-    if !(0.0..=MAX_CLOCK_S).contains(&body.time_s) {
-        return Err(ApiError::unprocessable(
-            ProblemKind::InvalidNumber,
-            format!("time_s {} is not a number in 0 ..= {MAX_CLOCK_S} seconds", body.time_s),
-        ));
-    }
+    check_clock(body.time_s)?;
     // Checked here as well as by `Scene::parse`: the scene keeps free times, from which a
     // negative remaining time would come back as 0.
-    if let Some(r) =
-        body.robots.iter().find(|r| !(0.0..=MAX_REMAINING_TIME).contains(&r.remaining_time))
-    {
-        return Err(ApiError::unprocessable(
-            ProblemKind::InvalidNumber,
-            format!(
-                "robot {}: remaining_time {} is not a number in 0 ..= {MAX_REMAINING_TIME} seconds",
-                r.id, r.remaining_time
-            ),
-        ));
+    for r in &body.robots {
+        check_remaining_time(r)?;
     }
     let mut next = match (&body.layout, current) {
         (Some(layout), _) => open(layout, body)?,
@@ -108,15 +100,16 @@ pub async fn update(
 
 impl SessionScene {
     fn scene_ref<'a>(&'a self, robots: &'a [dcmrta_api::RobotBody]) -> SceneRef<'a> {
+        let n = &self.named;
         SceneRef {
-            layout: &self.layout,
-            width: self.width,
-            height: self.height,
+            layout: &n.layout,
+            width: n.width,
+            height: n.height,
             robots,
             queue: self.state.queue(),
-            policy: self.policy.as_deref(),
-            experiment: self.experiment.as_deref(),
-            fleet: self.fleet.as_deref(),
+            policy: n.policy.as_deref(),
+            experiment: n.experiment.as_deref(),
+            fleet: n.fleet.as_deref(),
             time_s: Some(self.state.time_s()),
             seed: Some(self.seed.wrapping_add(self.decisions)),
         }
@@ -133,12 +126,14 @@ fn open(layout: &str, body: &UpdateBody) -> Result<SessionScene, ApiError> {
         ));
     }
     Ok(SessionScene {
-        layout: layout.to_owned(),
-        width: body.width,
-        height: body.height,
-        policy: body.policy.clone(),
-        experiment: body.experiment.clone(),
-        fleet: body.fleet.clone(),
+        named: Named {
+            layout: layout.to_owned(),
+            width: body.width,
+            height: body.height,
+            policy: body.policy.clone(),
+            experiment: body.experiment.clone(),
+            fleet: body.fleet.clone(),
+        },
         seed: body.seed.unwrap_or_else(fresh_seed),
         decisions: 0,
         state: SceneState::open(body.time_s, &body.robots, &body.queue),
@@ -193,12 +188,7 @@ fn advance(current: &SessionScene, body: &UpdateBody) -> Result<SessionScene, Ap
         ),
     })?;
     Ok(SessionScene {
-        layout: current.layout.clone(),
-        width: current.width,
-        height: current.height,
-        policy: current.policy.clone(),
-        experiment: current.experiment.clone(),
-        fleet: current.fleet.clone(),
+        named: current.named.clone(),
         seed: current.seed,
         decisions: current.decisions,
         state,
