@@ -979,7 +979,7 @@ impl Fleet {
             .filter_map(|id| self.orders.get(id).map(|e| e.task))
             .collect();
         let request = AllocationRequest {
-            time: clock.unix_ms as f64 / 1000.0 * self.settings.time_scale,
+            time: self.fleet_time_s(clock),
             free_robot: free_index,
             robots: &robots,
             queue: &queue,
@@ -1114,6 +1114,16 @@ impl Fleet {
     /// and its drop cell. Vehicles busy with orders of others count by their remaining nodes.
     /// No distance field is computed here: with a thousand vehicles a field per goal would cost
     /// a second per decision. Returns the states and the index of `free`.
+    /// The allocation request's clock, fleet seconds: the Unix time at which the adapter
+    /// started plus the fleet seconds since (`time_scale` per wall second). At time scale 1
+    /// it is the Unix time; faster fleets stay near it instead of multiplying the whole Unix
+    /// time, which past a time scale of about 58 exceeds every service's clock limit
+    /// ([`dcmrta_api::MAX_CLOCK_S`]).
+    fn fleet_time_s(&self, clock: &Clock) -> f64 {
+        let elapsed_ms = (clock.unix_ms - self.started_ms).max(0);
+        (self.started_ms as f64 + elapsed_ms as f64 * self.settings.time_scale) / 1000.0
+    }
+
     fn robot_states(&self, free: &str) -> (Vec<RobotState>, usize) {
         let speed = self.settings.speed_cells_per_s.max(f64::MIN_POSITIVE);
         let mut robots = Vec::new();

@@ -523,3 +523,47 @@ fn with_more_free_vehicles_than_orders_the_nearest_one_takes_the_oldest() {
     let first = published(&effects).into_iter().find(|o| o.subtopic == Subtopic::Order).unwrap();
     assert_eq!(first.topic, "uagv/v2/acme/agv-1/order");
 }
+
+/// MPDM that notes each request's clock.
+#[derive(Default)]
+struct ClockSpy(std::sync::Mutex<Vec<f64>>);
+
+impl Policy for ClockSpy {
+    fn name(&self) -> &str {
+        "clock-spy"
+    }
+
+    fn choose(
+        &self,
+        request: &AllocationRequest<'_>,
+        rng: &mut dyn RngCore,
+    ) -> Result<dcmrta_alloc::Choice, PolicyError> {
+        self.0.lock().unwrap().push(request.time);
+        Mpdm.choose(request, rng)
+    }
+}
+
+#[test]
+fn the_request_clock_is_unix_time_at_start_plus_fleet_seconds_within_the_clock_limit() {
+    let (start, pickup, drop) = cells();
+    let started_ms = 1_797_712_820_049;
+    for (scale, expected) in [(1.0, 1_797_712_830.049), (1000.0, 1_797_712_820.049 + 10_000.0)] {
+        let layout = layout();
+        let nav = Arc::new(GridNav::new(layout.clone(), Connectivity::Four));
+        let frame = MapFrame::for_layout("A", &layout, 0.0, 0.0, layout.cell_size_m()).unwrap();
+        let settings = Settings { time_scale: scale, ..Settings::default() };
+        let mut f = Fleet::new(layout, nav, frame, MANUFACTURER, settings, started_ms);
+        let now = Clock::at(started_ms + 10_000);
+        f.on_state("agv-1", state("agv-1", 1, start, None), &now);
+        f.submit(transport("o", pickup, drop), 1);
+        let spy = ClockSpy::default();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let (serial, _) = f.dispatch_one(&spy, &mut rng, &HashSet::new(), &now).unwrap();
+        assert_eq!(serial, "agv-1");
+        let times = spy.0.into_inner().unwrap();
+        assert_eq!(times.len(), 1);
+        assert!((times[0] - expected).abs() < 1e-3, "scale {scale}: clock {}", times[0]);
+        // The whole Unix time times the scale would be 1.8e12 s, past the service's limit.
+        assert!(times[0] <= dcmrta_api::MAX_CLOCK_S, "scale {scale}: clock {}", times[0]);
+    }
+}
