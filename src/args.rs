@@ -362,9 +362,10 @@ pub struct SimArgs {
     pub robots: usize,
     /// Policy: random, mpdm, rbts, lookahead, dcmrta/<name> (a learned policy: built in, or
     /// `<name>.onnx` of $DCMRTA_POLICIES_DIR, which comes first) or an ONNX file `*.onnx`.
-    /// Or the clairvoyant reference `oracle-rollout[:H]` (direct and A* modes, not with
-    /// --server): each decision tries every queued task and rolls the true future on for H
-    /// decisions (default 30) with MPDM.
+    /// Or a rollout reference (direct and A* modes, not with --server): each decision tries
+    /// every queued task and rolls the simulation on for H decisions (default 30) with MPDM —
+    /// `oracle-rollout[:H]` with the true future (clairvoyant), `sampled-rollout[:H[:S]]` with
+    /// S futures (default 16) sampled from the tasks seen so far, knowing only the plan.
     #[arg(long, default_value = "mpdm")]
     pub policy: String,
     /// Run seed (tasks, robot starts, policy randomness, noise).
@@ -426,7 +427,8 @@ pub struct TableArgs {
     /// Policies, comma-separated; one column each: random, mpdm, rbts, lookahead,
     /// dcmrta/<name> (built in, or `<name>.onnx` of $DCMRTA_POLICIES_DIR), `*.onnx` files,
     /// or `dcmrta`: each row's own shipped policy (`dcmrta/Direct`, `dcmrta/A`, ...). The
-    /// clairvoyant reference `oracle-rollout[:H]` is a column too (direct and A* metrics).
+    /// rollout references `oracle-rollout[:H]` and `sampled-rollout[:H[:S]]` are columns too
+    /// (direct and A* metrics).
     #[arg(long, default_value = "mpdm,rbts", value_delimiter = ',')]
     pub policies: Vec<String>,
     /// The policy whose % improvement over the others is reported (default: the last).

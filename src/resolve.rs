@@ -8,8 +8,8 @@ use dcmrta_layout::Layout;
 use dcmrta_nav::{Connectivity, Direct, DistanceOracle, GridNav};
 use dcmrta_policy::{OnnxPolicy, PolicySpec};
 use dcmrta_sim::{
-    MotionConfig, NavKind, Observer, OracleRollout, Report, SimConfig, TaskMode, generate_tasks,
-    parse_tasks, simulate, simulate_motion, simulate_oracle,
+    MotionConfig, NavKind, Observer, Report, Rollout, SimConfig, TaskMode, generate_tasks,
+    parse_tasks, simulate, simulate_motion, simulate_rollout,
 };
 use dcmrta_vda5050::MapFrame;
 
@@ -68,7 +68,7 @@ impl Navigation {
         name.parse::<NavKind>().is_ok_and(|k| k.motion().is_some())
     }
 
-    /// Runs one simulation decided by `allocator`; the clairvoyant reference runs only with an
+    /// Runs one simulation decided by `allocator`; a rollout reference runs only with an
     /// event-driven metric.
     pub fn run(
         &self,
@@ -82,19 +82,19 @@ impl Navigation {
             (Allocator::Policy(policy), _) => {
                 self.simulate(layout, policy.as_ref(), tasks, config, observer)
             }
-            (Allocator::Oracle(oracle), Navigation::Metric(nav)) => {
-                Ok(simulate_oracle(layout, nav.as_ref(), oracle, tasks, config, observer)?)
+            (Allocator::Rollout(oracle), Navigation::Metric(nav)) => {
+                Ok(simulate_rollout(layout, nav.as_ref(), oracle, tasks, config, observer)?)
             }
-            (Allocator::Oracle(oracle), Navigation::Motion(..)) => Err(needs_events(oracle)),
+            (Allocator::Rollout(oracle), Navigation::Motion(..)) => Err(needs_events(oracle)),
         }
     }
 
-    /// Whether `allocator` can decide runs with this navigation: the clairvoyant reference
-    /// needs an event-driven metric. Callers check before any work; [`Navigation::run`] checks
+    /// Whether `allocator` can decide runs with this navigation: a rollout reference needs an
+    /// event-driven metric. Callers check before any work; [`Navigation::run`] checks
     /// too.
     pub fn check(&self, allocator: &Allocator) -> Result<(), CliError> {
         match (allocator, self) {
-            (Allocator::Oracle(oracle), Navigation::Motion(..)) => Err(needs_events(oracle)),
+            (Allocator::Rollout(oracle), Navigation::Motion(..)) => Err(needs_events(oracle)),
             _ => Ok(()),
         }
     }
@@ -119,31 +119,33 @@ impl Navigation {
     }
 }
 
-/// Why `oracle` cannot run with continuous motion.
-fn needs_events(oracle: &OracleRollout) -> CliError {
+/// Why `rollout` cannot run with continuous motion.
+fn needs_events(rollout: &Rollout) -> CliError {
     CliError::Usage(format!(
-        "{oracle} is a clairvoyant reference of the event-driven simulator: run it with --nav \
+        "{rollout} is a rollout reference of the event-driven simulator: run it with --nav \
          direct, astar or astar8"
     ))
 }
 
-/// What makes a simulated run's decisions: a policy, or the simulator's clairvoyant reference.
+/// What makes a simulated run's decisions: a policy, or one of the simulator's rollout
+/// references.
 #[derive(Clone)]
 pub enum Allocator {
     /// A baseline or learned policy ([`policy`]).
     Policy(Arc<dyn Policy>),
-    /// `oracle-rollout:H`, which sees the future and so exists only in the simulator.
-    Oracle(OracleRollout),
+    /// `oracle-rollout:H` or `sampled-rollout:H:S`, which run copies of the simulation and so
+    /// exist only in the simulator.
+    Rollout(Rollout),
 }
 
-/// What decides the runs named `name`: `oracle-rollout[:H]` is the clairvoyant reference,
-/// anything else a [`policy`].
+/// What decides the runs named `name`: `oracle-rollout[:H]` and `sampled-rollout[:H[:S]]`
+/// are the rollout references, anything else a [`policy`].
 pub fn allocator(name: &str) -> Result<Allocator, CliError> {
-    if OracleRollout::is_named(name) {
-        let oracle = name
+    if Rollout::is_named(name) {
+        let rollout = name
             .parse()
-            .map_err(|e: dcmrta_sim::oracle::OracleError| CliError::Usage(e.to_string()))?;
-        return Ok(Allocator::Oracle(oracle));
+            .map_err(|e: dcmrta_sim::rollout::RolloutError| CliError::Usage(e.to_string()))?;
+        return Ok(Allocator::Rollout(rollout));
     }
     Ok(Allocator::Policy(Arc::from(policy(name)?)))
 }

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-use dcmrta_sim::{DecisionRecord, Frame, Observer, OracleRollout, Report, SimConfig, StepClock};
+use dcmrta_sim::{DecisionRecord, Frame, Observer, Report, Rollout, SimConfig, StepClock};
 use dcmrta_viz::{ReplayOptions, ReplayRecorder, SnapshotOptions};
 use serde::Serialize;
 
@@ -164,10 +164,10 @@ pub fn run(a: &SimArgs) -> Result<(), CliError> {
     }
     let mut remote = None;
     let allocator = match &a.server {
-        Some(_) if OracleRollout::is_named(&a.policy) => {
+        Some(_) if Rollout::is_named(&a.policy) => {
             return Err(CliError::Usage(format!(
-                "{} is a clairvoyant reference that only the simulator runs; a service has no \
-                 future to look at: drop --server",
+                "{} is a rollout reference that only the simulator runs (it rolls copies of the \
+                 simulation on); a service has none: drop --server",
                 a.policy
             )));
         }

@@ -129,7 +129,7 @@ fn run_table(a: &TableArgs, plot: Option<(&PathBuf, PlotFormat)>) -> Result<(), 
         .iter()
         .map(|p| (p != PER_ROW_POLICY).then(|| resolve::allocator(p)).transpose())
         .collect::<Result<_, _>>()?;
-    // Before any run: the clairvoyant reference needs an event-driven metric.
+    // Before any run: a rollout reference needs an event-driven metric.
     for row in &rows {
         shared.iter().flatten().try_for_each(|p| row.nav.check(p))?;
     }

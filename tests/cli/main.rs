@@ -294,11 +294,11 @@ fn noise_models_on_the_command_line() {
     check_error(&["table", "--noise", "exp:nan"], "the factor must be finite, above 0");
 }
 
-/// The clairvoyant reference runs in `sim` and as a `table` column with the event-driven
-/// metrics, deterministically and ahead of MPDM here; it is refused with continuous motion and
-/// through a service, and a bad horizon is a usage error.
+/// The rollout references run in `sim` and as `table` columns with the event-driven metrics,
+/// deterministically and ahead of MPDM here; they are refused with continuous motion and
+/// through a service, and a bad horizon or sample count is a usage error.
 #[test]
-fn oracle_reference_in_sim_and_table() {
+fn rollout_references_in_sim_and_table() {
     let args = [
         "--layout", "A", "--nav", "astar", "--robots", "10", "--tasks", "120", "--seed", "3",
         "--noise", "exp:0.3",
@@ -317,19 +317,26 @@ fn oracle_reference_in_sim_and_table() {
     let mpdm = run("mpdm");
     assert!(oracle["ttd"].as_f64() < mpdm["ttd"].as_f64(), "{oracle} {mpdm}");
     assert_eq!(run("oracle-rollout")["policy"], "oracle-rollout:30");
+    let sampled = run("sampled-rollout:10:4");
+    assert_eq!(sampled["policy"], "sampled-rollout:10:4");
+    assert_eq!(sampled["decisions"], 120);
+    assert_eq!(sampled, run("sampled-rollout:10:4"), "the same seed gives the same run");
+    assert_ne!(sampled["ttd"], oracle["ttd"], "{sampled} {oracle}");
 
     let table = "table --layouts A --robots 5 --tasks 60 --seeds 1..2 \
-                 --policies mpdm,oracle-rollout:5,rbts --candidate rbts";
+                 --policies mpdm,oracle-rollout:5,sampled-rollout:5:2,rbts --candidate rbts";
     let o = dcmrta(&table.split_whitespace().collect::<Vec<_>>());
     assert!(o.status.success(), "{}", stderr(&o));
     let table = stdout(&o);
-    assert!(table.contains("| ORACLE-ROLLOUT:5 |"), "{table}");
+    assert!(table.contains("| ORACLE-ROLLOUT:5 | SAMPLED-ROLLOUT:5:2 |"), "{table}");
     assert!(table.contains("% imp. RBTS vs ORACLE-ROLLOUT:5"), "{table}");
+    assert!(table.contains("% imp. RBTS vs SAMPLED-ROLLOUT:5:2"), "{table}");
     assert!(table.contains("clairvoyant reference"), "{table}");
+    assert!(table.contains("knows only the plan and the tasks seen so far"), "{table}");
 
     check_error(
         &["sim", "--nav", "orca", "--policy", "oracle-rollout"],
-        "oracle-rollout:30 is a clairvoyant reference of the event-driven simulator",
+        "oracle-rollout:30 is a rollout reference of the event-driven simulator",
     );
     check_error(
         &["table", "--nav", "orca", "--policies", "mpdm,oracle-rollout:3"],
@@ -337,11 +344,27 @@ fn oracle_reference_in_sim_and_table() {
     );
     check_error(
         &["sim", "--server", "ws://127.0.0.1:9/v1/ws", "--policy", "oracle-rollout:3"],
-        "only the simulator runs; a service has no future to look at",
+        "only the simulator runs (it rolls copies of the simulation on)",
+    );
+    check_error(
+        &["sim", "--server", "ws://127.0.0.1:9/v1/ws", "--policy", "sampled-rollout"],
+        "sampled-rollout is a rollout reference that only the simulator runs",
+    );
+    check_error(
+        &["sim", "--nav", "orca", "--policy", "sampled-rollout:4"],
+        "sampled-rollout:4:16 is a rollout reference of the event-driven simulator",
     );
     check_error(
         &["sim", "--policy", "oracle-rollout:0"],
-        "the horizon H of oracle-rollout:H must be a whole number from 1 to 1000",
+        "\"oracle-rollout:0\": the horizon H must be a whole number from 1 to 1000",
+    );
+    check_error(
+        &["sim", "--policy", "oracle-rollout:5:2"],
+        "\"oracle-rollout:5:2\": the horizon H must be a whole number from 1 to 1000",
+    );
+    check_error(
+        &["sim", "--policy", "sampled-rollout:5:0"],
+        "the samples S of sampled-rollout:H:S must be a whole number from 1 to 256",
     );
 }
 

@@ -109,6 +109,22 @@ impl<'a> Dispatcher<'a> {
         self
     }
 
+    /// How many tasks of the stream have not entered the queue yet.
+    pub fn stream_left(&self) -> usize {
+        self.stream.len()
+    }
+
+    /// The same dispatcher with `tasks` as the rest of its stream (`sampled-rollout`'s copies
+    /// carry on with sampled futures).
+    pub fn with_stream<'b>(self, tasks: &'b [Task]) -> Dispatcher<'b>
+    where
+        'a: 'b,
+    {
+        let mut d: Dispatcher<'b> = self;
+        d.stream = tasks.iter();
+        d
+    }
+
     /// How many tasks the visible queue holds.
     pub fn queue_len(&self) -> usize {
         self.queue.len()

@@ -14,8 +14,9 @@
 //! - [`nav_kind`]: the navigation modes by name ([`NavKind`]).
 //! - [`noise`]: execution-time models ([`NoiseModel`]: `none`, `paper`, `exp:F`), the delay a
 //!   task takes beyond its plan.
-//! - [`oracle`]: the clairvoyant reference `oracle-rollout:H` ([`OracleRollout`]): each decision
-//!   rolls the true future forward with MPDM for every queued task; simulator only.
+//! - [`rollout`]: the rollout references ([`Rollout`]), simulator only: each decision rolls
+//!   the future forward with MPDM for every queued task — the true future (`oracle-rollout:H`,
+//!   clairvoyant) or futures sampled from what the plan knows (`sampled-rollout:H`).
 //! - [`stats`]: mean and 95% confidence intervals over seeds (from `dcmrta-stats`).
 //! - [`experiment`]: A/B experiments in process, routed and reported as the service does.
 //! - [`table`]: the paper's Table I as a grid of runs, aggregated and rendered as markdown/CSV.
@@ -29,9 +30,9 @@ pub mod experiment;
 pub mod motion;
 pub mod nav_kind;
 pub mod noise;
-pub mod oracle;
 pub mod report;
 pub mod rng;
+pub mod rollout;
 pub mod sim;
 pub mod stats;
 pub mod table;
@@ -43,8 +44,8 @@ pub use config::{MotionConfig, MotionMode, SimConfig, SimError, StepClock};
 pub use motion::simulate_motion;
 pub use nav_kind::NavKind;
 pub use noise::{NoiseError, NoiseModel};
-pub use oracle::OracleRollout;
 pub use report::{DecisionRecord, MotionStats, QueuedTaskRecord, Report};
-pub use sim::{simulate, simulate_oracle, simulate_with_rollouts};
+pub use rollout::Rollout;
+pub use sim::{simulate, simulate_rollout, simulate_with_rollouts};
 pub use tasks::{TaskError, TaskMode, generate_tasks, parse_tasks};
 pub use trace::{Frame, FrameRecorder, Observer, RobotFrame, RobotPhase};

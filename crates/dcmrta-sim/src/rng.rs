@@ -19,6 +19,8 @@ pub enum Stream {
     /// Execution-time noise: the tasks' delays ([`crate::NoiseModel`]) and, in the continuous
     /// modes, the directions stuck robots wander in.
     Noise = 4,
+    /// The futures `sampled-rollout` draws ([`crate::Rollout`]).
+    Rollout = 5,
 }
 
 /// The generator of every stream, named here so that other crates can keep one (the mock

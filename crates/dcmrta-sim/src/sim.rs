@@ -26,15 +26,16 @@ use std::collections::BinaryHeap;
 use dcmrta_alloc::{Mpdm, Policy, RobotState, Task};
 use dcmrta_layout::{Cell, Layout};
 use dcmrta_nav::DistanceOracle;
+use rand::Rng;
 
 use crate::NoiseModel;
 use crate::config::prepare;
 pub use crate::config::{SimConfig, SimError, start_cells};
 use crate::dispatch::{Assignment, Dispatcher, initial_states};
-use crate::oracle::OracleRollout;
 pub use crate::report::{DecisionRecord, QueuedTaskRecord, Report};
 use crate::report::{Totals, report};
 use crate::rng::{Stream, StreamRng, stream};
+use crate::rollout::{Future, Rollout};
 use crate::trace::{Frame, Observer, Polyline, RobotFrame, RobotPhase};
 
 /// A robot becoming free: ordered so that `BinaryHeap` pops the earliest time, then the lowest
@@ -73,12 +74,12 @@ pub fn simulate(
     run_events(layout, nav, Rollouts::None, tasks, config, state, observer)
 }
 
-/// Runs `tasks` with [`OracleRollout`]'s clairvoyant decisions (see [`crate::oracle`]): the
-/// same run as [`simulate`] in every other respect.
-pub fn simulate_oracle(
+/// Runs `tasks` with the rollout reference's decisions (see [`crate::rollout`]): the same run
+/// as [`simulate`] in every other respect.
+pub fn simulate_rollout(
     layout: &Layout,
     nav: &dyn DistanceOracle,
-    oracle: &OracleRollout,
+    oracle: &Rollout,
     tasks: &[Task],
     config: &SimConfig,
     observer: Option<&mut dyn Observer>,
@@ -224,66 +225,140 @@ impl<'a, D: Delays> Events<'a, D> {
     }
 }
 
-/// The queue index [`OracleRollout`] gives `state`'s free robot `robot` at `now`: the task
-/// whose rollout ([`rollout_totals`]) adds up the least travel delay (ties: the oldest). `None`
-/// when the robot reaches no queued pickup, so that the run's policy reports it as it would.
-fn best_rollout<D: Delays>(
-    state: &Events<'_, D>,
-    now: f64,
-    robot: usize,
-    horizon: usize,
-) -> Result<Option<usize>, SimError> {
+/// The queue index of the least of `totals` (ties: the oldest task); `None` when the robot
+/// reaches no queued pickup, so that the run's policy reports it as it would.
+fn best_total(totals: &[Option<f64>]) -> Option<usize> {
     let mut best: Option<(f64, usize)> = None;
-    for (index, total) in rollout_totals(state, now, robot, horizon)?.into_iter().enumerate() {
+    for (index, &total) in totals.iter().enumerate() {
         if let Some(total) = total
             && best.is_none_or(|(b, _)| total < b)
         {
             best = Some((total, index));
         }
     }
-    Ok(best.map(|(_, index)| index))
+    best.map(|(_, index)| index)
 }
 
-/// For each queued task of `state` (oldest first), the travel delay of a copy of the run given
-/// that task and rolled on by MPDM for `horizon` decisions in all, the true future tasks and
-/// delays included; `None` for a task whose pickup the robot does not reach.
+/// What a rollout reference computes for `state`'s free robot `robot` at `now`: for each
+/// queued task (oldest first), the travel delay of its rollouts ([`true_totals`] or
+/// [`sampled_totals`]), or `None` for a task whose pickup the robot does not reach. `seen` is
+/// every task that has entered the queue so far; `draws` the run's rollout stream.
 fn rollout_totals<D: Delays>(
+    state: &Events<'_, D>,
+    now: f64,
+    robot: usize,
+    rollout: &Rollout,
+    seen: &[Task],
+    draws: &mut StreamRng,
+) -> Result<Vec<Option<f64>>, SimError> {
+    match rollout.future() {
+        Future::True => true_totals(state, now, robot, rollout.horizon()),
+        Future::Sampled { samples } => {
+            sampled_totals(state, now, robot, rollout.horizon(), samples, seen, draws)
+        }
+    }
+}
+
+/// The travel delay of `copy` given the task at `index` of its queue for `robot` at `now`
+/// and rolled on by MPDM for `horizon` decisions in all; `None` when the robot does not reach
+/// that pickup.
+fn rolled<D: Delays>(
+    mut copy: Events<'_, D>,
+    now: f64,
+    robot: usize,
+    index: usize,
+    horizon: usize,
+) -> Result<Option<f64>, SimError> {
+    copy.dispatcher = copy.dispatcher.with_policy(&Mpdm);
+    let mut total = match copy.assign(now, robot, Some(index), &mut None) {
+        Ok(step) => step.assignment.k,
+        Err(SimError::Unreachable { .. }) => return Ok(None),
+        Err(e) => return Err(e),
+    };
+    for _ in 1..horizon {
+        let Some((t, r)) = copy.next_free() else { break };
+        total += copy.assign(t, r, None, &mut None)?.assignment.k;
+    }
+    Ok(Some(total))
+}
+
+/// `oracle-rollout`: each task's rollout is a copy of the run itself, the true future tasks
+/// and delays included.
+fn true_totals<D: Delays>(
     state: &Events<'_, D>,
     now: f64,
     robot: usize,
     horizon: usize,
 ) -> Result<Vec<Option<f64>>, SimError> {
-    let mut totals = Vec::with_capacity(state.dispatcher.queue_len());
-    for index in 0..state.dispatcher.queue_len() {
-        let mut copy = state.clone();
-        copy.dispatcher = copy.dispatcher.with_policy(&Mpdm);
-        let mut total = match copy.assign(now, robot, Some(index), &mut None) {
-            Ok(step) => step.assignment.k,
-            Err(SimError::Unreachable { .. }) => {
-                totals.push(None);
-                continue;
-            }
-            Err(e) => return Err(e),
-        };
-        for _ in 1..horizon {
-            let Some((t, r)) = copy.next_free() else { break };
-            total += copy.assign(t, r, None, &mut None)?.assignment.k;
-        }
-        totals.push(Some(total));
+    (0..state.dispatcher.queue_len())
+        .map(|index| rolled(state.clone(), now, robot, index, horizon))
+        .collect()
+}
+
+/// The planned execution: no task takes longer than its plan.
+#[derive(Clone)]
+struct AsPlanned;
+
+impl Delays for AsPlanned {
+    fn draw(&mut self, _planned: f64) -> f64 {
+        0.0
     }
-    Ok(totals)
+}
+
+/// `sampled-rollout`: for each of `samples` futures — `horizon` tasks drawn uniformly from
+/// `seen`, the tasks that have entered the queue so far — every queued task is rolled out on a
+/// copy that knows only the plan: each busy robot free at its planned time (or now, if that has
+/// passed while it is still busy), every task taking exactly its planned time. Each task's
+/// total is the mean over the futures; all tasks are rolled on the same futures.
+fn sampled_totals<D: Delays>(
+    state: &Events<'_, D>,
+    now: f64,
+    robot: usize,
+    horizon: usize,
+    samples: usize,
+    seen: &[Task],
+    draws: &mut StreamRng,
+) -> Result<Vec<Option<f64>>, SimError> {
+    let mut totals = vec![Some(0.0); state.dispatcher.queue_len()];
+    let events: BinaryHeap<FreeEvent> = state
+        .events
+        .iter()
+        .map(|e| FreeEvent { time: state.planned_at[e.robot].max(now), robot: e.robot })
+        .collect();
+    let planned: Vec<f64> = state.planned_at.iter().map(|&t| t.max(now)).collect();
+    let mut future = Vec::with_capacity(horizon);
+    for _ in 0..samples {
+        future.clear();
+        if !seen.is_empty() {
+            future.extend((0..horizon).map(|_| seen[draws.random_range(0..seen.len())]));
+        }
+        for (index, total) in totals.iter_mut().enumerate() {
+            let Some(sum) = *total else { continue };
+            let copy = Events {
+                robots: state.robots.clone(),
+                free_at: planned.clone(),
+                planned_at: planned.clone(),
+                events: events.clone(),
+                dispatcher: state.dispatcher.clone().with_stream(&future),
+                delays: AsPlanned,
+                told: state.told,
+            };
+            *total = rolled(copy, now, robot, index, horizon)?.map(|t| sum + t);
+        }
+    }
+    Ok(totals.into_iter().map(|t| t.map(|sum| sum / samples as f64)).collect())
 }
 
 /// Runs `tasks` with `policy` deciding, as [`simulate`] does, and before each of its decisions
-/// hands `expert` what [`OracleRollout`] `oracle` computes there ([`rollout_totals`]: for each
-/// queued task, oldest first, the travel delay of its rollout with the true future, or `None`
-/// when unreachable). The policy never sees them: they are labels for training a policy to
-/// imitate the clairvoyant reference on the states it visits itself.
+/// hands `expert` what the rollout reference `oracle` computes there ([`rollout_totals`]: for
+/// each queued task, oldest first, the travel delay of its rollouts, or `None` when
+/// unreachable). The policy never sees them: they are labels for training a policy to imitate
+/// the reference on the states it visits itself.
 pub fn simulate_with_rollouts(
     layout: &Layout,
     nav: &dyn DistanceOracle,
     policy: &dyn Policy,
-    oracle: &OracleRollout,
+    oracle: &Rollout,
     tasks: &[Task],
     config: &SimConfig,
     expert: &mut dyn FnMut(&[Option<f64>]),
@@ -297,12 +372,12 @@ enum Rollouts<'o, 'e> {
     /// Nothing: the state's policy decides.
     None,
     /// The reference decides.
-    Decide(&'o OracleRollout),
+    Decide(&'o Rollout),
     /// The state's policy decides; the rollouts' totals are handed to the closure first.
-    Tell(&'o OracleRollout, &'e mut dyn FnMut(&[Option<f64>])),
+    Tell(&'o Rollout, &'e mut dyn FnMut(&[Option<f64>])),
 }
 
-/// The event loop of [`simulate`] and [`simulate_oracle`] from `state` to the last task: the
+/// The event loop of [`simulate`] and [`simulate_rollout`] from `state` to the last task: the
 /// state's policy decides, or the clairvoyant reference does ([`Rollouts`]).
 fn run_events<D: Delays>(
     layout: &Layout,
@@ -321,15 +396,21 @@ fn run_events<D: Delays>(
         .as_ref()
         .and_then(|o| o.frame_interval())
         .map(|every| EventFrames::new(every, state.robots.len()));
+    // The sampled futures of `sampled-rollout`, drawn in decision order.
+    let mut draws = stream(config.seed, Stream::Rollout);
     while let Some((now, robot)) = state.next_free() {
         if let (Some(f), Some(obs)) = (frames.as_mut(), observer.as_deref_mut()) {
             f.up_to(now, &state.robots, &state.dispatcher, obs);
         }
+        // What a rollout reference may sample from: the tasks that have entered the queue.
+        let seen = &tasks[..tasks.len() - state.dispatcher.stream_left()];
         let index = match &mut rollouts {
             Rollouts::None => None,
-            Rollouts::Decide(oracle) => best_rollout(&state, now, robot, oracle.horizon())?,
-            Rollouts::Tell(oracle, expert) => {
-                expert(&rollout_totals(&state, now, robot, oracle.horizon())?);
+            Rollouts::Decide(rollout) => {
+                best_total(&rollout_totals(&state, now, robot, rollout, seen, &mut draws)?)
+            }
+            Rollouts::Tell(rollout, expert) => {
+                expert(&rollout_totals(&state, now, robot, rollout, seen, &mut draws)?);
                 None
             }
         };
@@ -684,11 +765,12 @@ mod tests {
         }
     }
 
-    /// What one run with given delays showed its policy, and for each decision its time,
-    /// planned time `k + l` and drawn delay.
+    /// What one run with given delays showed its policy, for each decision its time, planned
+    /// time `k + l` and drawn delay, and what was decided: (time bits, robot, task id).
     struct Recorded {
         seen: Vec<Seen>,
         decisions: Vec<(f64, f64, f64)>,
+        chosen: Vec<(u64, u32, u64)>,
     }
 
     /// Delays of `model` drawn from `before`, and from `after` from decision `from` on, each
@@ -719,6 +801,17 @@ mod tests {
     /// remaining times), the remaining times `told`, the delays `exp:0.3` of a stream of
     /// seed `seed` up to decision `j` and of seed `seed + 1000` from decision `j` on.
     fn recorded(told: Told, seed: u64, j: usize, switch: bool) -> Recorded {
+        recorded_by(told, seed, j, switch, None)
+    }
+
+    /// [`recorded`], decided by `rollout` instead when given.
+    fn recorded_by(
+        told: Told,
+        seed: u64,
+        j: usize,
+        switch: bool,
+        rollout: Option<&Rollout>,
+    ) -> Recorded {
         let layout = open(64, 64);
         let tasks = generate_tasks(&layout, TaskMode::Gaussian, 150, seed).unwrap();
         let config = SimConfig { robots: 20, seed, ..SimConfig::default() };
@@ -733,23 +826,24 @@ mod tests {
         let policy =
             Recording { inner: dcmrta_alloc::Lookahead::default(), seen: Default::default() };
         let mut planned = Vec::new();
+        let mut chosen = Vec::new();
         let mut obs = |d: &DecisionRecord| {
             let l = d.queue.iter().find(|q| q.id == d.chosen).unwrap().l;
             planned.push((d.time, d.ttd + l));
+            chosen.push((d.time.to_bits(), d.robot, d.chosen));
         };
         let state = Events::new(&layout, &Direct, &policy, &tasks, &config, delays, told).unwrap();
-        run_events(&layout, &Direct, Rollouts::None, &tasks, &config, state, Some(&mut obs))
-            .unwrap();
+        let rollouts = rollout.map_or(Rollouts::None, Rollouts::Decide);
+        run_events(&layout, &Direct, rollouts, &tasks, &config, state, Some(&mut obs)).unwrap();
         let draws = draws.borrow();
         let decisions = planned.iter().zip(draws.iter()).map(|(&(t, p), &d)| (t, p, d)).collect();
-        Recorded { seen: policy.seen.into_inner().unwrap(), decisions }
+        Recorded { seen: policy.seen.into_inner().unwrap(), decisions, chosen }
     }
 
-    /// The requests of two runs whose delays agree before decision `j` and differ from it on,
-    /// up to the first event the differing delays could have caused, each run's own prefix:
-    /// the earliest time at which a robot given its task at decision `j` or later (while the
-    /// runs still agree) becomes free in either run.
-    fn prefixes(a: &Recorded, b: &Recorded, j: usize) -> (Vec<Seen>, Vec<Seen>, usize) {
+    /// The first time the delays of two runs that agree before decision `j` and differ from
+    /// it on could tell apart: the earliest at which a robot given its task at decision `j` or
+    /// later (while the runs still agree) becomes free in either run.
+    fn first_difference(a: &Recorded, b: &Recorded, j: usize) -> f64 {
         let mut horizon = f64::INFINITY;
         for (&(t, p, da), &(_, _, db)) in a.decisions.iter().zip(&b.decisions).skip(j) {
             if t >= horizon {
@@ -757,12 +851,48 @@ mod tests {
             }
             horizon = horizon.min(t + p + da.min(db));
         }
+        horizon
+    }
+
+    /// The requests of two runs whose delays agree before decision `j` and differ from it on,
+    /// up to [`first_difference`], each run's own prefix, and how many come after decision `j`.
+    fn prefixes(a: &Recorded, b: &Recorded, j: usize) -> (Vec<Seen>, Vec<Seen>, usize) {
+        let horizon = first_difference(a, b, j);
         let before = |r: &Recorded| -> Vec<Seen> {
             r.seen.iter().take_while(|s| f64::from_bits(s.time) < horizon).cloned().collect()
         };
         let (pa, pb) = (before(a), before(b));
         let after_j = pa.len().saturating_sub(j + 1);
         (pa, pb, after_j)
+    }
+
+    /// `sampled-rollout` decides from the plan alone: changing the delays from decision `j` on
+    /// changes none of its decisions before the first robot those delays make late (or early)
+    /// is free (at least three of them after `j`, so the check is not empty). The clairvoyant
+    /// `oracle-rollout`, which rolls the true delays on, decides differently there.
+    #[test]
+    fn future_delays_do_not_reach_the_sampled_rollout() {
+        let sampled = Rollout::sampled(6, 2).unwrap();
+        let oracle = Rollout::new(6).unwrap();
+        let mut oracle_differs = 0;
+        for (seed, j) in [(11, 0), (12, 30), (13, 90)] {
+            for (rollout, clairvoyant) in [(&sampled, false), (&oracle, true)] {
+                let a = recorded_by(Told::Planned, seed, j, false, Some(rollout));
+                let b = recorded_by(Told::Planned, seed, j, true, Some(rollout));
+                let horizon = first_difference(&a, &b, j);
+                let before = |r: &Recorded| -> Vec<(u64, u32, u64)> {
+                    r.chosen.iter().take_while(|c| f64::from_bits(c.0) < horizon).copied().collect()
+                };
+                let (da, db) = (before(&a), before(&b));
+                assert!(da.len() >= j + 4, "seed {seed}, j {j}: {} decisions", da.len());
+                if clairvoyant {
+                    oracle_differs += usize::from(da != db);
+                } else {
+                    assert_eq!(da, db, "seed {seed}, j {j}");
+                }
+            }
+        }
+        assert!(oracle_differs >= 1, "the clairvoyant reference must be caught reading delays");
     }
 
     /// With planned remaining times, changing the delays from decision `j` on changes nothing

@@ -9,7 +9,7 @@
 
 use serde::Serialize;
 
-use crate::oracle::OracleRollout;
+use crate::rollout::Rollout;
 use crate::stats::Summary;
 
 /// One table row: a label, the layout to run on and the navigation metric.
@@ -185,9 +185,9 @@ impl Table {
             }
         }
         let mut out = format!("| {} |\n|{}\n", head.join(" | "), "---|".repeat(head.len()));
-        // The clairvoyant reference is a column, never the best policy.
+        // A rollout reference is a column, never the best policy.
         let reference: Vec<bool> =
-            self.spec.policies.iter().map(|p| OracleRollout::is_named(p)).collect();
+            self.spec.policies.iter().map(|p| Rollout::is_named(p)).collect();
         for line in &self.lines {
             let mut cells = vec![line.label.clone(), line.robots.to_string()];
             let best = line
@@ -212,10 +212,18 @@ impl Table {
             self.spec.seeds.len(),
             self.candidate_name()
         ));
-        if reference.iter().any(|&r| r) {
+        let named = |prefix: &str| self.spec.policies.iter().any(|p| p.starts_with(prefix));
+        if named(crate::rollout::NAME) {
             out.push_str(
                 "oracle-rollout is a clairvoyant reference, not a policy: it sees the future \
                  tasks and delays; it is not counted for bold.\n",
+            );
+        }
+        if named(crate::rollout::SAMPLED_NAME) {
+            out.push_str(
+                "sampled-rollout is a planning reference of the simulator, not a policy: it \
+                 knows only the plan and the tasks seen so far, and rolls copies of the \
+                 simulation on sampled futures; it is not counted for bold.\n",
             );
         }
         out

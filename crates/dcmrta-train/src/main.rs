@@ -88,6 +88,10 @@ struct Args {
     /// weight on the reference's choice).
     #[arg(long, default_value_t = 0.5)]
     temperature: f32,
+    /// `distill`: 0 imitates the clairvoyant `oracle-rollout:H`; S imitates
+    /// `sampled-rollout:H:S`, which knows only the plan and the tasks seen so far.
+    #[arg(long, default_value_t = 0)]
+    samples: usize,
     /// Execution-time noise models, comma-separated (`none`, `paper`, `exp:F`): each training
     /// episode draws one from its seed; validation seed i of every setting runs model i mod
     /// their number, so every model is validated alike.
@@ -243,6 +247,7 @@ fn run(args: &Args) -> Result<(), String> {
         noise: args.noise.clone(),
         horizon: args.horizon,
         temperature: args.temperature,
+        samples: args.samples,
     };
     config.validate()?;
     let noise = config.noise_models()?;

@@ -14,7 +14,7 @@ use dcmrta_alloc::{AllocationRequest, Choice, Policy, PolicyError, Task};
 use dcmrta_layout::Layout;
 use dcmrta_nav::DistanceOracle;
 use dcmrta_policy::{Inputs, Network, choice_from_probabilities, encode};
-use dcmrta_sim::{OracleRollout, SimConfig, SimError, simulate, simulate_with_rollouts};
+use dcmrta_sim::{Rollout, SimConfig, SimError, simulate, simulate_with_rollouts};
 use rand::{Rng, RngCore};
 
 /// One recorded decision.
@@ -127,17 +127,18 @@ pub fn episode(
 }
 
 /// Runs one episode with the network's greedy choices and labels every decision with the
-/// clairvoyant reference `oracle`'s view of it ([`expert_targets`] of its rollout totals at
+/// rollout reference `oracle`'s view of it ([`expert_targets`] of its rollout totals at
 /// `temperature`): the states are the ones the policy visits itself (DAgger), the labels what
-/// a rollout with the true future says of each queued task. The policy's inputs are what it
-/// always sees; only the labels come from the future.
+/// a rollout says of each queued task — with the true future (`oracle-rollout`) or with
+/// sampled ones (`sampled-rollout`). The policy's inputs are what it always sees; only the
+/// labels may come from the future.
 pub fn expert_episode(
     layout: &Layout,
     nav: &dyn DistanceOracle,
     net: &Network,
     tasks: &[Task],
     config: &SimConfig,
-    oracle: &OracleRollout,
+    oracle: &Rollout,
     temperature: f32,
 ) -> Result<Episode, SimError> {
     let sampler = Sampler::greedy(net);

@@ -36,7 +36,7 @@ use dcmrta_layout::Layout;
 use dcmrta_nav::DistanceOracle;
 use dcmrta_policy::features::{FREE_FEATURES, ROBOT_FEATURES, TASK_FEATURES};
 use dcmrta_policy::{Dense, Init, Network};
-use dcmrta_sim::{NoiseModel, OracleRollout, SimConfig, SimError, TaskMode, generate_tasks};
+use dcmrta_sim::{NoiseModel, Rollout, SimConfig, SimError, TaskMode, generate_tasks};
 use rand::Rng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
@@ -124,6 +124,10 @@ pub struct TrainConfig {
     /// `distill`: the temperature τ of the targets, in seconds of rollout travel delay.
     #[serde(default)]
     pub temperature: f32,
+    /// `distill`: 0 labels with the clairvoyant `oracle-rollout:H`; `S` with
+    /// `sampled-rollout:H:S`, which knows only the plan and the tasks seen so far.
+    #[serde(default)]
+    pub samples: usize,
 }
 
 /// What a configuration written before PPO and noise trained with.
@@ -173,6 +177,7 @@ impl Default for TrainConfig {
             noise: no_noise(),
             horizon: 30,
             temperature: 0.5,
+            samples: 0,
         }
     }
 }
@@ -213,11 +218,18 @@ impl TrainConfig {
             ));
         }
         if self.algorithm == "distill" {
-            if OracleRollout::new(self.horizon).is_none() {
+            if self.samples > dcmrta_sim::rollout::MAX_SAMPLES {
+                return Err(format!(
+                    "--samples {} must be from 0 to {}",
+                    self.samples,
+                    dcmrta_sim::rollout::MAX_SAMPLES
+                ));
+            }
+            if Rollout::new(self.horizon).is_none() {
                 return Err(format!(
                     "--horizon {} must be from 1 to {}",
                     self.horizon,
-                    dcmrta_sim::oracle::MAX_HORIZON
+                    dcmrta_sim::rollout::MAX_HORIZON
                 ));
             }
             if !(self.temperature >= 0.0 && self.temperature.is_finite()) {
@@ -388,7 +400,11 @@ impl Trainer {
                 starts: None,
             };
             let nav = setting.nav.as_ref();
-            match OracleRollout::new(self.config.horizon).filter(|_| self.distills()) {
+            let teacher = match self.config.samples {
+                0 => Rollout::new(self.config.horizon),
+                s => Rollout::sampled(self.config.horizon, s),
+            };
+            match teacher.filter(|_| self.distills()) {
                 Some(oracle) => expert_episode(
                     &setting.layout,
                     nav,
@@ -781,6 +797,7 @@ mod tests {
         let distill = TrainConfig { algorithm: "distill".into(), ..tiny(MIN_TRAINING_SEED) };
         assert!(bad(TrainConfig { horizon: 0, ..distill.clone() }).contains("--horizon 0"));
         assert!(bad(TrainConfig { horizon: 1001, ..distill.clone() }).contains("--horizon"));
+        assert!(bad(TrainConfig { samples: 257, ..distill.clone() }).contains("--samples 257"));
         assert!(
             bad(TrainConfig { temperature: -1.0, ..distill.clone() }).contains("--temperature")
         );
