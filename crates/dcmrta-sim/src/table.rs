@@ -212,14 +212,15 @@ impl Table {
             self.spec.seeds.len(),
             self.candidate_name()
         ));
-        let named = |prefix: &str| self.spec.policies.iter().any(|p| p.starts_with(prefix));
-        if named(crate::rollout::NAME) {
+        let rollouts: Vec<Rollout> =
+            self.spec.policies.iter().filter_map(|p| p.parse().ok()).collect();
+        if rollouts.iter().any(Rollout::is_clairvoyant) {
             out.push_str(
                 "oracle-rollout is a clairvoyant reference, not a policy: it sees the future \
                  tasks and delays; it is not counted for bold.\n",
             );
         }
-        if named(crate::rollout::SAMPLED_NAME) {
+        if rollouts.iter().any(|r| !r.is_clairvoyant()) {
             out.push_str(
                 "sampled-rollout is a planning reference of the simulator, not a policy: it \
                  knows only the plan and the tasks seen so far, and rolls copies of the \

@@ -1108,12 +1108,6 @@ impl Fleet {
         ])
     }
 
-    /// What the policy sees of every vehicle with a known cell, as the simulator's continuous
-    /// modes report robots: its cell, its remaining time (the length of its order's course
-    /// still ahead — to the pickup and on to the drop, or to the drop — over the top speed)
-    /// and its drop cell. Vehicles busy with orders of others count by their remaining nodes.
-    /// No distance field is computed here: with a thousand vehicles a field per goal would cost
-    /// a second per decision. Returns the states and the index of `free`.
     /// The allocation request's clock, fleet seconds: the Unix time at which the adapter
     /// started plus the fleet seconds since (`time_scale` per wall second). At time scale 1
     /// it is the Unix time; faster fleets stay near it instead of multiplying the whole Unix
@@ -1124,6 +1118,12 @@ impl Fleet {
         (self.started_ms as f64 + elapsed_ms as f64 * self.settings.time_scale) / 1000.0
     }
 
+    /// What the policy sees of every vehicle with a known cell, as the simulator's continuous
+    /// modes report robots: its cell, its remaining time (the length of its order's course
+    /// still ahead — to the pickup and on to the drop, or to the drop — over the top speed)
+    /// and its drop cell. Vehicles busy with orders of others count by their remaining nodes.
+    /// No distance field is computed here: with a thousand vehicles a field per goal would cost
+    /// a second per decision. Returns the states and the index of `free`.
     fn robot_states(&self, free: &str) -> (Vec<RobotState>, usize) {
         let speed = self.settings.speed_cells_per_s.max(f64::MIN_POSITIVE);
         let mut robots = Vec::new();

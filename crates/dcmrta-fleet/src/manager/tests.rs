@@ -22,10 +22,15 @@ fn layout() -> Arc<Layout> {
 }
 
 fn fleet(settings: Settings) -> Fleet {
+    fleet_started(settings, 0)
+}
+
+/// A fleet on layout A whose adapter started at Unix millisecond `started_ms`.
+fn fleet_started(settings: Settings, started_ms: i64) -> Fleet {
     let layout = layout();
     let nav = Arc::new(GridNav::new(layout.clone(), Connectivity::Four));
     let frame = MapFrame::for_layout("A", &layout, 0.0, 0.0, layout.cell_size_m()).unwrap();
-    Fleet::new(layout, nav, frame, MANUFACTURER, settings, 0)
+    Fleet::new(layout, nav, frame, MANUFACTURER, settings, started_ms)
 }
 
 /// Two free cells of the main area, far apart.
@@ -548,11 +553,8 @@ fn the_request_clock_is_unix_time_at_start_plus_fleet_seconds_within_the_clock_l
     let (start, pickup, drop) = cells();
     let started_ms = 1_797_712_820_049;
     for (scale, expected) in [(1.0, 1_797_712_830.049), (1000.0, 1_797_712_820.049 + 10_000.0)] {
-        let layout = layout();
-        let nav = Arc::new(GridNav::new(layout.clone(), Connectivity::Four));
-        let frame = MapFrame::for_layout("A", &layout, 0.0, 0.0, layout.cell_size_m()).unwrap();
-        let settings = Settings { time_scale: scale, ..Settings::default() };
-        let mut f = Fleet::new(layout, nav, frame, MANUFACTURER, settings, started_ms);
+        let mut f =
+            fleet_started(Settings { time_scale: scale, ..Settings::default() }, started_ms);
         let now = Clock::at(started_ms + 10_000);
         f.on_state("agv-1", state("agv-1", 1, start, None), &now);
         f.submit(transport("o", pickup, drop), 1);
