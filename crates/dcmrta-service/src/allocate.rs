@@ -12,7 +12,7 @@ use std::time::Instant;
 
 use dcmrta_alloc::{AllocationRequest, Policy, PolicyError, RobotState, Task};
 use dcmrta_layout::Cell;
-use rand::SeedableRng;
+use rand::{RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use dcmrta_api::{
@@ -46,6 +46,42 @@ pub struct Scene {
     pub time_s: Option<f64>,
     /// Seed of the random policy (drawn if the request had none).
     pub seed: Option<u64>,
+}
+
+/// What is known of a scene parsed before ([`Scene::parse_known`]): it passed every check on
+/// `entry`, and since then only `robots` and `queue` were added or replaced.
+pub(crate) struct Known<'a> {
+    /// The entry the scene was checked on.
+    pub entry: &'a Arc<Entry>,
+    /// The robots added or replaced since.
+    pub robots: &'a [dcmrta_api::RobotBody],
+    /// The tasks added or replaced since.
+    pub queue: &'a [dcmrta_api::TaskBody],
+}
+
+thread_local! {
+    /// The random bits of this thread's decision ids: a ChaCha stream keyed once from the
+    /// operating system, instead of a `getrandom` system call per id (which `Uuid::new_v7`
+    /// makes, about a microsecond of every decision).
+    static ID_BITS: std::cell::RefCell<ChaCha8Rng> = std::cell::RefCell::new({
+        let (a, b) = (uuid::Uuid::new_v4().into_bytes(), uuid::Uuid::new_v4().into_bytes());
+        let mut key = [0u8; 32];
+        key[..16].copy_from_slice(&a);
+        key[16..].copy_from_slice(&b);
+        ChaCha8Rng::from_seed(key)
+    });
+}
+
+/// A new decision id at Unix millisecond `ms`: a UUIDv7, so time-ordered, and the log's
+/// primary-key index grows at its end instead of taking inserts all over its B-tree. No
+/// shared counter: `now_v7`'s sits behind a process-wide mutex, and a worker preempted while
+/// holding it stalled the others (p99 doubled under load); millisecond order is all the index
+/// needs, and 74 random bits keep ids of the same millisecond apart.
+pub(crate) fn decision_id(ms: i64) -> String {
+    let mut bits = [0u8; 10];
+    ID_BITS.with(|rng| rng.borrow_mut().fill_bytes(&mut bits));
+    let ms = u64::try_from(ms).unwrap_or(0);
+    uuid::Builder::from_unix_timestamp_millis(ms, &bits).into_uuid().to_string()
 }
 
 /// A seed from the operating system's randomness (through a v4 UUID).
@@ -132,6 +168,20 @@ impl Scene {
         input: SceneRef<'_>,
         decisions: usize,
     ) -> Result<Scene, ApiError> {
+        Scene::parse_known(state, input, decisions, None).await
+    }
+
+    /// [`Scene::parse`] of a scene that was parsed before: with `known`, only the robots and
+    /// tasks it names are checked (ids, remaining times and, while the layout resolves to the
+    /// same entry, cells), since the rest of `input` passed those checks on that entry. A
+    /// layout replaced since has every cell checked again. The limits, the policy or
+    /// experiment and the cost are checked as for any request.
+    pub(crate) async fn parse_known(
+        state: &AppState,
+        input: SceneRef<'_>,
+        decisions: usize,
+        known: Option<Known<'_>>,
+    ) -> Result<Scene, ApiError> {
         let limits = &state.limits;
         if input.robots.len() > limits.max_robots {
             return Err(ApiError::TooLarge(format!(
@@ -169,8 +219,10 @@ impl Scene {
                 "the task queue is empty",
             ));
         }
-        let mut seen = HashSet::with_capacity(input.robots.len().max(input.queue.len()));
-        for r in input.robots {
+        let (new_robots, new_queue) =
+            known.as_ref().map_or((input.robots, input.queue), |k| (k.robots, k.queue));
+        let mut seen = HashSet::with_capacity(new_robots.len().max(new_queue.len()));
+        for r in new_robots {
             if u32::try_from(r.id).is_err() {
                 return Err(ApiError::unprocessable(
                     ProblemKind::InvalidId,
@@ -189,7 +241,7 @@ impl Scene {
             check_clock(t)?;
         }
         seen.clear();
-        for t in input.queue {
+        for t in new_queue {
             check_id(t.id, "task")?;
             if !seen.insert(t.id) {
                 return Err(ApiError::unprocessable(
@@ -251,13 +303,17 @@ impl Scene {
                 ));
             }
         }
-        for r in input.robots {
+        let (cell_robots, cell_queue) = match &known {
+            Some(k) if Arc::ptr_eq(k.entry, &entry) => (new_robots, new_queue),
+            _ => (input.robots, input.queue),
+        };
+        for r in cell_robots {
             entry.check_cell(cell(r.position), format_args!("robot {} position", r.id))?;
             if let Some(d) = r.destination {
                 entry.check_cell(cell(d), format_args!("robot {} destination", r.id))?;
             }
         }
-        for t in input.queue {
+        for t in cell_queue {
             entry.check_cell(cell(t.origin), format_args!("task {} origin", t.id))?;
             entry.check_cell(cell(t.destination), format_args!("task {} destination", t.id))?;
         }
@@ -314,13 +370,8 @@ impl Scene {
         stop: &dyn Fn() -> bool,
     ) -> Result<(Decision, DecisionRow), ApiError> {
         let start = Instant::now();
-        // Time-ordered (UUIDv7): the log's primary-key index grows at its end instead of
-        // taking inserts all over its B-tree. Without a shared context: `now_v7`'s counter sits
-        // behind a process-wide mutex, and a worker preempted while holding it stalled the
-        // others (p99 doubled under load); millisecond order is all the index needs.
-        let decision_id =
-            uuid::Uuid::new_v7(uuid::Timestamp::now(uuid::timestamp::context::NoContext))
-                .to_string();
+        let decided_at_ms = now_ms();
+        let decision_id = decision_id(decided_at_ms);
         let robot = self.robots[free];
         // A switchback's `time_s` was checked present at parsing.
         let route = self.experiment.as_ref().map(|e| {
@@ -389,7 +440,7 @@ impl Scene {
         };
         let row = DecisionRow {
             id: decision.decision_id.clone(),
-            decided_at_ms: now_ms(),
+            decided_at_ms,
             layout: self.entry.name.clone(),
             policy: decision.policy.clone(),
             version: decision.version.clone(),

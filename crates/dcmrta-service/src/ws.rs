@@ -124,14 +124,23 @@ pub async fn answer(state: &AppState, text: &str, mode: &Mode) -> String {
     message(ServerMessage { seq, reply })
 }
 
+/// Room for an answer written in one go: a decision over ten tasks is about 820 bytes, and a
+/// buffer grown from serde_json's default of 128 bytes is copied three times on the way.
+const ANSWER_BYTES: usize = 1024;
+
 /// The text of `message`.
 fn message(message: ServerMessage) -> String {
-    serde_json::to_string(&message).unwrap_or_else(|e| {
-        let problem = ApiError::Internal(format!("cannot write an answer: {e}")).problem();
-        let reply = Reply::Error { problem };
-        // A problem always serialises: strings and a number.
-        serde_json::to_string(&ServerMessage { seq: message.seq, reply }).unwrap_or_default()
-    })
+    let mut text = Vec::with_capacity(ANSWER_BYTES);
+    serde_json::to_writer(&mut text, &message)
+        .map_err(|e| e.to_string())
+        // serde_json writes UTF-8 only.
+        .and_then(|()| String::from_utf8(text).map_err(|e| e.to_string()))
+        .unwrap_or_else(|e| {
+            let problem = ApiError::Internal(format!("cannot write an answer: {e}")).problem();
+            let reply = Reply::Error { problem };
+            // A problem always serialises: strings and a number.
+            serde_json::to_string(&ServerMessage { seq: message.seq, reply }).unwrap_or_default()
+        })
 }
 
 /// An answer being worked on: on the session's task, or a spawned task's result.

@@ -3,23 +3,33 @@
 //! 100-robot fleet costs a few hundred bytes per decision instead of the whole state.
 //!
 //! An update is applied to a copy of the session's scene ([`SceneState::apply`]: robots and
-//! tasks removed, added or replaced by id, the clock moved on); the result is checked and
-//! decided exactly as a `POST /v1/allocate` body with the same robots and queue
-//! ([`Scene::parse`]), and the scene after the decision (its task taken, its robot busy at the
-//! drop) becomes the session's. An update answered with an error leaves the session's scene as
-//! it was.
+//! tasks removed, added or replaced by id, the clock moved on); the result is decided exactly
+//! as a `POST /v1/allocate` body with the same robots and queue, and the scene after the
+//! decision (its task taken, its robot busy at the drop) becomes the session's. An update
+//! answered with an error leaves the session's scene as it was.
+//!
+//! It is checked as that body would be, but only where it can have changed
+//! ([`Scene::parse_known`]): the robots and tasks the update brings are checked (ids,
+//! remaining times, cells), the rest of the scene passed the same checks at earlier updates,
+//! on the same layout entry. When the layout now resolves to another entry (replaced since),
+//! every cell is checked again. Limits, policy or experiment and cost are checked every time.
 
 use dcmrta_api::{
     Decision, DeltaRef, Point, ProblemKind, SceneError, SceneRef, SceneState, UpdateBody,
 };
 
-use super::allocate::{Scene, check_clock, check_remaining_time, decide_one, fresh_seed, permit};
+use std::sync::Arc;
+
+use super::allocate::{
+    Known, Scene, check_clock, check_remaining_time, decide_one, fresh_seed, permit,
+};
 use super::problem::ApiError;
+use super::registry::Entry;
 use crate::state::AppState;
 
 /// A session's scene: what its opening update named, and the fleet and queue as of its last
 /// decision.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Clone)]
 pub struct SessionScene {
     named: Named,
     /// The `random` policy's seed of the first decision; the k-th draws from `seed + k`.
@@ -27,6 +37,9 @@ pub struct SessionScene {
     /// Decisions made in this scene.
     decisions: u64,
     state: SceneState,
+    /// The layout entry the scene was last checked on (none before its first decision): on
+    /// the same entry an update's robots and tasks are all that needs checking.
+    checked_on: Option<Arc<Entry>>,
 }
 
 /// What the opening update named; later updates keep it.
@@ -87,7 +100,13 @@ pub async fn update(
         (None, Some(current)) => advance(current, body)?,
     };
     let robots = next.state.robots();
-    let scene = Scene::parse(state, next.scene_ref(&robots), 1).await?;
+    // What the scene held before this update passed every check on `checked_on`.
+    let known = next.checked_on.as_ref().map(|entry| Known {
+        entry,
+        robots: &body.robots,
+        queue: &body.queue,
+    });
+    let scene = Scene::parse_known(state, next.scene_ref(&robots), 1, known).await?;
     let free = scene.robot_index(body.free_robot)?;
     let (decision, scene) = decide_one(state, permit, scene, free).await?;
     // The decision changed its robot and took its task; nothing else.
@@ -95,6 +114,7 @@ pub async fn update(
     let drop = Point { x: busy.position.x, y: busy.position.y };
     next.state.decided(free, decision.task_id, drop, busy.remaining_time);
     next.decisions += 1;
+    next.checked_on = Some(Arc::clone(&scene.entry));
     Ok((decision, next))
 }
 
@@ -137,6 +157,7 @@ fn open(layout: &str, body: &UpdateBody) -> Result<SessionScene, ApiError> {
         seed: body.seed.unwrap_or_else(fresh_seed),
         decisions: 0,
         state: SceneState::open(body.time_s, &body.robots, &body.queue),
+        checked_on: None,
     })
 }
 
@@ -192,5 +213,6 @@ fn advance(current: &SessionScene, body: &UpdateBody) -> Result<SessionScene, Ap
         seed: current.seed,
         decisions: current.decisions,
         state,
+        checked_on: current.checked_on.clone(),
     })
 }

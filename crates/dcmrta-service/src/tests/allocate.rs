@@ -16,6 +16,30 @@ use tower::ServiceExt;
 use super::support::*;
 use crate::{Limits, app};
 
+/// Decision ids are UUIDv7 stamped with their decision's millisecond, their random bits from
+/// a generator of the thread: distinct within one millisecond, and on several threads.
+#[test]
+fn decision_ids_are_v7_of_their_millisecond_and_distinct() {
+    let ms: i64 = 1_797_712_820_049;
+    let threads: Vec<_> = (0..3)
+        .map(|_| {
+            std::thread::spawn(move || {
+                (0..10_000).map(|_| crate::allocate::decision_id(ms)).collect::<Vec<_>>()
+            })
+        })
+        .collect();
+    let ids: Vec<String> = threads.into_iter().flat_map(|t| t.join().unwrap()).collect();
+    let distinct: std::collections::HashSet<&String> = ids.iter().collect();
+    assert_eq!(distinct.len(), ids.len());
+    for id in &ids {
+        let uuid = uuid::Uuid::parse_str(id).unwrap();
+        assert_eq!(uuid.get_version_num(), 7, "{id}");
+        assert_eq!(uuid.get_variant(), uuid::Variant::RFC4122, "{id}");
+        let (s, ns) = uuid.get_timestamp().unwrap().to_unix();
+        assert_eq!(i64::try_from(s * 1000 + u64::from(ns) / 1_000_000), Ok(ms), "{id}");
+    }
+}
+
 #[tokio::test]
 async fn mpdm_on_direct_takes_the_nearest_pickup_and_reports_k_and_l() {
     let (app, _writer) = default_app().await;

@@ -4,6 +4,7 @@
 use std::sync::Arc;
 use std::time::Duration;
 
+use axum::body::Body;
 use dcmrta_api::{
     AllocateBody, ClientMessage, Decision, OutcomeBody, ProblemKind, Reply, RobotBody,
     ServerMessage,
@@ -337,6 +338,63 @@ async fn a_scene_session_decides_each_update_as_the_full_request_it_stands_for()
     assert_eq!(kind(&ask(update(11, gone)).await), Some(ProblemKind::UnknownRobot));
     let again = ask(update(12, opening())).await;
     same(decision_of(&again), &d1);
+    drop(tx);
+    session.await.unwrap();
+}
+
+/// A scene session checks only what an update brings while its layout stays the same, and
+/// the whole scene again once the layout has been replaced under it: a robot that never moved
+/// is refused on the new layout's blocked cell.
+#[tokio::test]
+async fn a_scene_session_checks_its_whole_scene_again_on_a_replaced_layout() {
+    let (state, _writer) = state(Limits::default()).await;
+    let app = crate::app(state.clone());
+    let replace = async |map: &'static str| {
+        let r = call(&app, "PUT", "/v1/layouts/island", Some(&bearer()), Body::from(map)).await;
+        assert!(r.status.is_success(), "{r}");
+    };
+    replace(ISLAND_MAP).await;
+    let (tx, mut rx, session) =
+        spawn_session_in(state.clone(), crate::ws::Mode::scene(), 4, Duration::from_secs(60));
+    let mut ask = async |frame: Frame| {
+        tx.send(Ok(frame)).await.unwrap();
+        loop {
+            match rx.recv().await.unwrap() {
+                Frame::Text(t) => return serde_json::from_str::<ServerMessage>(&t).unwrap(),
+                Frame::Ping(_) => {}
+                other => panic!("{other:?}"),
+            }
+        }
+    };
+    // Robot 3 stays busy at (2, 2) the whole time; robot 1 takes the tasks.
+    let body = AllocateBody {
+        layout: "island".to_owned(),
+        width: None,
+        height: None,
+        robots: vec![robot(1, 0, 0, 0.0), robot(3, 2, 2, 1000.0)],
+        queue: vec![task(10, (0, 1), (1, 1)), task(11, (1, 0), (0, 2)), task(12, (2, 0), (1, 2))],
+        ..direct_body()
+    };
+    let opened = ask(update(1, dcmrta_api::UpdateBody::opening(body, 0.0))).await;
+    decision_of(&opened);
+    // On the same layout an update is decided, and a bad cell it brings is refused.
+    decision_of(&ask(update(2, tick(100.0, 1))).await);
+    let off = dcmrta_api::UpdateBody { queue: vec![task(13, (4, 0), (0, 0))], ..tick(101.0, 1) };
+    let refused = ask(update(3, off)).await;
+    assert_eq!(problem_of(&refused).problem_kind(), Some(ProblemKind::UnreachableCell));
+    assert!(problem_of(&refused).detail.contains("task 13 origin (4, 0)"));
+    // (2, 2) is blocked now: the scene's robot 3 is refused, though no update mentioned it.
+    replace("type octile\nheight 3\nwidth 5\nmap\n...@.\n...@.\n..@@.\n").await;
+    let refused = ask(update(4, tick(102.0, 1))).await;
+    assert_eq!(problem_of(&refused).problem_kind(), Some(ProblemKind::BlockedCell));
+    assert!(
+        problem_of(&refused).detail.contains("robot 3 position (2, 2) is a blocked cell"),
+        "{:?}",
+        problem_of(&refused)
+    );
+    // Without robot 3 the scene is valid again on the new layout.
+    let gone = dcmrta_api::UpdateBody { removed_robots: vec![3], ..tick(102.0, 1) };
+    assert_eq!(decision_of(&ask(update(5, gone)).await).robot_id, 1);
     drop(tx);
     session.await.unwrap();
 }
