@@ -235,8 +235,8 @@ pub struct CollisionArgs {
     /// Print CSV instead of markdown.
     #[arg(long)]
     pub csv: bool,
-    /// Worker threads (default: the number of cores).
-    #[arg(long)]
+    /// Worker threads, 1 to 256 (default: the number of cores).
+    #[arg(long, value_parser = thread_count)]
     pub jobs: Option<usize>,
 }
 
@@ -284,10 +284,10 @@ pub struct OrcaArgs {
     /// Dump every N-th step (step 0 and the last step are always written).
     #[arg(long, default_value_t = 1)]
     pub every: usize,
-    /// Threads for the velocity computation (results are identical for any count). With more
-    /// than one, each step runs on the pool or on this thread, whichever has lately been
-    /// faster.
-    #[arg(long, default_value_t = 1)]
+    /// Threads for the velocity computation, 1 to 256 (results are identical for any count).
+    /// With more than one, each step runs on the pool or on this thread, whichever has lately
+    /// been faster.
+    #[arg(long, default_value_t = 1, value_parser = thread_count)]
     pub threads: usize,
     /// Distance at which an agent counts as at its goal (default: its radius, as RVO2's
     /// Circle example; its Blocks example uses 20).
@@ -339,10 +339,10 @@ pub struct SimArgs {
     /// same motion without avoidance).
     #[arg(long, default_value = "astar")]
     pub nav: String,
-    /// Threads for the ORCA velocity computation (results are identical for any count). With
-    /// more than one and at least 512 robots, each step runs on the pool or on this thread,
-    /// whichever has lately been faster; smaller crowds use this thread alone.
-    #[arg(long, default_value_t = 1)]
+    /// Threads for the ORCA velocity computation, 1 to 256 (results are identical for any
+    /// count). With more than one and at least 512 robots, each step runs on the pool or on
+    /// this thread, whichever has lately been faster; smaller crowds use this thread alone.
+    #[arg(long, default_value_t = 1, value_parser = thread_count)]
     pub threads: usize,
     /// Simulated-time cap in seconds for the continuous modes (default: scaled to the run).
     #[arg(long)]
@@ -449,8 +449,8 @@ pub struct TableArgs {
     /// Also write every run's report as a JSON line to this file.
     #[arg(long)]
     pub runs_out: Option<PathBuf>,
-    /// Worker threads (default: the number of cores).
-    #[arg(long)]
+    /// Worker threads, 1 to 256 (default: the number of cores).
+    #[arg(long, value_parser = thread_count)]
     pub jobs: Option<usize>,
     /// Also draw the table as grouped bars (mean total TTD per row, robot count and policy,
     /// 95% CI whiskers, the candidate's % improvement) to this file: `.svg` or `.png`.
@@ -469,6 +469,20 @@ pub struct LayoutArgs {
 }
 
 /// A time in seconds, written `42.5` or `t=42.5`.
+/// Most threads `--threads` and `--jobs` start: far more than any machine this runs on has
+/// cores, and few enough that a typo cannot ask the system for a hundred thousand threads.
+pub const MAX_THREADS: usize = 256;
+
+/// A `--threads` or `--jobs` value: 1 to [`MAX_THREADS`].
+fn thread_count(text: &str) -> Result<usize, String> {
+    let n: usize = text.parse().map_err(|_| format!("'{text}' is not a whole number"))?;
+    if (1..=MAX_THREADS).contains(&n) {
+        Ok(n)
+    } else {
+        Err(format!("{n} threads: expected 1 to {MAX_THREADS}"))
+    }
+}
+
 fn parse_time(text: &str) -> Result<f64, String> {
     let number = text.strip_prefix("t=").unwrap_or(text);
     number

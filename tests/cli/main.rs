@@ -255,6 +255,13 @@ fn errors_are_messages_with_status_2() {
     check_error(&["sim", "--queue", "0"], "the queue must hold at least one task");
     check_error(&["sim", "--robots", "-3"], "error:");
     check_error(&["table", "--seeds", "9..1"], "bad --seeds '9..1'");
+    check_error(&["sim", "--threads", "100000"], "100000 threads: expected 1 to 256");
+    check_error(
+        &["orca", "--scenario", "x.json", "--threads", "0"],
+        "0 threads: expected 1 to 256",
+    );
+    check_error(&["table", "--jobs", "257"], "257 threads: expected 1 to 256");
+    check_error(&["collisions", "--jobs", "two"], "'two' is not a whole number");
     check_error(
         &["table", "--candidate", "random"],
         "--candidate 'random' is not one of --policies mpdm,rbts",
