@@ -26,9 +26,10 @@ pub fn run(a: &OrcaArgs) -> Result<(), CliError> {
     // One pool for the whole run; one thread is the plain sequential step. With a pool, the
     // governor runs each step on it or on this thread, whichever recent steps say is faster
     // (a loaded machine can make the pool slower than one thread); results are identical.
-    let pool = if a.threads > 1 { Some(parallel::pool(a.threads)?) } else { None };
-    // A crowd too small to share out steps on one thread whatever the way: nothing to govern.
-    let pool = pool.filter(|p| run.simulator().pool_threads(p) > 1);
+    // A crowd too small to share out steps on one thread whatever the way: no pool, nothing to
+    // govern.
+    let shared = run.simulator().threads_for(a.threads) > 1;
+    let pool = if shared { Some(parallel::pool(a.threads)?) } else { None };
     let mut governor = Governor::new();
     let start = Instant::now();
     let mut reached_at = None;

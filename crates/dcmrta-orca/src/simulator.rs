@@ -200,7 +200,14 @@ impl Simulator {
     /// current crowd among: one thread per 256 agents at most, and 1 means that
     /// it steps on the calling thread without entering the pool.
     pub fn pool_threads(&self, pool: &rayon::ThreadPool) -> usize {
-        pool.current_num_threads().min(self.agents.len() / MIN_AGENTS_PER_THREAD).max(1)
+        self.threads_for(pool.current_num_threads())
+    }
+
+    /// How many of `threads` a pool of that size would share the current crowd among
+    /// ([`pool_threads`](Self::pool_threads)), known before the pool is built: 1 means that a
+    /// pool would go unused.
+    pub fn threads_for(&self, threads: usize) -> usize {
+        threads.min(self.agents.len() / MIN_AGENTS_PER_THREAD).max(1)
     }
 
     /// Advances the simulation by one time step, building the agent tree and
@@ -808,6 +815,21 @@ mod tests {
         lone.set_pref_velocity(0, v(1.0, 0.0)).unwrap();
         lone.step_in(&pool);
         assert_eq!(lone.position(0), v(0.1, 0.0));
+    }
+
+    /// `threads_for` tells before a pool exists what `pool_threads` says of one that size
+    /// (in tests one agent per thread is enough to share out).
+    #[test]
+    fn threads_for_a_crowd_are_known_before_the_pool() {
+        let (sim, _) = busy_world(3);
+        let agents = sim.num_agents();
+        for threads in [1usize, 2, 3, 5] {
+            assert_eq!(sim.threads_for(threads), sim.pool_threads(&pool(threads)), "{threads}");
+            assert_eq!(sim.threads_for(threads), threads.min(agents).max(1), "{threads}");
+        }
+        assert_eq!(sim.threads_for(0), 1);
+        let empty = Simulator::new(0.1, params(1.0, 1.0)).unwrap();
+        assert_eq!(empty.threads_for(8), 1);
     }
 
     #[test]

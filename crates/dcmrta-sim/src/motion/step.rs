@@ -41,19 +41,19 @@ impl OrcaPool {
 
 /// The pool for `orca`'s velocity phase, built once per run: `None` (the calling thread) in
 /// free mode, for one thread, or for a crowd too small to share out (see
-/// [`Simulator::pool_threads`]).
+/// [`Simulator::threads_for`]).
 pub(super) fn orca_pool(
     motion: &MotionConfig,
     orca: Option<&Simulator>,
 ) -> Result<Option<OrcaPool>, SimError> {
-    let Some(sim) = orca.filter(|_| motion.threads > 1) else { return Ok(None) };
+    // A crowd too small to share out builds no pool.
+    if orca.is_none_or(|sim| sim.threads_for(motion.threads) <= 1) {
+        return Ok(None);
+    }
     let pool =
         rayon::ThreadPoolBuilder::new().num_threads(motion.threads).build().map_err(|e| {
             SimError::Config(format!("ORCA: cannot start {} threads: {e}", motion.threads))
         })?;
-    if sim.pool_threads(&pool) <= 1 {
-        return Ok(None);
-    }
     Ok(Some(OrcaPool {
         pool,
         governor: motion.clock.map(|clock| (Governor::starting_on(Way::Caller), clock)),
