@@ -12,7 +12,9 @@ use std::time::{Duration, Instant};
 
 use dcmrta_api::{ProblemKind, TransportOrder, TransportStatus, VehicleList};
 
-use crate::service::support::{Response, temp_dir, try_request};
+use crate::service::support::{
+    Response, Server, logged_decisions, sqlite_url, temp_dir, try_request,
+};
 
 const BROKER: &str = "127.0.0.1:1883";
 
@@ -521,6 +523,52 @@ fn a_hundred_orders_through_mqtt_are_delivered_with_travel_delays_near_the_simul
         let ratio = loop_ttd / sim_ttd;
         assert!((0.9..=1.4).contains(&ratio), "loop {loop_ttd} vs simulator {sim_ttd}");
     }
+}
+
+/// `--server`: the adapter asks a running `dcmrta serve` for every decision over its
+/// WebSocket. At `--time-scale 100` a clock of Unix seconds times the scale would pass the
+/// service's clock limit and have every decision refused; the adapter's clock (Unix time at
+/// its start plus fleet seconds since) stays within it, so every order is delivered and every
+/// decision is in the service's log.
+#[test]
+fn orders_are_delivered_with_every_decision_made_by_a_running_service() {
+    if !broker_or_skip("fleet --server") {
+        return;
+    }
+    let m = manufacturer("server");
+    let service_db = sqlite_url(&temp_dir("fleet-server-service"));
+    let server = Server::start(&service_db, &[]);
+    let (speed, ws) = ("100", server.ws_url());
+    let fleet = Fleet::start(
+        &m,
+        &sqlite("server"),
+        &[
+            "--server",
+            &ws,
+            "--policy",
+            "mpdm",
+            "--time-scale",
+            speed,
+            "--visible-queue",
+            "10",
+            "--vehicles",
+            "agv-1,agv-2,agv-3",
+            "--stall-after-s",
+            "60",
+        ],
+    );
+    let ids = post_tasks(&fleet, 12);
+    let _vehicles = agvs(&m, 3, 100.0, &[]);
+    let orders = fleet.wait_final(&ids, Duration::from_secs(120));
+    let undelivered: Vec<_> =
+        orders.iter().filter(|o| o.status != TransportStatus::Delivered).collect();
+    assert!(undelivered.is_empty(), "{undelivered:?}");
+    drop(fleet);
+    assert!(server.stop().success());
+    // Every order was assigned by at least one of the service's decisions, on layout A.
+    let decisions = logged_decisions(&service_db);
+    assert!(decisions.len() >= ids.len(), "{} decisions for {} orders", decisions.len(), ids.len());
+    assert!(decisions.iter().all(|(_, layout, _)| layout == "A"), "{decisions:?}");
 }
 
 /// How many distinct VDA 5050 orders of each transport order the vehicles reported with their
