@@ -468,7 +468,6 @@ pub struct LayoutArgs {
     pub json: bool,
 }
 
-/// A time in seconds, written `42.5` or `t=42.5`.
 /// Most threads `--threads` and `--jobs` start: far more than any machine this runs on has
 /// cores, and few enough that a typo cannot ask the system for a hundred thousand threads.
 pub const MAX_THREADS: usize = 256;
@@ -483,6 +482,7 @@ fn thread_count(text: &str) -> Result<usize, String> {
     }
 }
 
+/// A time in seconds, written `42.5` or `t=42.5`.
 fn parse_time(text: &str) -> Result<f64, String> {
     let number = text.strip_prefix("t=").unwrap_or(text);
     number

@@ -14,11 +14,11 @@
 //! on the same layout entry. When the layout now resolves to another entry (replaced since),
 //! every cell is checked again. Limits, policy or experiment and cost are checked every time.
 
+use std::sync::Arc;
+
 use dcmrta_api::{
     Decision, DeltaRef, Point, ProblemKind, SceneError, SceneRef, SceneState, UpdateBody,
 };
-
-use std::sync::Arc;
 
 use super::allocate::{
     Known, Scene, check_clock, check_remaining_time, decide_one, fresh_seed, permit,

@@ -237,6 +237,23 @@ fn opening() -> dcmrta_api::UpdateBody {
     dcmrta_api::UpdateBody::opening(direct_body(), 0.0)
 }
 
+/// Sends `frame` into a session spawned over channels and returns its next answer (pings
+/// skipped).
+async fn ask_session(
+    tx: &tokio::sync::mpsc::Sender<Result<Frame, ()>>,
+    rx: &mut tokio::sync::mpsc::Receiver<Frame>,
+    frame: Frame,
+) -> ServerMessage {
+    tx.send(Ok(frame)).await.unwrap();
+    loop {
+        match rx.recv().await.unwrap() {
+            Frame::Text(t) => return serde_json::from_str::<ServerMessage>(&t).unwrap(),
+            Frame::Ping(_) => {}
+            other => panic!("{other:?}"),
+        }
+    }
+}
+
 /// Each update of a scene session is decided as the stateless request with the fleet and
 /// queue the scene should hold (worked out here by hand from the rules); errors change nothing.
 #[tokio::test]
@@ -245,16 +262,7 @@ async fn a_scene_session_decides_each_update_as_the_full_request_it_stands_for()
     let app = crate::app(state.clone());
     let (tx, mut rx, session) =
         spawn_session_in(state.clone(), crate::ws::Mode::scene(), 4, Duration::from_secs(60));
-    let mut ask = async |frame: Frame| {
-        tx.send(Ok(frame)).await.unwrap();
-        loop {
-            match rx.recv().await.unwrap() {
-                Frame::Text(t) => return serde_json::from_str::<ServerMessage>(&t).unwrap(),
-                Frame::Ping(_) => {}
-                other => panic!("{other:?}"),
-            }
-        }
-    };
+    let mut ask = async |frame: Frame| ask_session(&tx, &mut rx, frame).await;
     let kind = |m: &ServerMessage| problem_of(m).problem_kind();
     let same = |scene: &Decision, full: &Decision| {
         assert_eq!(
@@ -356,16 +364,7 @@ async fn a_scene_session_checks_its_whole_scene_again_on_a_replaced_layout() {
     replace(ISLAND_MAP).await;
     let (tx, mut rx, session) =
         spawn_session_in(state.clone(), crate::ws::Mode::scene(), 4, Duration::from_secs(60));
-    let mut ask = async |frame: Frame| {
-        tx.send(Ok(frame)).await.unwrap();
-        loop {
-            match rx.recv().await.unwrap() {
-                Frame::Text(t) => return serde_json::from_str::<ServerMessage>(&t).unwrap(),
-                Frame::Ping(_) => {}
-                other => panic!("{other:?}"),
-            }
-        }
-    };
+    let mut ask = async |frame: Frame| ask_session(&tx, &mut rx, frame).await;
     // Robot 3 stays busy at (2, 2) the whole time; robot 1 takes the tasks.
     let body = AllocateBody {
         layout: "island".to_owned(),
